@@ -17,8 +17,8 @@ __all__ = [
     "PAPER_TABLE1_F_C0",
     "PAPER_TABLE2_F_C0",
     "PAPER_TABLE3_ERRORS",
-    "p_CnoB_Cn",
     "gravity_C0",
+    "p_CnoB_Cn",
 ]
 
 PAPER_GRAVITY: float = 9.80

@@ -2,8 +2,8 @@
 
 `FlexibleLinkParams` is a plain dataclass so that `pydrake.common.yaml.yaml_load_typed` can load it; it is
 validated on construction (`__post_init__`) and again after loading, and every derived quantity (section
-stiffnesses, mass per length, active radii) is a read-only property. Units are SI throughout. (No `from __future__ import annotations` here: the YAML loader reads the
-field types at run time.)
+stiffnesses, mass per length, active radii) is a read-only property. Units are SI throughout.
+(No `from __future__ import annotations` here: the YAML loader reads the field types at run time.)
 """
 
 import dataclasses as dc
@@ -50,11 +50,11 @@ class FlexibleLinkParams:
     """G (Pa)."""
     density: float = 2700.0
     """ρ (kg/m³)."""
-    gauge_positions: typing.List[float] = dc.field(default_factory=lambda: [0.15, 0.5, 0.85, 1.2])
+    gauge_positions: list[float] = dc.field(default_factory=lambda: [0.15, 0.5, 0.85, 1.2])
     """Arc length s_i of each station from the base (m), in the order of the strain channels."""
-    curvature_order: typing.Union[typing.List[int], int] = 2
+    curvature_order: list[int] | int = 2
     """Polynomial order n_k of the curvature fit, for x, y, z alike or as [n_x, n_y, n_z]."""
-    gauge_radius: typing.Union[typing.List[float], float, int, None] = None
+    gauge_radius: list[float] | float | int | None = None
     """Active radius c (m): scalar or [c_α, c_y, c_z]; None means outer_diameter / 2."""
 
     def __post_init__(self) -> None:
@@ -62,7 +62,7 @@ class FlexibleLinkParams:
 
     # ------------------------------------------------------------------ loading
     @classmethod
-    def from_yaml(cls, path: typing.Union[str, Path], *, child_name: typing.Optional[str] = None) -> "FlexibleLinkParams":
+    def from_yaml(cls, path: str | Path, *, child_name: str | None = None) -> "FlexibleLinkParams":
         """Loads and validates a link file (the keys of `models/links/paper_link.yaml`)."""
         path = Path(path)
         if not path.is_file():
@@ -71,7 +71,7 @@ class FlexibleLinkParams:
 
     @classmethod
     def from_yaml_string(
-        cls, data: str, *, child_name: typing.Optional[str] = None, source: str = "<string>"
+        cls, data: str, *, child_name: str | None = None, source: str = "<string>"
     ) -> "FlexibleLinkParams":
         """Loads and validates link parameters from YAML text; unknown keys are an error."""
         from pydrake.common.yaml import yaml_load, yaml_load_typed
@@ -135,7 +135,7 @@ class FlexibleLinkParams:
         return np.asarray(self.gauge_positions, dtype=float)
 
     @property
-    def curvature_orders(self) -> typing.Tuple[int, int, int]:
+    def curvature_orders(self) -> tuple[int, int, int]:
         """(n_x, n_y, n_z)."""
         value = self.curvature_order
         items = value if isinstance(value, (list, tuple)) else [value] * 3

@@ -1,0 +1,76 @@
+"""Speed of the core estimator (issue 'Core estimator'): samples/s in batch and µs per single sample.
+
+The figure that matters is the ratio to `numpy.linalg.lstsq` on the same number of 12 × 6 least-squares systems
+(the wrench step alone, done the obvious way), measured in the same process. Targets on the 2-core machine:
+second order (pose + wrench) ≥ 300,000 samples/s in batch, exact ≥ 30,000 samples/s, one sample ≤ 50 µs.
+
+    ./run python benchmarks/bench_estimator_speed.py
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import best_time, print_table, write_json
+
+from flexdrake.estimator import LinkEstimator
+from flexdrake.paper_study import paper_load_solution
+from flexdrake.params import FlexibleLinkParams
+
+BATCH = 100_000
+LSTSQ_SYSTEMS = 5_000
+
+
+def main() -> dict:
+    link = FlexibleLinkParams()
+    rng = np.random.default_rng(0)
+    eps0 = paper_load_solution(link, 1.357).strains()
+    strains = eps0 + 1e-6 * rng.standard_normal((BATCH, 4, 3))
+
+    C = rng.standard_normal((LSTSQ_SYSTEMS, 12, 6))
+    d = rng.standard_normal((LSTSQ_SYSTEMS, 12))
+
+    def lstsq_loop() -> None:
+        for i in range(LSTSQ_SYSTEMS):
+            np.linalg.lstsq(C[i], d[i], rcond=None)
+
+    lstsq_rate = LSTSQ_SYSTEMS / best_time(lstsq_loop, repeat=3)
+    rows, results = [], {"lstsq_12x6_per_s": lstsq_rate}
+    targets = {"first": None, "second": 300_000, "exact": 30_000}
+    for order in ("first", "second", "exact"):
+        est = LinkEstimator(link, order=order)
+        n = BATCH if order != "exact" else BATCH // 5
+        rate = n / best_time(lambda est=est, n=n: est.estimate(strains[:n]), repeat=3)
+        single = best_time(lambda est=est: est.estimate(eps0), repeat=5, number=500)
+        rows.append([order, rate, rate / lstsq_rate, single * 1e6, targets[order] or "-"])
+        results[order] = {
+            "samples_per_s": rate,
+            "ratio_to_lstsq": rate / lstsq_rate,
+            "single_sample_us": single * 1e6,
+        }
+    est = LinkEstimator(link, order="second", selfweight="model")
+    g = np.array([0.0, -9.8, 0.0])
+    rate = BATCH / best_time(lambda: est.estimate(strains, gravity_C0=g), repeat=3)
+    single = best_time(lambda: est.estimate(eps0, gravity_C0=g), repeat=5, number=500)
+    rows.append(["second+model", rate, rate / lstsq_rate, single * 1e6, "-"])
+    results["second_selfweight_model"] = {
+        "samples_per_s": rate,
+        "ratio_to_lstsq": rate / lstsq_rate,
+        "single_sample_us": single * 1e6,
+    }
+    print_table(
+        f"core estimator, pose + wrench (numpy.linalg.lstsq on 12x6: {lstsq_rate:,.0f} systems/s)",
+        ["order", "samples/s", "x lstsq", "single µs", "target/s"],
+        rows,
+    )
+    print("targets: second >= 300,000/s, exact >= 30,000/s, single sample <= 50 µs")
+    write_json("estimator_speed", results)
+    return results
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,97 @@
+"""Least-squares polynomial fit of the local curvatures to the station strains (math.md section 2).
+
+For each component k ∈ {x, y, z}, κ_k(s) = Σ_{i=1}^{n_k+1} a_k[i] s^(i−1), a_k = S⁺ κ_k with S[j, i] = s_j^(i−1).
+The three coefficient vectors are stacked into one vector a = [a_x; a_y; a_z] of size M = Σ (n_k + 1), so that
+a = P ε (ε the 3·N_e strains) with one constant matrix P per pattern of usable stations. Those matrices are
+computed once per pattern (all stations at construction; other patterns on first sight) and cached, so a batch with
+dead gauges costs one matrix product per distinct pattern.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from flexdrake.params import FlexibleLinkParams
+
+__all__ = ["CurvatureFit"]
+
+
+class CurvatureFit:
+    """Strains (T, N_e, 3) -> stacked curvature-polynomial coefficients a (T, M).
+
+    Attributes:
+        orders: (n_x, n_y, n_z).
+        sizes: (n_x + 1, n_y + 1, n_z + 1).
+        offsets: start of each component's block in a, shape (4,) (offsets[k]:offsets[k + 1]).
+        num_coefficients: M.
+    """
+
+    def __init__(self, link: FlexibleLinkParams):
+        self.link = link
+        self.orders = link.curvature_orders
+        self.sizes = tuple(n + 1 for n in self.orders)
+        self.offsets = np.concatenate([[0], np.cumsum(self.sizes)]).astype(int)
+        self.num_coefficients = int(self.offsets[-1])
+        self.num_stations = link.num_stations
+        self._s = link.station_arc_lengths
+        self._inv_c = 1.0 / link.active_radii
+        self._min_stations = max(self.sizes)
+        self._cache: dict[int, np.ndarray | None] = {}
+        self._all = (1 << self.num_stations) - 1
+        self._all_T = np.ascontiguousarray(self._pattern_matrix(self._all).T)  # type: ignore[union-attr]
+
+    def _pattern_matrix(self, code: int) -> np.ndarray | None:
+        """P for the stations whose bits are set in `code`: flattened strains (3 N_e) -> a; None if too few."""
+        if code in self._cache:
+            return self._cache[code]
+        use = np.array([(code >> j) & 1 for j in range(self.num_stations)], dtype=bool)
+        P = None
+        if use.sum() >= self._min_stations:
+            P = np.zeros((self.num_coefficients, self.num_stations, 3))
+            for k in range(3):
+                S = np.vander(self._s[use], self.sizes[k], increasing=True)
+                # Strain -> curvature (1/c_k) folded into the pseudo-inverse of the Vandermonde matrix.
+                P[self.offsets[k] : self.offsets[k + 1], use, k] = np.linalg.pinv(S) * self._inv_c[k]
+            P = P.reshape(self.num_coefficients, 3 * self.num_stations)
+        self._cache[code] = P
+        return P
+
+    def usable_stations(self, strains: np.ndarray, mask: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
+        """Stations used per sample, (T, N_e) bool: all three channels finite and not masked out; and whether
+        that is every station of every sample."""
+        use = np.isfinite(strains).all(axis=-1)
+        if mask is not None:
+            use &= mask
+        return use, bool(use.all())
+
+    def fit(self, strains: np.ndarray, use: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """Coefficients a (T, M) and validity (T,) for strains (T, N_e, 3) and usable stations `use` (T, N_e),
+        None meaning all.
+
+        Samples with too few usable stations get NaN coefficients and valid False.
+        """
+        T = strains.shape[0]
+        flat = strains.reshape(T, 3 * self.num_stations)
+        if use is None:
+            return flat @ self._all_T, np.ones(T, dtype=bool)
+        codes = use.astype(np.int64) @ (1 << np.arange(self.num_stations, dtype=np.int64))
+        a = np.full((T, self.num_coefficients), np.nan)
+        valid = np.zeros(T, dtype=bool)
+        clean = np.where(np.repeat(use, 3, axis=1), flat, 0.0)
+        for code in np.unique(codes):
+            P = self._pattern_matrix(int(code))
+            if P is None:
+                continue
+            rows = codes == code
+            a[rows] = clean[rows] @ P.T
+            valid[rows] = True
+        return a, valid
+
+    def curvature(self, a: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """κ(s) from coefficients: (T, M), (S,) -> (T, S, 3) (1/m)."""
+        s = np.asarray(s, dtype=float)
+        out = np.empty((a.shape[0], s.size, 3))
+        for k in range(3):
+            basis = np.vander(s, self.sizes[k], increasing=True)  # (S, n_k + 1)
+            out[:, :, k] = a[:, self.offsets[k] : self.offsets[k + 1]] @ basis.T
+        return out

@@ -1,0 +1,305 @@
+"""The core estimator: station strains -> link shape, endpoint pose and endpoint wrench (batched numpy).
+
+`LinkEstimator` composes the curvature fit (`curvature_fit`), the pose (`pose_series` for first/second order,
+`pose_exact` for exact integration) and the wrench (`wrench`). All constant matrices are built at construction;
+`estimate` takes strains of shape (T, N_e, 3) (a single sample is T = 1, or pass (N_e, 3)).
+
+Self-weight handling affects the wrench only; the pose always comes from the full measured strains (the real
+shape):
+- "none": the strains are due to the endpoint load alone;
+- "tare": subtract unloaded strains (given at construction or per call);
+- "model": subtract the self-weight strains computed on the estimated shape for gravity expressed in {C0}.
+
+Faults: a station with a non-finite channel (or masked out by the caller) is dropped for that sample and the fit
+uses the others; a sample with too few usable stations gets NaN outputs and valid = False. No output is ever a
+silently wrong number: any non-finite result also clears `valid`.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import itertools
+
+import numpy as np
+
+from flexdrake.curvature_fit import CurvatureFit
+from flexdrake.params import FlexibleLinkParams
+from flexdrake.pose_exact import ExactPose
+from flexdrake.pose_series import SeriesPose
+from flexdrake.spatial import rotate_wrench
+from flexdrake.wrench import EndpointWrenchSolver
+
+__all__ = ["ORDERS", "SELFWEIGHT_MODES", "LinkEstimate", "LinkEstimator"]
+
+ORDERS = ("first", "second", "exact")
+SELFWEIGHT_MODES = ("none", "tare", "model")
+_CHUNK = 2048  # samples per internal batch
+
+
+@dc.dataclass
+class LinkEstimate:
+    """A batch of T estimates. Wrenches are [torque; force] (N·m, N), applied by the environment on the link at
+    the endpoint, moment about the endpoint."""
+
+    p_C0Cno: np.ndarray
+    """Endpoint position in {C0} (m), (T, 3)."""
+    R_C0Cn: np.ndarray
+    """Endpoint orientation, (T, 3, 3)."""
+    F_Cno_Cn: np.ndarray
+    """Endpoint wrench in {Cn}, (T, 6)."""
+    F_Cno_C0: np.ndarray
+    """Endpoint wrench in {C0}, (T, 6)."""
+    valid: np.ndarray
+    """False where too few stations were usable (outputs NaN there), (T,)."""
+    stations_used: np.ndarray
+    """Which stations entered the fit, (T, N_e) bool."""
+    coefficients: np.ndarray
+    """Curvature polynomial coefficients [a_x; a_y; a_z], (T, M)."""
+    shape_p: np.ndarray | None = None
+    """Centreline positions at the estimator's shape arc lengths, (T, S, 3), if requested."""
+    shape_R: np.ndarray | None = None
+    """Section orientations at the shape arc lengths, (T, S, 3, 3), if requested."""
+
+
+def _check_choice(name: str, value: str, choices: tuple[str, ...]) -> str:
+    if value not in choices:
+        raise ValueError(f"LinkEstimator: {name}={value!r}; expected one of {list(choices)}")
+    return value
+
+
+class LinkEstimator:
+    """Strains -> pose and wrench for one link.
+
+    Args:
+        link: link description.
+        order: "first" (P1, exp Θ), "second" (P1 + P2, exp(Θ + ½∫Θ×κ): the paper, mapped to SO(3)) or "exact"
+            (the fitted curvature integrated on SE(3)).
+        selfweight: "none", "tare" or "model" (see module docstring).
+        tare_strains: unloaded strains (N_e, 3) for selfweight="tare" (may also be given per call).
+        shape_arc_lengths: arc lengths (m) at which `estimate` also returns the shape, (S,).
+        max_step: integration step bound for order="exact" (m).
+    """
+
+    def __init__(
+        self,
+        link: FlexibleLinkParams,
+        *,
+        order: str = "second",
+        selfweight: str = "none",
+        tare_strains: np.ndarray | None = None,
+        shape_arc_lengths: np.ndarray | None = None,
+        max_step: float | None = None,
+    ):
+        link.validate()
+        self.link = link
+        self.order = _check_choice("order", order, ORDERS)
+        self.selfweight = _check_choice("selfweight", selfweight, SELFWEIGHT_MODES)
+        self.fit = CurvatureFit(link)
+        self.wrench_solver = EndpointWrenchSolver(link)
+        self.num_stations = link.num_stations
+        self._tare = None if tare_strains is None else self._check_tare(tare_strains)
+        L = link.length
+        s_st = link.station_arc_lengths
+        shape = np.zeros(0) if shape_arc_lengths is None else np.asarray(shape_arc_lengths, dtype=float).ravel()
+        if shape.size and (not np.all(np.isfinite(shape)) or shape.min() < 0 or shape.max() > L):
+            raise ValueError(f"LinkEstimator: shape_arc_lengths={shape_arc_lengths!r} must lie in [0, L={L!r}]")
+        self.shape_arc_lengths = shape
+        # Evaluation points: stations, endpoint, shape points, then (exact + model) quadrature nodes.
+        points = [s_st, [L], shape]
+        intervals = [(float(s), L) for s in s_st]
+        self._quad = None
+        if self.order == "exact" and self.selfweight == "model":
+            knots = np.unique(np.concatenate([s_st, [L]]))
+            nodes, weights = np.polynomial.legendre.leggauss(6)
+            qs, qw = [], []
+            for a, b in itertools.pairwise(knots):
+                qs.append(0.5 * (a + b) + 0.5 * (b - a) * nodes)
+                qw.append(0.5 * (b - a) * weights)
+            qs_all = np.concatenate(qs)
+            # W[i, q]: weight of node q in ∫_{s_i}^L.
+            W = np.where(qs_all[None, :] >= s_st[:, None], np.concatenate(qw)[None, :], 0.0)
+            self._quad = (len(s_st) + 1 + shape.size, W)
+            points.append(qs_all)
+        s_eval = np.concatenate(points)
+        self._n_st = len(s_st)
+        self._n_shape = shape.size
+        if self.order == "exact":
+            self._exact = ExactPose(self.fit, s_eval, max_step=max_step)
+        if self.order != "exact" or self.selfweight == "model":
+            self._series = SeriesPose(
+                self.fit,
+                s_eval,
+                "first" if self.order == "first" else "second",
+                integrals=intervals if self.selfweight == "model" else None,
+            )
+        self._min_stations = max(max(self.fit.sizes), 2)
+
+    def _check_tare(self, tare: np.ndarray) -> np.ndarray:
+        tare = np.asarray(tare, dtype=float)
+        if tare.shape[-2:] != (self.num_stations, 3):
+            raise ValueError(
+                f"LinkEstimator: tare_strains has shape {tare.shape}; expected (N_e, 3) = ({self.num_stations}, 3)"
+                " or (T, N_e, 3)"
+            )
+        return tare
+
+    def _as_batch(self, strains: np.ndarray) -> tuple[np.ndarray, bool]:
+        strains = np.asarray(strains, dtype=float)
+        single = strains.ndim == 2
+        if single:
+            strains = strains[None]
+        if strains.ndim != 3 or strains.shape[1:] != (self.num_stations, 3):
+            raise ValueError(
+                f"LinkEstimator: strains have shape {strains.shape}; expected (T, N_e, 3) or (N_e, 3) with "
+                f"N_e = {self.num_stations}"
+            )
+        return strains, single
+
+    def _poses(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if self.order == "exact":
+            return self._exact.poses(a)
+        return self._series.poses(a)
+
+    def estimate(
+        self,
+        strains: np.ndarray,
+        *,
+        mask: np.ndarray | None = None,
+        gravity_C0: np.ndarray | None = None,
+        tare_strains: np.ndarray | None = None,
+    ) -> LinkEstimate:
+        """Estimates pose and wrench for every sample.
+
+        Args:
+            strains: [ε_α, ε_y, ε_z] per station (dimensionless), (T, N_e, 3) or (N_e, 3).
+            mask: stations to use, (T, N_e) or (N_e,) bool; default all (non-finite readings are dropped anyway).
+            gravity_C0: gravity in {C0} (m/s²), (3,) or (T, 3); required for selfweight="model".
+            tare_strains: unloaded strains (N_e, 3) or (T, N_e, 3) for selfweight="tare" (overrides the
+                constructor's).
+        """
+        eps, _ = self._as_batch(strains)
+        T = eps.shape[0]
+        if mask is not None:
+            mask = np.broadcast_to(np.asarray(mask, dtype=bool), (T, self.num_stations))
+        g = None if gravity_C0 is None else np.broadcast_to(np.asarray(gravity_C0, dtype=float), (T, 3))
+        tare = tare_strains
+        if tare is not None and np.ndim(tare) == 3:
+            tare = np.broadcast_to(np.asarray(tare, dtype=float), eps.shape)
+        if T <= _CHUNK:
+            return self._estimate_chunk(eps, mask, g, tare)
+        # Chunks keep the temporaries in cache (large fresh arrays cost more in page faults than in arithmetic).
+        parts = [
+            self._estimate_chunk(
+                eps[i : i + _CHUNK],
+                None if mask is None else mask[i : i + _CHUNK],
+                None if g is None else g[i : i + _CHUNK],
+                tare[i : i + _CHUNK] if tare is not None and np.ndim(tare) == 3 else tare,
+            )
+            for i in range(0, T, _CHUNK)
+        ]
+        return LinkEstimate(
+            **{
+                f.name: None
+                if getattr(parts[0], f.name) is None
+                else np.concatenate([getattr(part, f.name) for part in parts])
+                for f in dc.fields(LinkEstimate)
+            }
+        )
+
+    def _estimate_chunk(
+        self,
+        eps: np.ndarray,
+        mask: np.ndarray | None,
+        gravity_C0: np.ndarray | None,
+        tare_strains: np.ndarray | None,
+    ) -> LinkEstimate:
+        use, all_used = self.fit.usable_stations(eps, mask)
+        if all_used:  # the common case, kept lean: a single-sample call is dominated by per-call overhead
+            a, valid = self.fit.fit(eps, None)
+        else:
+            a, valid = self.fit.fit(eps, use)
+            valid &= use.sum(axis=1) >= self._min_stations
+            a = np.where(valid[:, None], a, 0.0)  # evaluate on zeros, blank out afterwards
+
+        p, R = self._poses(a)
+        n = self._n_st
+        p_i, R_i, p_n, R_n = p[:, :n], R[:, :n], p[:, n], R[:, n]
+
+        delta, use_w = self._strain_change(eps, use, all_used, a, p, R, gravity_C0, tare_strains, valid)
+        C = self.wrench_solver.strain_matrix(p_i, R_i, p_n)
+        F_0 = self.wrench_solver.solve(C, delta, use_w)
+        F_n = rotate_wrench(np.swapaxes(R_n, -1, -2), F_0)
+
+        if use_w is not None:
+            valid &= use_w.sum(axis=1) >= self._min_stations
+        # NaN and ±inf survive the sum, so one test covers every output entry.
+        valid &= np.isfinite(F_0.sum(axis=1) + p_n.sum(axis=1))
+        shape = slice(n + 1, n + 1 + self._n_shape)
+        out = LinkEstimate(
+            p_C0Cno=p_n,
+            R_C0Cn=R_n,
+            F_Cno_Cn=F_n,
+            F_Cno_C0=F_0,
+            valid=valid,
+            stations_used=use,
+            coefficients=a,
+            shape_p=p[:, shape] if self._n_shape else None,
+            shape_R=R[:, shape] if self._n_shape else None,
+        )
+        if not valid.all():
+            bad = ~valid
+            for name in ("p_C0Cno", "R_C0Cn", "F_Cno_Cn", "F_Cno_C0", "coefficients", "shape_p", "shape_R"):
+                value = getattr(out, name)
+                if value is not None:
+                    value[bad] = np.nan
+        return out
+
+    def _strain_change(
+        self,
+        eps: np.ndarray,
+        use: np.ndarray,
+        all_used: bool,
+        a: np.ndarray,
+        p: np.ndarray,
+        R: np.ndarray,
+        gravity_C0: np.ndarray | None,
+        tare_strains: np.ndarray | None,
+        valid: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """Δε (T, N_e, 3), the strains due to the endpoint load, and the stations usable for the wrench
+        (None: all)."""
+        if self.selfweight == "none":
+            return eps, None if all_used else use
+        if self.selfweight == "tare":
+            tare = self._tare if tare_strains is None else self._check_tare(tare_strains)
+            if tare is None:
+                raise ValueError("LinkEstimator: selfweight='tare' needs tare_strains (constructor or call)")
+            delta = eps - tare
+            use_w = use & np.all(np.isfinite(delta), axis=-1)
+            return delta, None if use_w.all() else use_w
+        if gravity_C0 is None:
+            raise ValueError("LinkEstimator: selfweight='model' needs gravity_C0 (m/s², expressed in {C0})")
+        g = np.broadcast_to(np.asarray(gravity_C0, dtype=float), (eps.shape[0], 3))
+        g_ok = np.all(np.isfinite(g), axis=1)
+        valid &= g_ok
+        g = np.where(g_ok[:, None], g, 0.0)
+        n = self._n_st
+        if self._quad is None:
+            int_p = self._series.position_integrals(a)
+        else:
+            start, W = self._quad
+            int_p = np.einsum("iq,tqj->tij", W, p[:, start:])
+        eps_sw = self.wrench_solver.self_weight_strains(p[:, :n], R[:, :n], int_p, g)
+        return eps - eps_sw, None if all_used else use
+
+    def shape(self, strains: np.ndarray, s: np.ndarray, *, mask: np.ndarray | None = None) -> LinkEstimate:
+        """Poses at arbitrary arc lengths s (S,), for plotting and studies: `estimate` with those shape points.
+
+        Builds the evaluator for these arc lengths (cached for the last `s`), so call it with a fixed s.
+        """
+        key = tuple(np.asarray(s, dtype=float).ravel())
+        cached = getattr(self, "_shape_cache", None)
+        if cached is None or cached[0] != key:
+            est = LinkEstimator(self.link, order=self.order, selfweight="none", shape_arc_lengths=np.array(key))
+            self._shape_cache = (key, est)
+        return self._shape_cache[1].estimate(strains, mask=mask)

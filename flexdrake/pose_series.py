@@ -1,0 +1,173 @@
+"""First- and second-order pose of the link from its curvature coefficients (math.md section 2, corrected).
+
+Every series quantity at a fixed arc length s is a constant plus a linear plus a quadratic form in the stacked
+coefficient vector a = [a_x; a_y; a_z] (M entries). `SeriesPose` assembles those forms once, at construction, for
+a fixed set of arc lengths, from the integration tables of `integration_tables`; evaluating a batch is then two
+matrix products (one with a, one with the M(M+1)/2 distinct products a_i a_j) followed by the exponential map.
+
+Quantities per arc length (R1, R2, P1, P2 as printed in math.md):
+- `P1`, `P1 + P2`: position p_C0oCo in {C0}.
+- Θ = ∫κ and φ = Θ + ½∫Θ×κ: first- and second-order rotation vectors; R = exp(φ) is the SO(3) map of R1 + R2
+  that math.md recommends (first order: exp(Θ)).
+- `R1 + R2` itself (9 entries), for fidelity with the papers; it is orthonormal only to O(κ³).
+- ∫₀ˢ p (second order), by Gauss-Legendre quadrature of the position forms (exact: they are polynomials in s).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from flexdrake import integration_tables as tab
+from flexdrake.curvature_fit import CurvatureFit
+from flexdrake.spatial import so3_exp
+
+__all__ = ["QuadraticForms", "SeriesPose"]
+
+X, Y, Z = 0, 1, 2
+
+
+class QuadraticForms:
+    """K scalar functions y = c + L a + aᵀ Q a of a coefficient vector a (M,), compiled for batches."""
+
+    def __init__(self, num_outputs: int, fit: CurvatureFit):
+        self._fit = fit
+        M = fit.num_coefficients
+        self.const = np.zeros(num_outputs)
+        self.lin = np.zeros((num_outputs, M))
+        self.quad = np.zeros((num_outputs, M, M))
+
+    def _block(self, k: int) -> slice:
+        return slice(self._fit.offsets[k], self._fit.offsets[k + 1])
+
+    def add_lin(self, row: int, k: int, vec: np.ndarray, coef: float = 1.0) -> None:
+        self.lin[row, self._block(k)] += coef * vec
+
+    def add_quad(self, row: int, k1: int, k2: int, mat: np.ndarray, coef: float = 1.0) -> None:
+        self.quad[row, self._block(k1), self._block(k2)] += coef * mat
+
+    def compile(self) -> None:
+        """Flattens Q for the batched product with a ⊗ a."""
+        M = self.lin.shape[1]
+        self._linT = np.ascontiguousarray(self.lin.T)
+        self._quadT = np.ascontiguousarray(self.quad.reshape(-1, M * M).T)
+
+    @staticmethod
+    def products(a: np.ndarray) -> np.ndarray:
+        """a ⊗ a flattened, (T, M) -> (T, M²); shareable between forms of the same fit."""
+        return (a[:, :, None] * a[:, None, :]).reshape(a.shape[0], -1)
+
+    def __call__(self, a: np.ndarray, products: np.ndarray | None = None) -> np.ndarray:
+        """y for a batch: (T, M) -> (T, K)."""
+        if products is None:
+            products = self.products(a)
+        return self.const + a @ self._linT + products @ self._quadT
+
+
+def _position_rows(forms: QuadraticForms, base: int, n: tuple[int, int, int], s: float, second: bool) -> None:
+    """p_x, p_y, p_z at rows base..base+2 (P1, plus P2 if `second`)."""
+    forms.const[base + X] += s
+    forms.add_lin(base + Y, Z, tab.II(n[Z], s))
+    forms.add_lin(base + Z, Y, tab.II(n[Y], s), -1.0)
+    if second:
+        forms.add_quad(base + X, Y, Y, tab.II2(n[Y], n[Y], s), -0.5)
+        forms.add_quad(base + X, Z, Z, tab.II2(n[Z], n[Z], s), -0.5)
+        forms.add_quad(base + Y, X, Y, tab.III(n[X], n[Y], s))
+        forms.add_quad(base + Z, X, Z, tab.III(n[X], n[Z], s))
+
+
+def _rotation_vector_rows(
+    forms: QuadraticForms, base: int, n: tuple[int, int, int], s: float, second: bool
+) -> None:
+    """Θ (+ ½∫Θ×κ if `second`) at rows base..base+2."""
+    for k in range(3):
+        forms.add_lin(base + k, k, tab.I(n[k], s))
+    if second:
+        # (Θ×κ)_r = Θ_u κ_v − Θ_v κ_u for (r, u, v) cyclic.
+        for r, u, v in ((X, Y, Z), (Y, Z, X), (Z, X, Y)):
+            forms.add_quad(base + r, u, v, tab.II_cross(n[u], n[v], s), 0.5)
+            forms.add_quad(base + r, v, u, tab.II_cross(n[v], n[u], s), -0.5)
+
+
+def _paper_rotation_rows(forms: QuadraticForms, base: int, n: tuple[int, int, int], s: float) -> None:
+    """R1 + R2 (row-major, 9 rows): R1 = I + [Θ]×, R2[r, c] = ∫Θ_c κ_r − ½|Θ|² δ_rc."""
+    for r in range(3):
+        forms.const[base + 4 * r] += 1.0
+    # [Θ]× entries.
+    for r, c, k, sign in ((0, 1, Z, -1), (0, 2, Y, 1), (1, 0, Z, 1), (1, 2, X, -1), (2, 0, Y, -1), (2, 1, X, 1)):
+        forms.add_lin(base + 3 * r + c, k, tab.I(n[k], s), sign)
+    for r in range(3):
+        for c in range(3):
+            if r != c:
+                forms.add_quad(base + 3 * r + c, c, r, tab.II_cross(n[c], n[r], s))
+            else:
+                # ½Θ_r² − ½|Θ|² = −½ Σ_{k≠r} Θ_k².
+                for k in range(3):
+                    if k != r:
+                        forms.add_quad(base + 3 * r + c, k, k, tab.I2(n[k], n[k], s), -0.5)
+
+
+class SeriesPose:
+    """Series pose of the link at fixed arc lengths `s_eval` (S,), batched over samples.
+
+    Args:
+        fit: the curvature fit (gives the polynomial orders and the coefficient layout).
+        s_eval: arc lengths (m) at which poses are wanted, shape (S,).
+        order: "first" (P1, exp Θ) or "second" (P1 + P2, exp φ).
+        integrals: pairs (s_a, s_b); `position_integrals` returns ∫_{s_a}^{s_b} p ds (second order) for each.
+    """
+
+    def __init__(
+        self,
+        fit: CurvatureFit,
+        s_eval: np.ndarray,
+        order: str = "second",
+        integrals: list[tuple[float, float]] | None = None,
+    ):
+        if order not in ("first", "second"):
+            raise ValueError(f"SeriesPose: order={order!r}; expected 'first' or 'second'")
+        self.fit = fit
+        self.order = order
+        self.s_eval = np.asarray(s_eval, dtype=float).reshape(-1)
+        n = fit.orders
+        second = order == "second"
+        # Rows per arc length: [p (3), rotation vector (3)].
+        self._forms = QuadraticForms(6 * self.s_eval.size, fit)
+        for q, s in enumerate(self.s_eval):
+            _position_rows(self._forms, 6 * q, n, s, second)
+            _rotation_vector_rows(self._forms, 6 * q + 3, n, s, second)
+        self._forms.compile()
+        self._paper: QuadraticForms | None = None
+        self._integrals = None
+        if integrals:
+            self._integrals = QuadraticForms(3 * len(integrals), fit)
+            nodes, weights = np.polynomial.legendre.leggauss(2 * max(fit.sizes) + 2)
+            for q, (sa, sb) in enumerate(integrals):
+                for x, w in zip(nodes, weights, strict=True):
+                    node = QuadraticForms(3, fit)
+                    _position_rows(node, 0, n, 0.5 * (sa + sb) + 0.5 * (sb - sa) * x, second=True)
+                    scale = 0.5 * (sb - sa) * w
+                    rows = slice(3 * q, 3 * q + 3)
+                    self._integrals.const[rows] += scale * node.const
+                    self._integrals.lin[rows] += scale * node.lin
+                    self._integrals.quad[rows] += scale * node.quad
+            self._integrals.compile()
+
+    def poses(self, a: np.ndarray, products: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(p (T, S, 3), R (T, S, 3, 3)) at `s_eval` for coefficients a (T, M)."""
+        y = self._forms(a, products).reshape(a.shape[0], self.s_eval.size, 2, 3)
+        return y[:, :, 0], so3_exp(y[:, :, 1])
+
+    def paper_rotation(self, a: np.ndarray) -> np.ndarray:
+        """R1 + R2 exactly as printed (corrected), not projected onto SO(3); (T, S, 3, 3)."""
+        if self._paper is None:
+            self._paper = QuadraticForms(9 * self.s_eval.size, self.fit)
+            for q, s in enumerate(self.s_eval):
+                _paper_rotation_rows(self._paper, 9 * q, self.fit.orders, s)
+            self._paper.compile()
+        return self._paper(a).reshape(a.shape[0], self.s_eval.size, 3, 3)
+
+    def position_integrals(self, a: np.ndarray, products: np.ndarray | None = None) -> np.ndarray:
+        """∫_{s_a}^{s_b} p ds (second order) for each requested pair; (T, len(integrals), 3) in m²."""
+        if self._integrals is None:
+            raise ValueError("SeriesPose.position_integrals: constructed without `integrals`")
+        return self._integrals(a, products).reshape(a.shape[0], -1, 3)

@@ -1,0 +1,162 @@
+"""Batched rotation, rigid-transform and wrench helpers in plain numpy (no Drake types).
+
+Every function takes arrays with any number of leading batch dimensions. Wrenches are 6-vectors in Drake's
+[torque; force] order unless a name says otherwise; the papers and the CSV files use [force; torque], and the two
+are converted only by `wrench_from_paper_order` / `wrench_to_paper_order`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = [
+    "cross",
+    "quaternion_from_rotation",
+    "rotate_wrench",
+    "se3_exp",
+    "skew",
+    "so3_exp",
+    "wrench_from_paper_order",
+    "wrench_to_paper_order",
+]
+
+
+# skew(v).reshape(9) = v @ _SKEW_BASIS
+_SKEW_BASIS = np.zeros((3, 9))
+for _k, (_r, _c, _sign) in enumerate(((2, 1, 1), (0, 2, 1), (1, 0, 1))):
+    _SKEW_BASIS[_k, 3 * _r + _c] = _sign
+    _SKEW_BASIS[_k, 3 * _c + _r] = -_sign
+_EYE9 = np.eye(3).reshape(9)
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """The matrix [v]× with [v]× w = v × w; shape (..., 3) -> (..., 3, 3)."""
+    v = np.asarray(v, dtype=float)
+    return (v @ _SKEW_BASIS).reshape(*v.shape[:-1], 3, 3)
+
+
+def cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """u × v over the last axis with broadcasting; cheaper than numpy.cross on small batches."""
+    u0, u1, u2 = u[..., 0], u[..., 1], u[..., 2]
+    v0, v1, v2 = v[..., 0], v[..., 1], v[..., 2]
+    return np.stack([u1 * v2 - u2 * v1, u2 * v0 - u0 * v2, u0 * v1 - u1 * v0], axis=-1)
+
+
+def _exp_coefficients(theta2: np.ndarray, third: bool = False) -> tuple[np.ndarray, ...]:
+    """(sin θ/θ, (1−cos θ)/θ²[, (θ−sin θ)/θ³]) for θ² ≥ 0, exact at θ = 0.
+
+    With 1 − cos θ = 2 sin²(θ/2) and θ offset by 1e-300 (which changes no θ above 1e-284 and makes 0/0 into
+    sin(ε)/ε = 1), no branch is needed; the third coefficient switches to its Taylor series below θ² = 1e-4
+    (truncation error < 1e-14) where the difference cancels.
+    """
+    t = np.sqrt(theta2) + 1e-300
+    a = np.sin(t) / t
+    h = np.sin(0.5 * t) / (0.5 * t)
+    b = 0.5 * h * h
+    if not third:
+        return a, b
+    small = theta2 < 1e-4
+    t2 = np.where(small, 1.0, theta2)
+    d = np.where(small, 1.0 / 6.0 - theta2 / 120.0 + theta2**2 / 5040.0, (1.0 - a) / t2)
+    return a, b, d
+
+
+# R.reshape(9) = [1 − b θ², a φ, b φ ⊗ φ] @ _RODRIGUES_BASIS
+_RODRIGUES_BASIS = np.concatenate([_EYE9[None], _SKEW_BASIS, np.eye(9)])
+
+
+def so3_exp(phi: np.ndarray) -> np.ndarray:
+    """Rotation matrix exp([φ]×) of rotation vectors φ (rad); shape (..., 3) -> (..., 3, 3).
+
+    Rodrigues in the form R = (1 − b θ²) I + a [φ]× + b φ φᵀ, assembled by one product with a constant basis
+    (no batched 3 × 3 products; few numpy calls, which is what a single sample pays for).
+    """
+    phi = np.asarray(phi, dtype=float)
+    theta2 = (phi * phi).sum(axis=-1)
+    a, b = _exp_coefficients(theta2)
+    bphi = b[..., None] * phi
+    features = np.concatenate(
+        [
+            (1.0 - b * theta2)[..., None],
+            a[..., None] * phi,
+            (bphi[..., :, None] * phi[..., None, :]).reshape(*phi.shape[:-1], 9),
+        ],
+        axis=-1,
+    )
+    return (features @ _RODRIGUES_BASIS).reshape(*phi.shape[:-1], 3, 3)
+
+
+def se3_exp(omega: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """exp of the twist (ω, v) ∈ se(3): (R, p), R = exp([ω]×), p = V v; (..., 3) -> (..., 3, 3), (..., 3)."""
+    a, b, d = _exp_coefficients(np.einsum("...i,...i->...", omega, omega), third=True)
+    W = skew(omega)
+    W2 = W @ W
+    R = np.eye(3) + a[..., None, None] * W + b[..., None, None] * W2
+    V = np.eye(3) + b[..., None, None] * W + d[..., None, None] * W2
+    return R, np.einsum("...ij,...j->...i", V, v)
+
+
+def quaternion_from_rotation(R: np.ndarray) -> np.ndarray:
+    """Unit quaternions [w, x, y, z] (w ≥ 0) of rotation matrices; shape (..., 3, 3) -> (..., 4).
+
+    Shepperd's method: numerically safe for every rotation.
+    """
+    R = np.asarray(R, dtype=float)
+    tr = R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2]
+    diag = np.stack([tr, R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]], axis=-1)
+    k = np.argmax(diag, axis=-1)
+    q = np.empty((*R.shape[:-2], 4))
+    # Each case computes the largest component first, then the others from off-diagonal sums/differences.
+    cases = [
+        (
+            1 + tr,
+            R[..., 2, 1] - R[..., 1, 2],
+            R[..., 0, 2] - R[..., 2, 0],
+            R[..., 1, 0] - R[..., 0, 1],
+        ),
+        (
+            R[..., 2, 1] - R[..., 1, 2],
+            1 + R[..., 0, 0] - R[..., 1, 1] - R[..., 2, 2],
+            R[..., 0, 1] + R[..., 1, 0],
+            R[..., 0, 2] + R[..., 2, 0],
+        ),
+        (
+            R[..., 0, 2] - R[..., 2, 0],
+            R[..., 0, 1] + R[..., 1, 0],
+            1 - R[..., 0, 0] + R[..., 1, 1] - R[..., 2, 2],
+            R[..., 1, 2] + R[..., 2, 1],
+        ),
+        (
+            R[..., 1, 0] - R[..., 0, 1],
+            R[..., 0, 2] + R[..., 2, 0],
+            R[..., 1, 2] + R[..., 2, 1],
+            1 - R[..., 0, 0] - R[..., 1, 1] + R[..., 2, 2],
+        ),
+    ]
+    for i, case in enumerate(cases):
+        sel = k == i
+        if np.any(sel):
+            big = case[i][sel]
+            scale = 0.5 / np.sqrt(big)
+            q[sel] = np.stack([c[sel] for c in case], axis=-1) * scale[..., None]
+    q *= np.where(q[..., :1] < 0, -1.0, 1.0)
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def rotate_wrench(R_AB: np.ndarray, F_B: np.ndarray) -> np.ndarray:
+    """Re-expresses [torque; force] wrenches from frame B in frame A (same point); (..., 3, 3), (..., 6)."""
+    F_B = np.asarray(F_B, dtype=float)
+    pair = F_B.reshape(*F_B.shape[:-1], 2, 3)
+    return (pair @ np.swapaxes(R_AB, -1, -2)).reshape(F_B.shape)
+
+
+def wrench_to_paper_order(F: np.ndarray) -> np.ndarray:
+    """Drake's [torque; force] -> the papers' [F_x, F_y, F_z, M_x, M_y, M_z]; shape (..., 6)."""
+    F = np.asarray(F)
+    return np.concatenate([F[..., 3:], F[..., :3]], axis=-1)
+
+
+def wrench_from_paper_order(F_paper: np.ndarray) -> np.ndarray:
+    """The papers' [F_x, F_y, F_z, M_x, M_y, M_z] -> Drake's [torque; force]; shape (..., 6)."""
+    F_paper = np.asarray(F_paper)
+    return np.concatenate([F_paper[..., 3:], F_paper[..., :3]], axis=-1)

@@ -1,0 +1,26 @@
+"""Shared fixtures. Tests are headless and offline: the environment below is set before anything imports Drake."""
+
+import os
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+os.environ.setdefault("DRAKE_ALLOW_NETWORK", "none")
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from flexdrake.params import FlexibleLinkParams
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture
+def link() -> FlexibleLinkParams:
+    """The paper's link, loaded from the shipped file."""
+    return FlexibleLinkParams.from_yaml(REPO / "models" / "links" / "paper_link.yaml")
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(20261213)

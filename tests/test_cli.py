@@ -1,0 +1,146 @@
+"""`flexdrake estimate` and `flexdrake demo` end to end, on logs synthesised from the exact rod."""
+
+import csv
+import tracemalloc
+
+import numpy as np
+import pytest
+
+from flexdrake import paper
+from flexdrake.cli import main
+from flexdrake.gauge_log import OUTPUT_COLUMNS, read_gauge_log
+from flexdrake.paper_study import paper_load_solution
+from flexdrake.rod import RodLoad, solve_rod
+from tests.conftest import REPO
+
+LINK = str(REPO / "models" / "links" / "paper_link.yaml")
+HEADER = ["t"] + [f"eps_{c}_{i}" for i in range(1, 5) for c in ("alpha", "y", "z")]
+
+
+def _write(path, rows, header=HEADER):
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(header)
+        w.writerows(rows)
+    return str(path)
+
+
+def _read(path):
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    return rows[0], np.array([[float(x) for x in r] for r in rows[1:]])
+
+
+@pytest.fixture(scope="module")
+def loaded_strains():
+    from flexdrake.params import FlexibleLinkParams
+
+    return paper_load_solution(FlexibleLinkParams(), 1.357)
+
+
+def test_estimate_writes_the_documented_columns(tmp_path, loaded_strains):
+    eps = loaded_strains.strains().ravel()
+    src = _write(tmp_path / "in.csv", [[0.5, *eps], [0.6, *eps]])
+    out = tmp_path / "out.csv"
+    assert main(["estimate", LINK, src, "-o", str(out)]) == 0
+    header, data = _read(out)
+    assert tuple(header) == OUTPUT_COLUMNS
+    np.testing.assert_array_equal(data[:, 0], [0.5, 0.6])
+    np.testing.assert_allclose(data[0, 1:4], loaded_strains.p_C0Cno, atol=1e-5)  # second-order error 3e-3 mm
+    # The paper's [F; M] order in the file: fy_0, mx_0, mz_0 against the rod's truth (to the 12 printed digits).
+    truth = loaded_strains.F_Cno_C0
+    np.testing.assert_allclose(data[0, [15, 17, 19]], truth[[4, 0, 2]], rtol=1e-4)
+    q = data[0, 4:8]
+    assert np.linalg.norm(q) == pytest.approx(1.0, abs=1e-10) and q[0] > 0
+    assert data[0, -1] == 1
+
+
+def test_missing_cells_drop_stations_or_invalidate(tmp_path, loaded_strains):
+    eps = [f"{x:.17g}" for x in loaded_strains.strains().ravel()]
+    one_dead = list(eps)
+    one_dead[4] = ""  # eps_y_2 empty: station 2 is dropped, the fit uses three
+    two_dead = list(eps)
+    two_dead[0] = "nan"
+    two_dead[7] = "NaN"  # stations 1 and 3: too few left
+    src = _write(tmp_path / "in.csv", [[0, *eps], [1, *one_dead], [2, *two_dead]])
+    out = tmp_path / "out.csv"
+    assert main(["estimate", LINK, src, "-o", str(out), "--order", "exact"]) == 0
+    _, data = _read(out)
+    np.testing.assert_array_equal(data[:, -1], [1, 1, 0])
+    assert np.all(np.isnan(data[2, 1:-1])) and np.all(np.isfinite(data[1]))
+    np.testing.assert_allclose(data[1, 1:4], data[0, 1:4], atol=1e-6)
+
+
+def test_tare_and_model_selfweight(tmp_path):
+    from flexdrake.params import FlexibleLinkParams
+
+    link = FlexibleLinkParams()
+    g = paper.gravity_C0()
+    unloaded = solve_rod(link, RodLoad(), gravity_C0=g, self_weight=True).strains().ravel()
+    loaded = paper_load_solution(link, 2.273, self_weight=True)
+    rows = [[0, *unloaded, *g], [1, *unloaded, *g], [2, *loaded.strains().ravel(), *g]]
+    src = _write(tmp_path / "in.csv", rows, [*HEADER, "g_x", "g_y", "g_z"])
+    for mode, extra in (("tare", ["--tare-rows", "2"]), ("model", [])):
+        out = tmp_path / f"{mode}.csv"
+        assert main(["estimate", LINK, src, "-o", str(out), "--selfweight", mode, *extra]) == 0
+        _, data = _read(out)
+        # The unloaded rows read no load: to 1e-5 N, the model's residual in the poorly observable F_x.
+        np.testing.assert_allclose(data[:2, 14:20], 0.0, atol=1e-5)
+        fy_0 = data[2, 15]
+        assert fy_0 == pytest.approx(loaded.F_Cno_C0[4], rel=5e-3)
+
+
+@pytest.mark.parametrize(
+    "header, rows, message",
+    [
+        (HEADER[:-1], [[0] * 12], "row 1, column 'eps_z_4': missing"),
+        ([*HEADER, "eps_alpha_5"], [[0] * 14], "strain columns for 5 stations; the link has 4"),
+        (HEADER, [[0] * 12], "row 2: 12 cells; the header has 13"),
+        (HEADER, [[0] * 13, [0] * 5 + ["abc"] + [0] * 7], "row 3, column 'eps_y_2': cannot read 'abc'"),
+    ],
+)
+def test_bad_files_exit_nonzero_naming_file_row_and_column(tmp_path, capsys, header, rows, message):
+    src = _write(tmp_path / "bad.csv", rows, header)
+    assert main(["estimate", LINK, src]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "bad.csv" in err and message in err and "\n" not in err
+
+
+def test_model_without_gravity_columns_is_an_error(tmp_path, capsys):
+    src = _write(tmp_path / "in.csv", [[0] * 13])
+    assert main(["estimate", LINK, src, "--selfweight", "model"]) == 2
+    assert "column 'g_x': missing" in capsys.readouterr().err
+
+
+def _peak_memory_of_estimate(tmp_path, n: int) -> int:
+    rng = np.random.default_rng(5)
+    path = tmp_path / f"big{n}.csv"
+    with open(path, "w") as f:
+        f.write(",".join(HEADER[1:]) + "\n")  # no t column: the row index is used
+        for _ in range(0, n, 10_000):
+            np.savetxt(f, 1e-4 * rng.standard_normal((10_000, 12)), delimiter=",", fmt="%.6e")
+    out = tmp_path / f"big{n}_out.csv"
+    tracemalloc.start()
+    assert main(["estimate", LINK, str(path), "-o", str(out)]) == 0
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    with open(out) as f:
+        assert sum(1 for _ in f) == n + 1
+    chunks = list(read_gauge_log(str(path), 4, chunk_rows=8192))
+    assert max(c.t.size for c in chunks) == 8192 and chunks[-1].t[-1] == n - 1
+    return peak
+
+
+def test_large_log_streams_in_bounded_memory(tmp_path):
+    small = _peak_memory_of_estimate(tmp_path, 20_000)
+    large = _peak_memory_of_estimate(tmp_path, 80_000)
+    # Streaming: four times the rows, the same peak (±25 % for allocator noise); the whole 80k-row file's
+    # estimates alone would take 80k × 21 × 8 B = 13 MB.
+    assert large < 1.25 * small
+    assert large < 13e6
+
+
+def test_demo_prints_the_accuracy_table(capsys):
+    assert main(["demo"]) == 0
+    out = capsys.readouterr().out
+    assert "paper 1.357 kg" in out and "paper 2.273 kg" in out and "exact" in out

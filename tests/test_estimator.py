@@ -1,0 +1,321 @@
+"""The core estimator against the exact rod (the accuracy targets of issue 'Core estimator'), faults, batches,
+properties."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from flexdrake import paper
+from flexdrake.estimator import LinkEstimator
+from flexdrake.paper_study import paper_load_solution, rotation_angle_deg
+from flexdrake.params import FlexibleLinkParams
+from flexdrake.rod import RodLoad, solve_rod
+from flexdrake.spatial import so3_exp
+
+E_Y = np.array([0.0, 1.0, 0.0])
+FY, MX, MZ = 4, 0, 2  # indices in [torque; force]
+
+
+def _rel_errors(F, truth):
+    return np.abs((F[[FY, MX, MZ]] - truth[[FY, MX, MZ]]) / truth[[FY, MX, MZ]])
+
+
+@pytest.fixture(scope="module")
+def paper_solutions():
+    link = FlexibleLinkParams()
+    return {m: paper_load_solution(link, m) for m in paper.PAPER_MASSES}
+
+
+# ---------------------------------------------------------------- accuracy at the paper loads
+def test_second_order_at_paper_loads(link, paper_solutions):
+    est = LinkEstimator(link, order="second")
+    errors = {}
+    for m, sol in paper_solutions.items():
+        e = est.estimate(sol.strains())
+        errors[m] = np.linalg.norm(e.p_C0Cno[0] - sol.p_C0Cno)
+        # Wrench: ≤ 0.01 % on F_y, M_x, M_z (issue target) at both loads.
+        assert np.all(_rel_errors(e.F_Cno_C0[0], sol.F_Cno_C0) <= 1e-4), m
+    # Position: ≤ 0.01 mm at the 1.357 kg load (25 mm deflection; math.md gives 3e-3 mm).
+    assert errors[1.357] <= 1e-5
+    # At 2.273 kg the second-order truncation has grown as the cube of the load (math.md section 2); the ratio
+    # pins that down to 10 % (the fit error, ~1e-7 m, is negligible against it).
+    ratio = errors[2.273] / errors[1.357]
+    assert ratio == pytest.approx((2.273 / 1.357) ** 3, rel=0.10)
+
+
+def test_exact_integration_at_paper_loads(link, paper_solutions):
+    est = LinkEstimator(link, order="exact")
+    for sol in paper_solutions.values():
+        e = est.estimate(sol.strains())
+        assert np.linalg.norm(e.p_C0Cno[0] - sol.p_C0Cno) <= 1e-6  # ≤ 0.001 mm (issue target)
+        assert rotation_angle_deg(e.R_C0Cn[0], sol.R_C0Cn) <= 1e-4
+        assert np.all(_rel_errors(e.F_Cno_C0[0], sol.F_Cno_C0) <= 1e-4)
+
+
+def test_exact_integration_at_twenty_percent_deflection(link):
+    P = 170.0  # N: tip deflection 0.2 L (checked below)
+    sol = solve_rod(link, RodLoad(force=P * E_Y))
+    assert sol.p_C0Cno[1] / link.length == pytest.approx(0.20, abs=0.005)
+    exact = LinkEstimator(link, order="exact").estimate(sol.strains())
+    second = LinkEstimator(link, order="second").estimate(sol.strains())
+    assert np.linalg.norm(exact.p_C0Cno[0] - sol.p_C0Cno) <= 1e-4  # ≤ 0.1 mm (issue target)
+    assert np.linalg.norm(second.p_C0Cno[0] - sol.p_C0Cno) >= 1e-3  # second order is off by millimetres
+
+
+def test_first_order_shows_the_missing_foreshortening(link, paper_solutions):
+    sol = paper_solutions[1.357]
+    e = LinkEstimator(link, order="first").estimate(sol.strains())
+    dp = e.p_C0Cno[0] - sol.p_C0Cno
+    # ≈ 0.3 mm (math.md: 0.33 mm), mostly along x: P1 has p_x = L, the truth is shortened by ~0.27 mm.
+    assert 0.25e-3 <= np.linalg.norm(dp) <= 0.40e-3
+    assert abs(dp[0]) >= 0.8 * np.linalg.norm(dp)
+
+
+# ---------------------------------------------------------------- self-weight
+@pytest.mark.parametrize("mass", paper.PAPER_MASSES)
+def test_selfweight_model_matches_tare(link, mass):
+    g = paper.gravity_C0()
+    loaded = paper_load_solution(link, mass, self_weight=True)
+    unloaded = solve_rod(link, RodLoad(), gravity_C0=g, self_weight=True)
+    tare = LinkEstimator(link, selfweight="tare", tare_strains=unloaded.strains()).estimate(loaded.strains())
+    model = LinkEstimator(link, selfweight="model").estimate(loaded.strains(), gravity_C0=g)
+    # Issue target: the two agree to within 0.05 N (forces) at the paper loads.
+    assert np.all(np.abs(model.F_Cno_C0[0, 3:] - tare.F_Cno_C0[0, 3:]) <= 0.05)
+    # Both recover the dead weight (the truth) to 0.5 % on F_y, M_x, M_z; the model does better.
+    truth = loaded.F_Cno_C0
+    assert np.all(_rel_errors(model.F_Cno_C0[0], truth) <= 5e-3)
+    assert np.all(_rel_errors(tare.F_Cno_C0[0], truth) <= 5e-3)
+    # The pose always comes from the full strains (the real, sagging shape): right to the second-order truncation,
+    # 3e-3 mm at 25 mm deflection growing as its cube, 0.02 mm at the 44 mm of the heavier weight plus sag.
+    assert np.linalg.norm(model.p_C0Cno[0] - loaded.p_C0Cno) <= 2.5e-5
+    np.testing.assert_array_equal(model.p_C0Cno, tare.p_C0Cno)
+
+
+def test_selfweight_model_beats_tare_when_link_rolls(link):
+    g0 = paper.gravity_C0()
+    tare_strains = solve_rod(link, RodLoad(), gravity_C0=g0, self_weight=True).strains()
+    g_rolled = np.array([0.0, 0.0, -paper.PAPER_GRAVITY])  # link turned 90° about its axis since the tare
+    loaded = paper_load_solution(link, 1.357, self_weight=True, gravity_C0=g_rolled)
+    tare = LinkEstimator(link, selfweight="tare", tare_strains=tare_strains).estimate(loaded.strains())
+    model = LinkEstimator(link, selfweight="model").estimate(loaded.strains(), gravity_C0=g_rolled)
+    err_tare = np.linalg.norm(tare.F_Cno_C0[0] - loaded.F_Cno_C0)
+    err_model = np.linalg.norm(model.F_Cno_C0[0] - loaded.F_Cno_C0)
+    assert err_tare > 1.0  # the stale tare is wrong by the link's own weight (~4 N)
+    assert err_model < 0.05 * err_tare
+
+
+def test_selfweight_model_exact_order(link):
+    g = paper.gravity_C0()
+    loaded = paper_load_solution(link, 2.273, self_weight=True)
+    e = LinkEstimator(link, order="exact", selfweight="model").estimate(loaded.strains(), gravity_C0=g)
+    assert np.all(_rel_errors(e.F_Cno_C0[0], loaded.F_Cno_C0) <= 5e-4)
+
+
+def test_selfweight_modes_require_their_inputs(link):
+    eps = np.zeros((4, 3))
+    with pytest.raises(ValueError, match="gravity_C0"):
+        LinkEstimator(link, selfweight="model").estimate(eps)
+    with pytest.raises(ValueError, match="tare_strains"):
+        LinkEstimator(link, selfweight="tare").estimate(eps)
+    with pytest.raises(ValueError, match=r"tare_strains has shape \(3,\)"):
+        LinkEstimator(link, selfweight="tare", tare_strains=np.zeros(3))
+    with pytest.raises(ValueError, match="order='third'"):
+        LinkEstimator(link, order="third")
+    with pytest.raises(ValueError, match="selfweight='auto'"):
+        LinkEstimator(link, selfweight="auto")
+
+
+def test_nan_gravity_invalidates_the_sample(link):
+    e = LinkEstimator(link, selfweight="model").estimate(
+        np.zeros((2, 4, 3)), gravity_C0=[[0, -9.8, 0], [np.nan] * 3]
+    )
+    np.testing.assert_array_equal(e.valid, [True, False])
+    assert np.all(np.isnan(e.F_Cno_C0[1]))
+
+
+# ---------------------------------------------------------------- noise
+def test_monte_carlo_matches_linearised_wrench_std(link, paper_solutions, rng):
+    sigma = 1e-6  # 1 µε white noise
+    sol = paper_solutions[1.357]
+    est = LinkEstimator(link)
+    eps0 = sol.strains()
+    # Linearised: central-difference Jacobian of the full estimate (pose and wrench) in the 12 strains.
+    h = 1e-9
+    J = np.empty((6, 12))
+    for j in range(12):
+        d = np.zeros(12)
+        d[j] = h
+        plus = est.estimate(eps0 + d.reshape(4, 3)).F_Cno_C0[0]
+        minus = est.estimate(eps0 - d.reshape(4, 3)).F_Cno_C0[0]
+        J[:, j] = (plus - minus) / (2 * h)
+    std_lin = sigma * np.linalg.norm(J, axis=1)
+    samples = est.estimate(eps0 + sigma * rng.standard_normal((4000, 4, 3))).F_Cno_C0
+    std_mc = samples.std(axis=0)
+    # 4000 samples estimate a std to ~1.1 % (1/√(2N)); the issue asks for agreement within 10 %.
+    np.testing.assert_allclose(std_mc, std_lin, rtol=0.10)
+    # math.md section 3: ≈ 0.3 N in F_y, 0.016 N·m in M_x, 0.07 N·m in M_z per µε; F_x is poorly observable.
+    assert std_lin[FY] == pytest.approx(0.3, rel=0.3)
+    assert std_lin[MX] == pytest.approx(0.016, rel=0.3)
+    assert std_lin[MZ] == pytest.approx(0.07, rel=0.3)
+    assert std_lin[3] > 10 * std_lin[FY]
+
+
+# ---------------------------------------------------------------- faults
+def test_dead_station_is_dropped_and_the_rest_refit(link, paper_solutions):
+    sol = paper_solutions[1.357]
+    eps = sol.strains()
+    dead = eps.copy()
+    dead[1, 2] = np.nan
+    reduced = FlexibleLinkParams(gauge_positions=[0.15, 0.85, 1.2])
+    expect = LinkEstimator(reduced).estimate(np.delete(eps, 1, axis=0))
+    got = LinkEstimator(link).estimate(dead)
+    assert got.valid[0]
+    np.testing.assert_array_equal(got.stations_used[0], [True, False, True, True])
+    np.testing.assert_allclose(got.p_C0Cno, expect.p_C0Cno, rtol=0, atol=1e-13)
+    # Same least-squares problem, solved with different equilibration: equal to rounding, except the axial force
+    # F_x (index 3), the nearly unobservable direction (math.md section 3), which agrees to 1e-7 N.
+    np.testing.assert_allclose(
+        np.delete(got.F_Cno_C0, 3, 1), np.delete(expect.F_Cno_C0, 3, 1), rtol=1e-9, atol=1e-10
+    )
+    assert abs(got.F_Cno_C0[0, 3] - expect.F_Cno_C0[0, 3]) <= 1e-7
+    # The caller's mask does the same as a NaN reading.
+    masked = LinkEstimator(link).estimate(eps, mask=[True, False, True, True])
+    np.testing.assert_allclose(masked.F_Cno_C0, got.F_Cno_C0, rtol=1e-12)
+
+
+def test_too_few_stations_give_nan_and_invalid(link, paper_solutions):
+    eps = np.repeat(paper_solutions[1.357].strains()[None], 3, axis=0)
+    eps[1, 0, 0] = np.nan
+    eps[1, 2, 1] = np.inf  # two dead stations leave two: too few for a quadratic fit
+    e = LinkEstimator(link).estimate(eps)
+    np.testing.assert_array_equal(e.valid, [True, False, True])
+    for value in (e.p_C0Cno, e.R_C0Cn, e.F_Cno_Cn, e.F_Cno_C0):
+        assert np.all(np.isnan(value[1])) and np.all(np.isfinite(value[[0, 2]]))
+    np.testing.assert_array_equal(e.F_Cno_C0[0], e.F_Cno_C0[2])  # neighbours are untouched
+
+
+def test_batch_equals_single_and_chunks(link, rng):
+    est = LinkEstimator(link, order="second", shape_arc_lengths=np.linspace(0, 1.4, 5))
+    eps = 3e-4 * rng.standard_normal((5000, 4, 3))  # > one internal chunk of 2048
+    eps[17, 3] = np.nan
+    batch = est.estimate(eps)
+    for i in (0, 17, 2047, 2048, 4999):
+        single = est.estimate(eps[i])
+        # Identical arithmetic but for BLAS blocking, which differs with the batch size: ~100 ulp.
+        np.testing.assert_allclose(single.F_Cno_C0[0], batch.F_Cno_C0[i], rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(single.shape_p[0], batch.shape_p[i], rtol=1e-12, atol=1e-15)
+    assert batch.shape_R.shape == (5000, 5, 3, 3)
+
+
+def test_bad_strain_shape_is_named(link):
+    with pytest.raises(ValueError, match=r"strains have shape \(2, 3, 3\)"):
+        LinkEstimator(link).estimate(np.zeros((2, 3, 3)))
+
+
+# ---------------------------------------------------------------- shape and the paper's matrices
+def test_shape_follows_the_rod(link, paper_solutions):
+    sol = paper_solutions[2.273]
+    s = np.linspace(0, link.length, 15)
+    e = LinkEstimator(link, order="exact").shape(sol.strains(), s)
+    # Shape error at interior points is the curvature fit's only: ~1e-7 m for this load.
+    np.testing.assert_allclose(e.shape_p[0], sol.positions(s), atol=1e-6)
+
+
+def test_paper_rotation_is_orthonormal_to_second_order(link, paper_solutions):
+    from flexdrake.curvature_fit import CurvatureFit
+    from flexdrake.pose_series import SeriesPose
+
+    fit = CurvatureFit(link)
+    pose = SeriesPose(fit, np.array([link.length]))
+    deviations = []
+    for scale in (1.0, 0.5):
+        a, _ = fit.fit(scale * paper_solutions[1.357].strains()[None], None)
+        R12 = pose.paper_rotation(a)[0, 0]
+        R = pose.poses(a)[1][0, 0]
+        deviations.append([np.linalg.norm(R12.T @ R12 - np.eye(3)), np.linalg.norm(R12 - R)])
+    deviations = np.asarray(deviations)
+    # R1 + R2 is orthonormal, and equal to exp(φ), only to O(κ³): small (< 1e-4 at the paper load) and shrinking
+    # 8-fold when the load halves (±15 %: the O(κ⁴) terms are ~ 2 % of the O(κ³) ones here).
+    assert np.all(deviations[0] < 1e-4)
+    np.testing.assert_allclose(deviations[0] / deviations[1], 8.0, rtol=0.15)
+
+
+# ---------------------------------------------------------------- properties
+@st.composite
+def link_params(draw) -> FlexibleLinkParams:
+    length = draw(st.floats(0.3, 3.0))
+    fractions = draw(st.lists(st.floats(0.0, 1.0), min_size=3, max_size=6, unique=True))
+    if min(np.diff(sorted(fractions)), default=1.0) < 0.05:
+        fractions = [0.1, 0.4, 0.7, 0.95]
+    return FlexibleLinkParams(
+        length=length,
+        outer_diameter=draw(st.floats(0.01, 0.05)),
+        inner_diameter=0.0,
+        youngs_modulus=draw(st.floats(1e9, 3e11)),
+        shear_modulus=draw(st.floats(1e9, 1e11)),
+        gauge_positions=[f * length for f in fractions],
+    )
+
+
+@settings(max_examples=30, deadline=None)
+@given(p=link_params(), order=st.sampled_from(["first", "second", "exact"]))
+def test_zero_strain_gives_straight_link_and_zero_wrench(p, order):
+    s = np.linspace(0, p.length, 4)
+    e = LinkEstimator(p, order=order, shape_arc_lengths=s).estimate(np.zeros((p.num_stations, 3)))
+    assert e.valid[0]
+    np.testing.assert_allclose(e.shape_p[0], np.outer(s, [1, 0, 0]), atol=1e-15)
+    np.testing.assert_allclose(e.R_C0Cn[0], np.eye(3), atol=1e-15)
+    np.testing.assert_allclose(e.F_Cno_C0[0], 0.0, atol=1e-15)
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    alpha=st.floats(-3, 3).filter(lambda x: x == 0 or abs(x) > 1e-6),
+    beta=st.floats(-3, 3).filter(lambda x: x == 0 or abs(x) > 1e-6),
+)
+def test_wrench_is_linear_in_the_strains_for_a_fixed_pose(seed, alpha, beta):
+    link = FlexibleLinkParams()
+    n = link.num_stations
+    est = LinkEstimator(link, shape_arc_lengths=[*link.gauge_positions, link.length])
+    rng = np.random.default_rng(seed)
+    e = est.estimate(5e-4 * rng.standard_normal((1, n, 3)))  # fixes the shape: station and endpoint poses
+    p, R = e.shape_p, e.shape_R
+    solver = est.wrench_solver
+    C = solver.strain_matrix(p[:, :n], R[:, :n], p[:, n])
+    d1, d2 = 1e-4 * rng.standard_normal((2, 1, n, 3))
+    F1, F2 = solver.solve(C, d1), solver.solve(C, d2)
+    F = solver.solve(C, alpha * d1 + beta * d2)
+    # Rounding of a 6 × 6 solve with condition ~1e8 (the weak axial direction): 1e-7 of the inputs' scale.
+    scale = abs(alpha) * np.abs(F1).max() + abs(beta) * np.abs(F2).max()
+    np.testing.assert_allclose(F, alpha * F1 + beta * F2, rtol=0, atol=1e-7 * scale + 1e-300)
+
+
+@settings(max_examples=10, deadline=None)
+@given(direction=st.tuples(st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1)))
+def test_second_order_converges_to_exact_as_cube_of_load(direction):
+    link = FlexibleLinkParams()
+    d = np.asarray(direction)
+    if np.linalg.norm(d) < 0.1:
+        d = np.array([0.3, 1.0, 0.0, 0.2])
+    d = d / np.linalg.norm(d)
+    second, exact = LinkEstimator(link, order="second"), LinkEstimator(link, order="exact")
+    errors = []
+    for scale in (2.0, 4.0):  # N and N·m: tip deflections of a few mm
+        load = RodLoad(force=scale * np.array([0.0, d[0], d[1]]), moment=scale * np.array([d[2], 0.0, d[3]]))
+        eps = solve_rod(link, load).strains()
+        errors.append(np.linalg.norm(second.estimate(eps).p_C0Cno - exact.estimate(eps).p_C0Cno))
+    # Doubling the load multiplies the truncation by 8 (next-order terms are 1/8 smaller: ±15 % allowed).
+    assert errors[1] / errors[0] == pytest.approx(8.0, rel=0.15)
+
+
+def test_so3_exp_against_series():
+    rng = np.random.default_rng(3)
+    for phi in [np.zeros(3), 1e-9 * rng.standard_normal(3), 0.3 * rng.standard_normal(3), np.array([3.0, 0, 0])]:
+        W = np.array([[0, -phi[2], phi[1]], [phi[2], 0, -phi[0]], [-phi[1], phi[0], 0]])
+        expect, term = np.eye(3), np.eye(3)
+        for k in range(1, 40):
+            term = term @ W / k
+            expect = expect + term
+        np.testing.assert_allclose(so3_exp(phi), expect, atol=1e-14)
