@@ -99,9 +99,10 @@ def test_selfweight_model_beats_tare_when_link_rolls(link):
     loaded = paper_load_solution(link, 1.357, self_weight=True, gravity_C0=g_rolled)
     tare = LinkEstimator(link, selfweight="tare", tare_strains=tare_strains).estimate(loaded.strains())
     model = LinkEstimator(link, selfweight="model").estimate(loaded.strains(), gravity_C0=g_rolled)
-    err_tare = np.linalg.norm(tare.F_Cno_C0[0] - loaded.F_Cno_C0)
-    err_model = np.linalg.norm(model.F_Cno_C0[0] - loaded.F_Cno_C0)
-    assert err_tare > 1.0  # the stale tare is wrong by the link's own weight (~4 N)
+    observable = [0, 1, 2, 4, 5]  # all but F_x, which absorbs any misfit (math.md section 3)
+    err_tare = np.abs(tare.F_Cno_C0[0, observable] - loaded.F_Cno_C0[observable]).max()
+    err_model = np.abs(model.F_Cno_C0[0, observable] - loaded.F_Cno_C0[observable]).max()
+    assert err_tare > 1.0  # the stale tare is wrong by about the link's own weight (3.9 N)
     assert err_model < 0.05 * err_tare
 
 
