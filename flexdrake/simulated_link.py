@@ -1,0 +1,514 @@
+"""The simulated flexible link: a lumped (pseudo-rigid-body) beam inside a MultibodyPlant.
+
+`AddFlexibleLink` adds a `FlexibleLinkParams` link to an unfinalised, discrete MultibodyPlant as a chain of rigid
+tube segments. The joints ("nodes") sit at the segment midpoints: with ds = L/N the nodes are at s_k = (k + ½) ds,
+k = 0 … N−1, so the chain is a half segment welded at the clamp, N − 1 full segments and a half segment at the tip
+(N + 1 rigid bodies). Each node carries three revolute joints in series — twist about the local x axis and
+bending about y and z, in the order x-y-z at even nodes and z-y-x at odd ones (see below) — each with a
+`RevoluteSpring` of stiffness GJ/ds or EI/ds and a viscous joint damping d = β k proportional to its stiffness, β
+chosen so that the first bending mode of the clamped link has `damping_ratio`. With these joint positions the
+static tip deflection under a tip force is low by only 1/(4N²) (−0.06 % at N = 20) and the twist is exact; see
+`../shared/docs/simulation.md` for the measurements behind the layout and the solver rules enforced here.
+
+Three rotations in a fixed order compose to the rotation vector θ + ½ θ_i θ_j (e_i × e_j) + …: the spurious
+second-order term adds up along the link to a 1/N error in the torsion–bending coupling (p_z of the paper's
+loading came out 6.7 % low at N = 20); alternating the order from node to node cancels it pairwise (0.5 %).
+
+Curvature read-out: the relative rotation of neighbouring segments over ds at each node (for small node angles the
+three joint angles are the components of the rotation vector, so κ_k = [θx, θy, θz]_k / ds, local components, with
+dR/ds = R skew(κ) of math.md section 1), linearly interpolated (and extrapolated within ds/2 of the ends) to the
+gauge stations. It is linear in the state: `FlexibleLinkModel.curvature_readout(plant)` is the constant matrix.
+Strain = curvature × active radius per channel, channels [ε_α, ε_y, ε_z] per station, stations concatenated.
+
+Stability (measured, simulation.md): the plant must be discrete and use a SAP-family contact approximation (SAP
+treats joint damping implicitly and the springs explicitly; TAMSI blows up), and every joint needs damping
+≥ stiffness × time_step / 2. `AddFlexibleLink` refuses anything else with a `ValueError` that says how to fix it.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses as dc
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from pydrake.geometry import AddContactMaterial, Cylinder, GeometryId, ProximityProperties, Rgba, Sphere
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.plant import (
+    CoulombFriction,
+    DiscreteContactApproximation,
+    ExternallyAppliedSpatialForce,
+    MultibodyPlant,
+)
+from pydrake.multibody.tree import (
+    FixedOffsetFrame,
+    Frame,
+    ModelInstanceIndex,
+    MultibodyForces,
+    RevoluteJoint,
+    RevoluteSpring,
+    RigidBody,
+    RotationalInertia,
+    SpatialInertia,
+    WeldJoint,
+)
+from pydrake.systems.framework import Context
+
+from flexdrake import paper
+from flexdrake.params import FlexibleLinkParams
+
+__all__ = [
+    "FIRST_MODE_BETA_L",
+    "AddFlexibleLink",
+    "AddPaperLoadFixture",
+    "FlexibleLinkModel",
+    "PaperLoadFixture",
+    "SolveLinkStaticEquilibrium",
+    "station_interpolation_matrix",
+]
+
+FIRST_MODE_BETA_L: float = 1.8751040687119611
+"""β₁L of the first bending mode of a clamped-free Euler-Bernoulli beam (dimensionless)."""
+
+_AXES = np.eye(3)
+_CHANNEL_NAMES = ("twist", "bend_y", "bend_z")
+_TUBE_COLOR = Rgba(0.75, 0.77, 0.80, 1.0)
+_GAUGE_COLOR = Rgba(0.95, 0.55, 0.10, 1.0)
+_PROBE_COLOR = Rgba(0.20, 0.35, 0.80, 1.0)
+_FIXTURE_COLOR = Rgba(0.35, 0.35, 0.38, 1.0)
+_SAP_FAMILY = (
+    DiscreteContactApproximation.kSap,
+    DiscreteContactApproximation.kSimilar,
+    DiscreteContactApproximation.kLagged,
+)
+_GAUGE_MARKER_LENGTH = 0.01  # axial length of the visual ring that marks a gauge station (m)
+
+
+def station_interpolation_matrix(node_arc_lengths: np.ndarray, station_arc_lengths: np.ndarray) -> np.ndarray:
+    """Weights W, shape (N_e, N), of the piecewise-linear interpolation from node values to stations.
+
+    Stations between two nodes use those two; stations beyond the first or last node are extrapolated linearly
+    from the two nearest nodes (exact for a linearly varying moment, e.g. a tip load).
+    """
+    s_nodes = np.asarray(node_arc_lengths, dtype=float)
+    s_stations = np.asarray(station_arc_lengths, dtype=float)
+    if s_nodes.ndim != 1 or s_nodes.size < 2 or np.any(np.diff(s_nodes) <= 0):
+        raise ValueError(f"node_arc_lengths={s_nodes!r} must hold at least two increasing arc lengths")
+    W = np.zeros((s_stations.size, s_nodes.size))
+    intervals = np.clip(np.searchsorted(s_nodes, s_stations) - 1, 0, s_nodes.size - 2)
+    for i, (s, a) in enumerate(zip(s_stations, intervals, strict=True)):
+        w_b = (s - s_nodes[a]) / (s_nodes[a + 1] - s_nodes[a])
+        W[i, a] = 1.0 - w_b
+        W[i, a + 1] = w_b
+    return W
+
+
+@dc.dataclass(frozen=True, eq=False)
+class FlexibleLinkModel:
+    """Handle to a flexible link added to a MultibodyPlant by `AddFlexibleLink`.
+
+    Node k (k = 0 … N−1) at arc length `node_arc_lengths[k]` owns the joints `joints[3k : 3k+3]` (twist about x,
+    bending about y, bending about z, in that channel order whatever their order in the chain) and
+    `springs[3k : 3k+3]`. `bodies[j]` is segment j
+    (j = 0 … N, root half segment to tip half segment); each segment's body frame sits at its proximal end with x
+    along the undeformed axis. The readout methods that need state indices require a finalised plant.
+    """
+
+    link: FlexibleLinkParams
+    """The physical link."""
+    model_instance: ModelInstanceIndex
+    """The model instance holding every body, joint and frame of the link."""
+    base_frame: Frame
+    """{C0}, at the clamp, x along the undeformed neutral axis (fixed in `base_body`)."""
+    endpoint_frame: Frame
+    """{Cn}, fixed in the tip segment at arc length L (the frame {C(L)} of math.md)."""
+    base_body: RigidBody
+    """The root half segment [0, ds/2], welded to the parent."""
+    base_weld: WeldJoint
+    """The weld from the parent frame to {C0}; its child frame is {C0}, so the plant's reaction-forces port reports
+    the wrench that the parent applies on the link at C0, expressed in {C0} (a wrist force/torque sensor), at entry
+    `int(base_weld.index())`; with sampled output ports it holds the value of the last step."""
+    bodies: tuple[RigidBody, ...]
+    """The N + 1 rigid segments, root to tip."""
+    joints: tuple[RevoluteJoint, ...]
+    """The 3N node joints, node-major: [twist_0, bend_y_0, bend_z_0, twist_1, …]."""
+    springs: tuple[RevoluteSpring, ...]
+    """The 3N joint springs, in the order of `joints`."""
+    num_segments: int
+    """N."""
+    ds: float
+    """Node spacing L/N (m)."""
+    node_arc_lengths: np.ndarray
+    """s_k = (k + ½) ds, shape (N,), in m."""
+    damping_per_stiffness: float
+    """β = d/k of every joint (s)."""
+    damping_ratio: float
+    """Damping ratio of the first bending mode of the clamped link (dimensionless)."""
+    station_weights: np.ndarray
+    """`station_interpolation_matrix(node_arc_lengths, link.station_arc_lengths)`, shape (N_e, N)."""
+    probe_geometry: GeometryId | None = None
+    """GeometryId of the probe-tip collision sphere, or None."""
+
+    # --------------------------------------------------------------- derived data
+    @property
+    def num_stations(self) -> int:
+        """N_e."""
+        return self.link.num_stations
+
+    @property
+    def joint_stiffness(self) -> np.ndarray:
+        """Spring stiffness of every joint, shape (3N,), in N·m/rad (order of `joints`)."""
+        return np.array([spring.default_stiffness() for spring in self.springs])
+
+    @property
+    def joint_damping(self) -> np.ndarray:
+        """Viscous damping of every joint, shape (3N,), in N·m·s/rad (order of `joints`)."""
+        return np.array([joint.default_damping() for joint in self.joints])
+
+    @property
+    def first_bending_frequency(self) -> float:
+        """Closed-form first bending frequency of the clamped link alone, (β₁L)²/(2π)·√(EI/(μL⁴)), in Hz."""
+        return _first_bending_omega(self.link) / (2.0 * math.pi)
+
+    # ------------------------------------------------------------------ read-out
+    def curvature_readout(self, plant: MultibodyPlant) -> np.ndarray:
+        """Constant matrix K_κ, shape (3·N_e, plant.num_multibody_states()), such that κ = K_κ [q; v].
+
+        Row 3i + c is channel c ∈ {x (twist), y, z} of station i, in rad/m. Requires a finalised plant.
+        """
+        if not plant.is_finalized():
+            raise RuntimeError("FlexibleLinkModel.curvature_readout: finalise the plant first")
+        K = np.zeros((3 * self.num_stations, plant.num_multibody_states()))
+        for k in range(self.num_segments):
+            for c in range(3):
+                column = self.joints[3 * k + c].position_start()
+                K[c::3, column] += self.station_weights[:, k] / self.ds
+        return K
+
+    def strain_readout(self, plant: MultibodyPlant) -> np.ndarray:
+        """Constant matrix K_ε = diag(c) K_κ, shape (3·N_e, plant.num_multibody_states()): ε = K_ε [q; v]."""
+        return np.tile(self.link.active_radii, self.num_stations)[:, None] * self.curvature_readout(plant)
+
+    def node_curvatures(self, plant_context: Context) -> np.ndarray:
+        """κ at the nodes from the joint angles, shape (N, 3), columns [κx, κy, κz], in rad/m."""
+        angles = np.array([joint.get_angle(plant_context) for joint in self.joints])
+        return angles.reshape(self.num_segments, 3) / self.ds
+
+    def station_curvatures(self, plant_context: Context) -> np.ndarray:
+        """κ at the gauge stations (node values linearly interpolated), shape (N_e, 3), in rad/m."""
+        return self.station_weights @ self.node_curvatures(plant_context)
+
+    def station_strains(self, plant_context: Context) -> np.ndarray:
+        """Ideal gauge strains [ε_α, ε_y, ε_z] per station, concatenated, shape (3·N_e,), dimensionless."""
+        return (self.station_curvatures(plant_context) * self.link.active_radii).ravel()
+
+    def calc_X_C0Cn(self, plant_context: Context) -> RigidTransform:
+        """The plant's true endpoint pose X_C0Cn (the ground truth for the estimators)."""
+        return self.endpoint_frame.CalcPose(plant_context, self.base_frame)
+
+
+def _first_bending_omega(link: FlexibleLinkParams) -> float:
+    """ω₁ of the clamped-free link in rad/s."""
+    return FIRST_MODE_BETA_L**2 * math.sqrt(link.bending_stiffness / (link.mass_per_length * link.length**4))
+
+
+def _tube_inertia(link: FlexibleLinkParams, length: float) -> SpatialInertia:
+    """Spatial inertia of a tube segment of `length` (m) about its proximal end, axis along x."""
+    mass = link.mass_per_length * length
+    r2 = (link.outer_diameter**2 + link.inner_diameter**2) / 4.0  # R_o² + R_i²
+    I_axial = mass * r2 / 2.0
+    I_transverse = mass * (3.0 * r2 + length**2) / 12.0
+    return SpatialInertia.MakeFromCentralInertia(
+        mass, [length / 2.0, 0.0, 0.0], RotationalInertia(I_axial, I_transverse, I_transverse)
+    )
+
+
+def _check_stability(
+    plant: MultibodyPlant, damping: np.ndarray, stiffness: np.ndarray, damping_ratio: float, omega_1: float
+) -> None:
+    """Raises ValueError unless the plant and joint damping satisfy simulation.md's stability rules."""
+    h = plant.time_step()
+    if h <= 0.0:
+        raise ValueError(
+            "AddFlexibleLink: the plant is continuous (time_step=0); the flexible link needs a discrete plant "
+            "with a SAP-family solver: use MultibodyPlantConfig(time_step=1e-3, "
+            "discrete_contact_approximation='lagged' or 'sap')"
+        )
+    approximation = plant.get_discrete_contact_approximation()
+    if approximation not in _SAP_FAMILY:
+        raise ValueError(
+            f"AddFlexibleLink: discrete_contact_approximation={approximation!r} is unstable with the link's joint "
+            "springs (TAMSI treats joint damping explicitly and blows up within 50 ms); set "
+            "discrete_contact_approximation to 'lagged' or 'sap' (plant.set_discrete_contact_approximation)"
+        )
+    # Explicit spring, implicit damper: every mode is stable for any frequency iff d >= k h / 2.
+    ratio = damping / (stiffness * h / 2.0)
+    worst = int(np.argmin(ratio))
+    if ratio[worst] < 1.0:
+        zeta_min = damping_ratio / ratio[worst]
+        h_max = h * ratio[worst]
+        raise ValueError(
+            f"AddFlexibleLink: damping_ratio={damping_ratio!r} with time_step={h!r} is unstable: joint "
+            f"{worst} ({_CHANNEL_NAMES[worst % 3]} at node {worst // 3}) has damping {damping[worst]:.4g} "
+            f"N·m·s/rad < stiffness × time_step / 2 = {stiffness[worst] * h / 2.0:.4g}; raise damping_ratio to "
+            f"at least {zeta_min:.4g} (first mode {omega_1 / (2 * math.pi):.3g} Hz) or shorten the time step "
+            f"to at most {h_max:.3g} s"
+        )
+
+
+def _register_visual(
+    plant: MultibodyPlant, body: RigidBody, X_BG: RigidTransform, shape: object, name: str, color: Rgba
+) -> None:
+    if plant.geometry_source_is_registered():
+        plant.RegisterVisualGeometry(body, X_BG, shape, name, color.rgba)
+
+
+_X_CYLINDER_ALONG_X = RotationMatrix.MakeYRotation(math.pi / 2.0)  # Cylinder's axis is its z; turn it to x
+
+
+def AddFlexibleLink(
+    plant: MultibodyPlant,
+    link: FlexibleLinkParams,
+    *,
+    parent_frame: Frame | None = None,
+    X_PC0: RigidTransform | None = None,
+    num_segments: int = 20,
+    damping_ratio: float = 0.03,
+    name: str = "flexible_link",
+    probe_radius: float | None = None,
+    probe_contact: ProximityProperties | None = None,
+    gauge_markers: bool = True,
+) -> FlexibleLinkModel:
+    """Adds the lumped flexible link to an unfinalised discrete plant and welds {C0} to `parent_frame`.
+
+    Args:
+        plant: discrete MultibodyPlant with a SAP-family contact approximation ("lagged" or "sap"), not finalised.
+        link: geometry, material and gauge stations.
+        parent_frame: frame P the clamp is welded to; the world frame if None.
+        X_PC0: pose of {C0} in P; identity if None.
+        num_segments: N ≥ 2, the number of nodes (3N degrees of freedom).
+        damping_ratio: damping ratio ζ₁ of the first bending mode of the clamped link alone; every joint gets
+            damping β·stiffness with β = 2ζ₁/ω₁. Must satisfy β ≥ time_step/2 (ζ₁ ≥ 0.0194 at 1 ms for the
+            paper's link).
+        name: name of the new model instance.
+        probe_radius: radius (m) of a collision (and visual) sphere centred at the endpoint Cno; None for none.
+        probe_contact: proximity properties of the probe sphere; None means Coulomb friction μ = 0.5 and the
+            plant's default point-contact stiffness and dissipation.
+        gauge_markers: add a visual ring at every gauge station.
+
+    Raises:
+        ValueError: for an unstable solver/time step/damping combination (the message says how to fix it) or an
+            invalid argument.
+    """
+    if plant.is_finalized():
+        raise ValueError("AddFlexibleLink: the plant is already finalised; add the link before plant.Finalize()")
+    if isinstance(num_segments, bool) or not isinstance(num_segments, (int, np.integer)) or num_segments < 2:
+        raise ValueError(f"AddFlexibleLink: num_segments={num_segments!r} must be an integer >= 2")
+    if not (math.isfinite(damping_ratio) and damping_ratio > 0.0):
+        raise ValueError(f"AddFlexibleLink: damping_ratio={damping_ratio!r} must be a finite positive number")
+    if probe_radius is not None and not (math.isfinite(probe_radius) and probe_radius > 0.0):
+        raise ValueError(f"AddFlexibleLink: probe_radius={probe_radius!r} must be None or positive (m)")
+    link = copy.deepcopy(link)  # the model keeps its own copy of the parameters it was built from
+    link.validate()
+    N = int(num_segments)
+    L = link.length
+    ds = L / N
+    omega_1 = _first_bending_omega(link)
+    beta = 2.0 * damping_ratio / omega_1
+    node_stiffness = link.section_stiffness / ds  # [GJ, EI_y, EI_z] / ds, N·m/rad
+    stiffness = np.tile(node_stiffness, N)
+    _check_stability(plant, beta * stiffness, stiffness, damping_ratio, omega_1)
+
+    instance = plant.AddModelInstance(name)
+    # Segment j spans [start_j, start_j + length_j]: half segments at root and tip.
+    lengths = np.full(N + 1, ds)
+    lengths[[0, -1]] = ds / 2.0
+    starts = np.concatenate([[0.0], np.cumsum(lengths)[:-1]])
+    bodies: list[RigidBody] = []
+    for j, length in enumerate(lengths):
+        body = plant.AddRigidBody(f"segment_{j}", instance, _tube_inertia(link, length))
+        X_BG = RigidTransform(_X_CYLINDER_ALONG_X, [length / 2.0, 0.0, 0.0])
+        _register_visual(plant, body, X_BG, Cylinder(link.outer_diameter / 2.0, length), f"tube_{j}", _TUBE_COLOR)
+        bodies.append(body)
+    base_body = bodies[0]
+    base_frame = plant.AddFrame(FixedOffsetFrame("C0", base_body.body_frame(), RigidTransform()))
+    parent = plant.world_frame() if parent_frame is None else parent_frame
+    base_weld = plant.WeldFrames(parent, base_frame, RigidTransform() if X_PC0 is None else X_PC0)
+
+    joints: list[RevoluteJoint | None] = [None] * (3 * N)
+    springs: list[RevoluteSpring | None] = [None] * (3 * N)
+    for k in range(N):
+        frame = plant.AddFrame(
+            FixedOffsetFrame(f"node_{k}", bodies[k].body_frame(), RigidTransform([lengths[k], 0.0, 0.0]))
+        )
+        # Two massless bodies carry the first two joints of the node; the mass matrix stays regular because the
+        # outboard segment has inertia about all three axes. The order of the three rotations alternates from
+        # node to node (x-y-z, then z-y-x): a fixed order adds a spurious rotation ½ θ_i θ_j (e_i × e_j) per
+        # node, which accumulates to a 1/N error in the twist-bending coupling; alternating cancels it pairwise.
+        order = (0, 1, 2) if k % 2 == 0 else (2, 1, 0)
+        carriers = [plant.AddRigidBody(f"node_{k}_carrier_{i}", instance, SpatialInertia.Zero()) for i in (0, 1)]
+        child_frames = [carriers[0].body_frame(), carriers[1].body_frame(), bodies[k + 1].body_frame()]
+        for c, child_frame in zip(order, child_frames, strict=True):
+            joint = plant.AddJoint(
+                RevoluteJoint(
+                    f"node_{k}_{_CHANNEL_NAMES[c]}", frame, child_frame, _AXES[c], damping=beta * node_stiffness[c]
+                )
+            )
+            springs[3 * k + c] = plant.AddForceElement(RevoluteSpring(joint, 0.0, node_stiffness[c]))
+            joints[3 * k + c] = joint
+            frame = child_frame
+    tip = bodies[-1]
+    endpoint_frame = plant.AddFrame(FixedOffsetFrame("Cn", tip.body_frame(), RigidTransform([lengths[-1], 0, 0])))
+
+    if gauge_markers:
+        ring = Cylinder(1.15 * link.outer_diameter / 2.0, _GAUGE_MARKER_LENGTH)
+        segment_of = np.clip(np.searchsorted(starts, link.station_arc_lengths, side="right") - 1, 0, N)
+        for i, (s, j) in enumerate(zip(link.station_arc_lengths, segment_of, strict=True)):
+            X_BG = RigidTransform(_X_CYLINDER_ALONG_X, [s - starts[j], 0.0, 0.0])
+            _register_visual(plant, bodies[j], X_BG, ring, f"gauge_{i}", _GAUGE_COLOR)
+
+    probe_geometry = None
+    if probe_radius is not None and plant.geometry_source_is_registered():
+        properties = probe_contact
+        if properties is None:
+            properties = ProximityProperties()
+            AddContactMaterial(friction=CoulombFriction(0.5, 0.5), properties=properties)
+        X_BP = RigidTransform([lengths[-1], 0.0, 0.0])
+        probe_geometry = plant.RegisterCollisionGeometry(tip, X_BP, Sphere(probe_radius), "probe", properties)
+        _register_visual(plant, tip, X_BP, Sphere(probe_radius), "probe", _PROBE_COLOR)
+
+    node_arc_lengths = (np.arange(N) + 0.5) * ds
+    station_weights = station_interpolation_matrix(node_arc_lengths, link.station_arc_lengths)
+    node_arc_lengths.flags.writeable = station_weights.flags.writeable = False
+    return FlexibleLinkModel(
+        link=link,
+        model_instance=instance,
+        base_frame=base_frame,
+        endpoint_frame=endpoint_frame,
+        base_body=base_body,
+        base_weld=base_weld,
+        bodies=tuple(bodies),
+        joints=tuple(joints),
+        springs=tuple(springs),
+        num_segments=N,
+        ds=ds,
+        node_arc_lengths=node_arc_lengths,
+        damping_per_stiffness=beta,
+        damping_ratio=damping_ratio,
+        station_weights=station_weights,
+        probe_geometry=probe_geometry,
+    )
+
+
+def SolveLinkStaticEquilibrium(
+    plant: MultibodyPlant,
+    plant_context: Context,
+    link_model: FlexibleLinkModel,
+    *,
+    external_forces: Sequence[ExternallyAppliedSpatialForce] = (),
+    tolerance: float = 1e-13,
+    max_iterations: int = 200,
+) -> int:
+    """Sets the link's joint angles in `plant_context` to its static equilibrium and its joint rates to zero.
+
+    The equilibrium balances the plant's force elements (joint springs, gravity) and `external_forces` (dead loads,
+    fixed in the world) on the link and everything outboard of it, with every other degree of freedom held at its
+    value in `plant_context` (their velocities should be zero). It is the exact equilibrium of the lumped plant,
+    including large rotations: a fixed-point iteration q ← q − K⁻¹ τ_ID(q), with τ_ID the inverse-dynamics
+    residual at zero acceleration and K the joint stiffness; it converges while the loads' geometric stiffness
+    is small against the link's (for loads well below buckling). Returns the number of iterations.
+
+    Raises:
+        RuntimeError: if the iteration does not converge to `tolerance` (rad) in `max_iterations`.
+    """
+    positions = np.array([joint.position_start() for joint in link_model.joints])
+    velocities = np.array([joint.velocity_start() for joint in link_model.joints])
+    stiffness = link_model.joint_stiffness
+    v = plant.GetVelocities(plant_context)
+    v[velocities] = 0.0
+    plant.SetVelocities(plant_context, v)
+    zero_vdot = np.zeros(plant.num_velocities())
+    forces = MultibodyForces(plant)
+    world = plant.world_frame()
+    for iteration in range(1, max_iterations + 1):
+        forces.SetZero()
+        plant.CalcForceElementsContribution(plant_context, forces)
+        for F in external_forces:
+            body = plant.get_body(F.body_index)
+            p_BoBq_W = body.body_frame().CalcRotationMatrixInWorld(plant_context) @ F.p_BoBq_B
+            body.AddInForce(plant_context, p_BoBq_W, F.F_Bq_W, world, forces)
+        residual = plant.CalcInverseDynamics(plant_context, zero_vdot, forces)[velocities]
+        step = residual / stiffness
+        q = plant.GetPositions(plant_context)
+        q[positions] -= step
+        plant.SetPositions(plant_context, q)
+        if np.max(np.abs(step)) <= tolerance:
+            return iteration
+    raise RuntimeError(
+        f"SolveLinkStaticEquilibrium: no convergence in max_iterations={max_iterations!r} (last step "
+        f"{np.max(np.abs(step)):.3g} rad > tolerance={tolerance!r}); the load may be near buckling"
+    )
+
+
+# ------------------------------------------------------------------------------------------ paper fixture
+@dc.dataclass(frozen=True, eq=False)
+class PaperLoadFixture:
+    """Handle to the paper's extension bar and weight, added by `AddPaperLoadFixture`."""
+
+    model_instance: ModelInstanceIndex
+    bar_body: RigidBody
+    """The massless extension bar, welded to {Cn}."""
+    weight_body: RigidBody
+    """The weight, welded to the bar with its centre of mass at the hanging point B."""
+    mass: float
+    """The hanging mass (kg)."""
+    p_CnoB_Cn: np.ndarray
+    """Hanging point B relative to the endpoint, in {Cn}, shape (3,), in m."""
+
+
+_WEIGHT_RADIUS = 0.03  # radius of the solid sphere standing in for the weight's rotational inertia (m)
+_BAR_RADIUS = 0.006  # visual radius of the extension bar (m)
+
+
+def AddPaperLoadFixture(
+    plant: MultibodyPlant,
+    link_model: FlexibleLinkModel,
+    mass: float,
+    *,
+    name: str = "paper_load",
+    p_CnoB_Cn: np.ndarray | None = None,
+) -> PaperLoadFixture:
+    """Adds the paper's test fixture (Fig. 4) to the link's endpoint: an extension bar and a hanging weight.
+
+    Simplifications (documented): the bar is massless (the paper's bar is light; the rod solver it is compared
+    with has no bar mass either); the weight is welded to the bar with its centre of mass at the hanging point
+    B = `p_CnoB_Cn` (default `flexdrake.paper.p_CnoB_Cn`), a solid sphere of radius 3 cm. Statically a welded point
+    mass at B applies exactly the hanging weight's load (its weight through B, whatever the tip rotation);
+    dynamically it does not swing like a pendulum.
+
+    Args:
+        plant: the unfinalised plant holding `link_model`.
+        link_model: the link whose endpoint carries the fixture.
+        mass: the hanging mass (kg), e.g. `flexdrake.paper.PAPER_MASSES[0]`.
+        name: name of the new model instance.
+        p_CnoB_Cn: hanging point in {Cn} (m), shape (3,); the paper's by default.
+    """
+    if not (math.isfinite(mass) and mass > 0.0):
+        raise ValueError(f"AddPaperLoadFixture: mass={mass!r} must be a finite positive number (kg)")
+    p = np.array(paper.p_CnoB_Cn if p_CnoB_Cn is None else p_CnoB_Cn, dtype=float)
+    if p.shape != (3,) or not np.all(np.isfinite(p)):
+        raise ValueError(f"AddPaperLoadFixture: p_CnoB_Cn={p_CnoB_Cn!r} must be a finite 3-vector (m)")
+    instance = plant.AddModelInstance(name)
+    bar = plant.AddRigidBody("bar", instance, SpatialInertia.Zero())
+    plant.WeldFrames(link_model.endpoint_frame, bar.body_frame(), RigidTransform())
+    weight = plant.AddRigidBody("weight", instance, SpatialInertia.SolidSphereWithMass(mass, _WEIGHT_RADIUS))
+    plant.WeldFrames(bar.body_frame(), weight.body_frame(), RigidTransform(p))
+    length = float(np.linalg.norm(p))
+    if length > 0.0:
+        X_BarG = RigidTransform(RotationMatrix.MakeFromOneVector(p, 2), p / 2.0)
+        _register_visual(plant, bar, X_BarG, Cylinder(_BAR_RADIUS, length), "bar", _FIXTURE_COLOR)
+    _register_visual(plant, weight, RigidTransform(), Sphere(_WEIGHT_RADIUS), "weight", _FIXTURE_COLOR)
+    return PaperLoadFixture(
+        model_instance=instance, bar_body=bar, weight_body=weight, mass=float(mass), p_CnoB_Cn=p
+    )

@@ -1,0 +1,434 @@
+"""Validation of the simulated flexible link (issue 3): statics, dynamics, read-out, stability guard, arm."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+from pydrake.geometry import AddContactMaterial, Box, ProximityProperties
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.plant import (
+    AddMultibodyPlant,
+    CoulombFriction,
+    DiscreteContactApproximation,
+    ExternallyAppliedSpatialForce,
+    MultibodyPlant,
+    MultibodyPlantConfig,
+)
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.controllers import InverseDynamicsController
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+
+from flexdrake import paper
+from flexdrake.models import UR5E_HOME_Q, AddUr5e
+from flexdrake.params import FlexibleLinkParams
+from flexdrake.rod import RodLoad, solve_rod
+from flexdrake.simulated_link import (
+    AddFlexibleLink,
+    AddPaperLoadFixture,
+    FlexibleLinkModel,
+    SolveLinkStaticEquilibrium,
+    station_interpolation_matrix,
+)
+
+LINK = FlexibleLinkParams()  # the paper's aluminium tube, L = 1.4 m
+L = LINK.length
+EI = LINK.bending_stiffness
+GJ = LINK.torsional_stiffness
+TIME_STEP = 1e-3
+NO_GRAVITY = np.zeros(3)
+
+
+def _make_link(
+    num_segments: int = 20,
+    *,
+    gravity_W: np.ndarray = NO_GRAVITY,
+    X_WC0: RigidTransform | None = None,
+    damping_ratio: float = 0.03,
+    fixture_mass: float | None = None,
+) -> tuple[MultibodyPlant, FlexibleLinkModel]:
+    """A finalised discrete plant holding one link clamped to the world (and the paper's fixture)."""
+    plant = MultibodyPlant(TIME_STEP)
+    plant.mutable_gravity_field().set_gravity_vector(gravity_W)
+    model = AddFlexibleLink(plant, LINK, X_PC0=X_WC0, num_segments=num_segments, damping_ratio=damping_ratio)
+    if fixture_mass is not None:
+        AddPaperLoadFixture(plant, model, fixture_mass)
+    plant.Finalize()
+    return plant, model
+
+
+def _endpoint_load(model: FlexibleLinkModel, *, force=(0.0, 0.0, 0.0), torque=(0.0, 0.0, 0.0)):
+    """A dead load at the endpoint Cno (world-fixed directions; the link is clamped at X_WC0 = I)."""
+    load = ExternallyAppliedSpatialForce()
+    load.body_index = model.bodies[-1].index()
+    load.p_BoBq_B = model.endpoint_frame.GetFixedPoseInBodyFrame().translation()
+    load.F_Bq_W = SpatialForce(np.asarray(torque, float), np.asarray(force, float))
+    return load
+
+
+def _static_pose(num_segments: int, **load) -> tuple[RigidTransform, MultibodyPlant, FlexibleLinkModel, object]:
+    plant, model = _make_link(num_segments)
+    context = plant.CreateDefaultContext()
+    SolveLinkStaticEquilibrium(plant, context, model, external_forces=[_endpoint_load(model, **load)])
+    return model.calc_X_C0Cn(context), plant, model, context
+
+
+# --------------------------------------------------------------------------------------------- statics
+TIP_FORCE = 0.5  # N along +y: 0.86 mm deflection, so the geometric nonlinearity (δ/L)² ~ 4e-7 is negligible
+TIP_TORQUE = 1.0  # N·m about +x: 3.5 mrad of twist
+
+
+def _tip_errors(num_segments: int) -> tuple[float, float]:
+    """Relative errors of the static tip deflection and twist against FL³/(3EI) and TL/(GJ)."""
+    X_bend, *_ = _static_pose(num_segments, force=(0.0, TIP_FORCE, 0.0))
+    X_twist, *_ = _static_pose(num_segments, torque=(TIP_TORQUE, 0.0, 0.0))
+    deflection = X_bend.translation()[1] / (TIP_FORCE * L**3 / (3 * EI)) - 1.0
+    R = X_twist.rotation().matrix()
+    twist = math.atan2(R[2, 1], R[1, 1]) / (TIP_TORQUE * L / GJ) - 1.0
+    return deflection, twist
+
+
+@pytest.mark.parametrize("num_segments", [5, 10, 20, 40])
+def test_static_tip_deflection_and_twist_vs_closed_form(num_segments: int) -> None:
+    deflection, twist = _tip_errors(num_segments)
+    # Midpoint joints: the lumped tip deflection is exactly FL³/(3EI)·(1 − 1/(4N²)); allow 2 % of that bias
+    # plus 1e-6 for the geometric nonlinearity, which pins the second-order convergence rate.
+    lumped_bias = -1.0 / (4 * num_segments**2)
+    assert deflection == pytest.approx(lumped_bias, abs=0.02 * abs(lumped_bias) + 1e-6)
+    # Per-node twist joints carry the exact torque GJ/ds·Δφ: only the nonlinearity (~1e-6) remains.
+    assert abs(twist) < 1e-5
+    if num_segments == 20:
+        assert abs(deflection) <= 1e-3  # issue 3: ≤ 0.1 % at N = 20 (measured −0.063 %)
+        assert abs(twist) <= 1e-4  # issue 3: ≤ 0.01 % at N = 20
+
+
+def test_static_deflection_error_shrinks_with_segments() -> None:
+    errors = np.array([abs(_tip_errors(n)[0]) for n in (5, 10, 20, 40)])
+    assert np.all(np.diff(errors) < 0)
+    # Doubling N divides the error by 4 (second order); 3.8-4.2 leaves room for the 1e-6 nonlinearity.
+    assert np.all((errors[:-1] / errors[1:] > 3.8) & (errors[:-1] / errors[1:] < 4.2))
+
+
+@pytest.mark.parametrize(
+    ("force", "torque"), [((0.0, 0.4, -0.3), (0.0, 0.0, 0.0)), ((0.0, 0.0, 0.0), (0.8, 0.0, 0.0))]
+)
+def test_gauge_curvature_and_strain_vs_beam_moment(force: tuple, torque: tuple) -> None:
+    """A tip force (bending about y and z) or a tip torque (twist): N(s) = [T, −F_z (L − s), F_y (L − s)]."""
+    _, plant, model, context = _static_pose(20, force=force, torque=torque)
+    s = LINK.station_arc_lengths
+    moment = np.column_stack([np.full_like(s, torque[0]), -force[2] * (L - s), force[1] * (L - s)])
+    kappa_exact = moment / LINK.section_stiffness
+    kappa = model.station_curvatures(context)
+    # The interpolated node read-out is exact for a linear moment; issue 3 asks for 0.1 % (measured 2e-6, the
+    # geometric nonlinearity of a 0.7 mm deflection). Channels with no load must read zero (to 1e-6 of the max).
+    scale = np.abs(kappa_exact).max()
+    np.testing.assert_allclose(kappa, kappa_exact, rtol=1e-3, atol=1e-6 * scale)
+    strains_exact = (kappa_exact * LINK.active_radii).ravel()
+    np.testing.assert_allclose(
+        model.station_strains(context), strains_exact, rtol=1e-3, atol=1e-6 * scale * 0.0127
+    )
+    # The constant state read-out matrices give the same numbers as the joint-angle read-out.
+    x = plant.GetPositionsAndVelocities(context)
+    np.testing.assert_allclose(model.curvature_readout(plant) @ x, kappa.ravel(), rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(
+        model.strain_readout(plant) @ x, model.station_strains(context), rtol=1e-12, atol=1e-18
+    )
+
+
+def test_station_interpolation_is_exact_for_linear_fields_and_extrapolates() -> None:
+    nodes = np.array([0.1, 0.4, 0.7, 1.0])
+    stations = np.array([0.0, 0.25, 0.7, 1.2])  # before, between, on and after the nodes
+    W = station_interpolation_matrix(nodes, stations)
+    np.testing.assert_allclose(W.sum(axis=1), 1.0)
+    np.testing.assert_allclose(W @ (3.0 - 2.0 * nodes), 3.0 - 2.0 * stations, atol=1e-14)
+    assert W[2].tolist() == [0.0, 0.0, 1.0, 0.0]
+
+
+def test_paper_loading_vs_exact_rod() -> None:
+    # {C0} turned so that gravity is −y of {C0}, as in the paper's set-up (Fig. 4).
+    X_WC0 = RigidTransform(RotationMatrix.MakeXRotation(math.pi / 2), [0.0, 0.0, 1.0])
+    for mass in paper.PAPER_MASSES:
+        plant, model = _make_link(20, gravity_W=[0, 0, -paper.PAPER_GRAVITY], X_WC0=X_WC0, fixture_mass=mass)
+        context = plant.CreateDefaultContext()
+        SolveLinkStaticEquilibrium(plant, context, model)
+        rod = solve_rod(
+            LINK,
+            RodLoad(dead_mass=mass, p_CnoB_Cn=paper.p_CnoB_Cn),
+            gravity_C0=paper.gravity_C0(),
+            self_weight=True,
+        )
+        p = model.calc_X_C0Cn(context).translation()
+        deflection = np.linalg.norm(rod.p_C0Cno - [L, 0.0, 0.0])  # 27.5 mm / 44.3 mm
+        # Issue 3: tip position within 1 % of the deflection (measured 0.06 %, the 1/(4N²) bias).
+        assert np.linalg.norm(p - rod.p_C0Cno) <= 0.01 * deflection
+        # The torsion–bending coupling p_z (0.22 mm / 0.59 mm) within 10 % (measured 0.5 %).
+        assert rod.p_C0Cno[2] > 1e-4
+        assert p[2] == pytest.approx(rod.p_C0Cno[2], rel=0.10)
+        # Gauge strains vs the rod's within 0.1 % of the largest strain (measured 0.03 %; ε_y, 1 % of the others,
+        # carries the second-order coupling and is matched to 5e-8 absolute).
+        strains = model.station_strains(context).reshape(-1, 3)
+        assert np.abs(strains - rod.strains()).max() <= 1e-3 * np.abs(rod.strains()).max()
+
+        # The base weld reports the wrist wrench: the parent holds the weight of link + fixture at C0.
+        # (The port is sampled: it holds the wrench of the last step, so take one step from the equilibrium.)
+        simulator = Simulator(plant, context)
+        simulator.AdvanceTo(TIME_STEP)
+        reaction = plant.get_reaction_forces_output_port().Eval(context)[int(model.base_weld.index())]
+        weight_C0 = (LINK.mass + mass) * paper.gravity_C0()
+        p_WCm = plant.CalcCenterOfMassPositionInWorld(
+            context, [model.model_instance, plant.GetModelInstanceByName("paper_load")]
+        )
+        p_C0Cm = X_WC0.inverse() @ p_WCm
+        np.testing.assert_allclose(reaction.translational(), -weight_C0, rtol=1e-6, atol=1e-9)
+        np.testing.assert_allclose(reaction.rotational(), -np.cross(p_C0Cm, weight_C0), rtol=1e-6, atol=1e-9)
+
+
+def test_self_weight_sag_clamped_horizontally() -> None:
+    N = 20
+    plant, model = _make_link(N, gravity_W=[0, 0, -9.81], damping_ratio=1.0)
+    q_g = LINK.mass_per_length * 9.81
+    sag_exact = q_g * L**4 / (8 * EI)  # 2.5 mm
+    context = plant.CreateDefaultContext()
+    SolveLinkStaticEquilibrium(plant, context, model)
+    sag_static = -model.calc_X_C0Cn(context).translation()[2]
+    # Issue 3: within 1 %; the lumped model's own bias is −1/(2N²) = −0.125 %.
+    assert sag_static == pytest.approx(sag_exact, rel=0.01)
+    assert sag_static == pytest.approx(sag_exact * (1 - 1 / (2 * N**2)), rel=1e-4)
+    # The simulated plant, released undeformed, comes to rest in the same shape (ζ₁ = 1: every mode decays at
+    # ≥ ω₁/2 = 39 /s, so 1 s leaves e⁻³⁹).
+    simulator = Simulator(plant)
+    simulator.AdvanceTo(1.0)
+    sag_simulated = -model.calc_X_C0Cn(simulator.get_context()).translation()[2]
+    assert sag_simulated == pytest.approx(sag_static, rel=1e-6)
+
+
+# -------------------------------------------------------------------------------------------- dynamics
+def test_first_bending_frequency_from_free_vibration() -> None:
+    zeta = 0.03
+    plant, model = _make_link(20, damping_ratio=zeta)
+    builder = DiagramBuilder()
+    builder.AddSystem(plant)
+    logger = LogVectorOutput(plant.get_state_output_port(), builder, TIME_STEP)
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
+    load = _endpoint_load(model, force=(0.0, 1.0, 0.0))
+    SolveLinkStaticEquilibrium(plant, context, model, external_forces=[load])  # release from a tip-load shape
+    simulator.AdvanceTo(2.5)
+    log = logger.FindLog(simulator.get_context())
+    strain = (model.strain_readout(plant) @ log.data())[2]  # ε_z at the first station
+    t = log.sample_times()
+    keep = t > 0.3  # higher modes (ζ_k = ζ ω_k/ω₁ ≥ 19 %) have died out by then
+    t, strain = t[keep], strain[keep]
+    up = np.nonzero((strain[:-1] < 0) & (strain[1:] >= 0))[0]
+    crossings = t[up] - strain[up] * (t[up + 1] - t[up]) / (strain[up + 1] - strain[up])
+    assert crossings.size >= 20
+    period = np.polyfit(np.arange(crossings.size), crossings, 1)[0]
+    f_natural = 1.0 / period / math.sqrt(1 - zeta**2)  # undo the damped-frequency shift (−0.045 %)
+    f_exact = 1.875104068711961**2 / (2 * math.pi) * math.sqrt(EI / (LINK.mass_per_length * L**4))
+    assert model.first_bending_frequency == pytest.approx(f_exact, rel=1e-12)
+    # Issue 3: within 0.5 % at N = 20 (measured −0.04 %: +0.05 % lumping, −0.1 % time discretisation).
+    assert f_natural == pytest.approx(f_exact, rel=5e-3)
+    # The free vibration decays with the designed damping ratio (log decrement; 10 % for the estimate's noise).
+    peaks = np.array([np.abs(strain[(t >= c0) & (t < c1)]).max() for c0, c1 in itertools.pairwise(crossings)])
+    zeta_measured = np.polyfit(crossings[:-1], np.log(peaks), 1)[0] / (-2 * math.pi * f_natural)
+    assert zeta_measured == pytest.approx(zeta, rel=0.10)
+
+
+# ------------------------------------------------------------------------------------- stability guard
+def test_guard_rejects_continuous_plant() -> None:
+    with pytest.raises(ValueError, match=r"continuous.*time_step=1e-3"):
+        AddFlexibleLink(MultibodyPlant(0.0), LINK)
+
+
+def test_guard_rejects_tamsi_which_really_blows_up() -> None:
+    plant = MultibodyPlant(TIME_STEP)
+    plant.set_discrete_contact_approximation(DiscreteContactApproximation.kTamsi)
+    with pytest.raises(ValueError, match=r"kTamsi.*'lagged' or 'sap'"):
+        AddFlexibleLink(plant, LINK)
+    # Why: switched to TAMSI after the (accepted) construction, a 0.1 mrad kick turns into NaN within 10 ms.
+    plant = MultibodyPlant(TIME_STEP)
+    model = AddFlexibleLink(plant, LINK)
+    plant.set_discrete_contact_approximation(DiscreteContactApproximation.kTamsi)
+    plant.Finalize()
+    simulator = Simulator(plant)
+    model.joints[2].set_angle(simulator.get_mutable_context(), 1e-4)
+    simulator.AdvanceTo(0.01)
+    assert not np.all(np.isfinite(plant.GetPositions(simulator.get_context())))
+
+
+def test_guard_rejects_underdamped_joints_and_names_the_fix() -> None:
+    omega_1 = 2 * math.pi * 1.875104068711961**2 / (2 * math.pi) * math.sqrt(EI / (LINK.mass_per_length * L**4))
+    zeta_min = omega_1 * TIME_STEP / 4  # d = (2ζ/ω₁)·k ≥ k·h/2  ⇔  ζ ≥ ω₁ h / 4 = 0.0194
+    with pytest.raises(ValueError, match=r"damping_ratio=0\.01 .*raise damping_ratio to at least 0\.0194"):
+        AddFlexibleLink(MultibodyPlant(TIME_STEP), LINK, damping_ratio=0.01)
+    with pytest.raises(ValueError, match=r"shorten the time step to at most 0\.000515"):
+        AddFlexibleLink(MultibodyPlant(TIME_STEP), LINK, damping_ratio=0.01)
+    with pytest.raises(ValueError, match="damping_ratio"):
+        AddFlexibleLink(MultibodyPlant(TIME_STEP), LINK, damping_ratio=0.999 * zeta_min)
+    AddFlexibleLink(MultibodyPlant(TIME_STEP), LINK, damping_ratio=1.001 * zeta_min)
+
+
+@pytest.mark.parametrize("approximation", ["lagged", "sap", "similar"])
+def test_guard_accepts_sap_family_and_the_default(approximation: str) -> None:
+    builder = DiagramBuilder()
+    config = MultibodyPlantConfig(discrete_contact_approximation=approximation)
+    plant, _ = AddMultibodyPlant(config, builder)
+    model = AddFlexibleLink(plant, LINK)  # default damping_ratio 0.03 at the default 1 ms step
+    assert model.damping_ratio == 0.03
+    assert np.all(model.joint_damping >= model.joint_stiffness * config.time_step / 2)
+
+
+def test_low_damping_accepted_and_stable_with_a_short_time_step() -> None:
+    plant = MultibodyPlant(1e-4)  # simulation.md: 1 % is stable at 0.1 ms
+    model = AddFlexibleLink(plant, LINK, num_segments=10, damping_ratio=0.01)
+    plant.Finalize()
+    simulator = Simulator(plant)
+    rng = np.random.default_rng(3)
+    plant.SetVelocities(simulator.get_mutable_context(), 0.5 * rng.standard_normal(plant.num_velocities()))
+    simulator.AdvanceTo(0.2)
+    q = plant.GetPositions(simulator.get_context())
+    assert np.all(np.isfinite(q)) and np.abs(q).max() < 0.05
+    assert model.damping_per_stiffness == pytest.approx(2 * 0.01 / (2 * math.pi * model.first_bending_frequency))
+
+
+def test_invalid_arguments_are_rejected() -> None:
+    with pytest.raises(ValueError, match="num_segments=1"):
+        AddFlexibleLink(MultibodyPlant(TIME_STEP), LINK, num_segments=1)
+    with pytest.raises(ValueError, match=r"probe_radius=-0\.01"):
+        AddFlexibleLink(MultibodyPlant(TIME_STEP), LINK, probe_radius=-0.01)
+    plant = MultibodyPlant(TIME_STEP)
+    plant.Finalize()
+    with pytest.raises(ValueError, match="finalised"):
+        AddFlexibleLink(plant, LINK)
+
+
+# ------------------------------------------------------------------------------------- model structure
+def test_model_structure_frames_and_readout_shape() -> None:
+    N = 8
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(), builder)
+    X_WC0 = RigidTransform(RotationMatrix.MakeZRotation(0.3), [0.1, 0.2, 0.3])
+    model = AddFlexibleLink(plant, LINK, X_PC0=X_WC0, num_segments=N, probe_radius=0.01, name="probe_link")
+    plant.Finalize()
+    ds = L / N
+    assert (len(model.bodies), len(model.joints), len(model.springs)) == (N + 1, 3 * N, 3 * N)
+    assert model.ds == pytest.approx(ds)
+    np.testing.assert_allclose(model.node_arc_lengths, (np.arange(N) + 0.5) * ds)
+    assert [j.name() for j in model.joints[3:6]] == ["node_1_twist", "node_1_bend_y", "node_1_bend_z"]
+    np.testing.assert_allclose(model.joint_stiffness[:3], LINK.section_stiffness / ds)
+    np.testing.assert_allclose(model.joint_damping, model.damping_per_stiffness * model.joint_stiffness)
+    total_mass = sum(body.default_mass() for body in model.bodies)
+    assert total_mass == pytest.approx(LINK.mass, rel=1e-12)
+    context = plant.CreateDefaultContext()
+    assert model.base_frame.CalcPoseInWorld(context).IsNearlyEqualTo(X_WC0, 1e-14)
+    assert model.calc_X_C0Cn(context).IsNearlyEqualTo(RigidTransform([L, 0.0, 0.0]), 1e-14)
+    assert model.curvature_readout(plant).shape == (3 * LINK.num_stations, plant.num_multibody_states())
+    # Geometry: a tube per segment, a ring per gauge station, and the probe sphere (the only collision shape).
+    visuals = sum(len(plant.GetVisualGeometriesForBody(b)) for b in model.bodies)
+    assert visuals == (N + 1) + LINK.num_stations + 1
+    collisions = [g for b in model.bodies for g in plant.GetCollisionGeometriesForBody(b)]
+    assert collisions == [model.probe_geometry]
+    sphere = scene_graph.model_inspector().GetShape(model.probe_geometry)
+    assert sphere.radius() == 0.01
+
+
+def test_probe_tip_contact_force_equals_beam_stiffness_times_lift() -> None:
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlant(MultibodyPlantConfig(contact_model="point"), builder)
+    plant.mutable_gravity_field().set_gravity_vector(NO_GRAVITY)
+    radius, interference = 0.01, 2e-3  # m: the box top is 2 mm above the undeformed sphere's bottom
+    model = AddFlexibleLink(plant, LINK, probe_radius=radius, damping_ratio=1.0)
+    box = Box(0.2, 0.2, 0.1)
+    X_WBox = RigidTransform([L, 0.0, -radius + interference - 0.05])
+    properties = ProximityProperties()
+    AddContactMaterial(friction=CoulombFriction(0.0, 0.0), properties=properties)
+    plant.RegisterCollisionGeometry(plant.world_body(), X_WBox, box, "box", properties)
+    plant.Finalize()
+    simulator = Simulator(builder.Build())
+    simulator.AdvanceTo(1.0)  # ζ₁ = 1: at rest
+    context = plant.GetMyContextFromRoot(simulator.get_context())
+    lift = model.calc_X_C0Cn(context).translation()[2]
+    (contact,) = [plant.get_contact_results_output_port().Eval(context).point_pair_contact_info(0)]
+    force = abs(contact.contact_force()[2])
+    stiffness = 3 * EI / L**3 / (1 - 1 / (4 * model.num_segments**2))  # the lumped beam's tip stiffness
+    assert 0.5 * interference < lift < interference  # pushed up, with some penetration into the box
+    # Statics of the lumped beam: force = stiffness × lift, up to the nonlinearity (lift/L)² ≈ 2e-6 (measured
+    # 1.7e-6; simulation.md measured 0.05 % on its prototype); allow 0.1 %.
+    assert force == pytest.approx(stiffness * lift, rel=1e-3)
+
+
+# ------------------------------------------------------------------------------------------- arm + link
+@pytest.mark.slow
+def test_arm_with_link_stable_through_joint_space_move() -> None:
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlant(MultibodyPlantConfig(time_step=TIME_STEP), builder)
+    arm = AddUr5e(plant)
+    flange = plant.GetFrameByName("flange", arm)
+    X_FC0 = RigidTransform(RotationMatrix.MakeYRotation(-math.pi / 2))  # link along the flange's z axis
+    model = AddFlexibleLink(plant, LINK, parent_frame=flange, X_PC0=X_FC0)
+    plant.Finalize()
+    control_plant = MultibodyPlant(0.0)  # arm only: the controller knows nothing of the link
+    AddUr5e(control_plant)
+    control_plant.Finalize()
+    # The arm-only model underestimates the wrist inertia ~60x (the link is 0.32 kg·m² about wrist 2); scaling
+    # the acceleration gains by the true/model inertia ratio gives every joint a PID with a triple pole at
+    # ω_c = 12 rad/s, well below the link's 78 rad/s first mode.
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, arm, UR5E_HOME_Q)
+    control_context = control_plant.CreateDefaultContext()
+    control_plant.SetPositions(control_context, UR5E_HOME_Q)
+    arm_v = [
+        plant.get_joint(j).velocity_start()
+        for j in plant.GetJointIndices(arm)
+        if plant.get_joint(j).num_velocities()
+    ]
+    ratio = np.diag(plant.CalcMassMatrix(context))[arm_v] / np.diag(control_plant.CalcMassMatrix(control_context))
+    w = 12.0
+    controller = builder.AddSystem(
+        InverseDynamicsController(control_plant, 3 * w**2 * ratio, w**3 * ratio, 3 * w * ratio, False)
+    )
+    q_end = np.array([0.5, -math.pi / 2, math.pi / 2, -math.pi / 2, 0.0, 0.0])  # link horizontal, along −y_W
+    move = PiecewisePolynomial.CubicShapePreserving([0.0, 5.0], np.column_stack([UR5E_HOME_Q, q_end]), True)
+    reference = builder.AddSystem(TrajectorySource(move, output_derivative_order=1))
+    builder.Connect(plant.get_state_output_port(arm), controller.get_input_port_estimated_state())
+    builder.Connect(reference.get_output_port(), controller.get_input_port_desired_state())
+    builder.Connect(controller.get_output_port_control(), plant.get_actuation_input_port(arm))
+    logger = LogVectorOutput(plant.get_state_output_port(), builder, 0.01)
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    root = simulator.get_mutable_context()
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(root), arm, UR5E_HOME_Q)
+    simulator.AdvanceTo(6.5)  # the 5 s move and 1.5 s of hold (control_plant must outlive this: simulation.md)
+
+    log = logger.FindLog(root)
+    x = log.data()
+    assert np.all(np.isfinite(x))
+    arm_q = [
+        plant.get_joint(j).position_start()
+        for j in plant.GetJointIndices(arm)
+        if plant.get_joint(j).num_positions()
+    ]
+    desired = np.column_stack([move.value(t).ravel() for t in log.sample_times()])
+    assert np.abs(x[arm_q] - desired).max() < 0.1  # rad (measured 0.044, wrist 3)
+    bend_per_node = np.abs(model.curvature_readout(plant) @ x) * model.ds  # station curvature × ds (rad)
+    assert bend_per_node.max() < 0.003  # the link never flails: 10x its static sag (measured peak 2.9e-4)
+    # At rest, the sag relative to {C0} is the self-weight sag for gravity's component across the link: issue 3
+    # asks for 1 % of qL⁴/(8EI); measured −0.125 % (the lumped bias −1/(2N²)) and 3e-6 from the lumped value.
+    plant_context = plant.GetMyContextFromRoot(root)
+    g_C0 = (
+        model.base_frame.CalcRotationMatrixInWorld(plant_context).inverse()
+        @ plant.gravity_field().gravity_vector()
+    )
+    N = model.num_segments
+    sag_exact = LINK.mass_per_length * g_C0[1:] * L**4 / (8 * EI)
+    sag = model.calc_X_C0Cn(plant_context).translation()[1:]
+    assert np.linalg.norm(g_C0[1:]) > 9.7  # the move ends with the link horizontal
+    np.testing.assert_allclose(
+        sag, sag_exact * (1 - 1 / (2 * N**2)), rtol=0, atol=0.01 * np.linalg.norm(sag_exact)
+    )
