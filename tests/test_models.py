@@ -109,8 +109,11 @@ def test_ur5e_actuators_joints_and_limits(arm):
         ]
         assert len(actuators) == 1, name
         assert actuators[0].effort_limit() == effort
-        assert actuators[0].default_rotor_inertia() == 0.0
-    # The actuation matrix is a permutation (one actuator per joint, unit gear ratio), here the identity.
+        # Harmonic drives, 101:1: reflected rotor inertia ρ² I_r is 0.67 kg·m² (size-3 joints), 0.12 (wrist).
+        assert actuators[0].default_gear_ratio() == 101.0
+        reflected = actuators[0].default_reflected_inertia()
+        assert reflected == pytest.approx(1.2e-5 * 101**2 if name.startswith("wrist") else 6.6e-5 * 101**2)
+    # The actuation matrix is a permutation (one actuator per joint; u is the joint torque), here the identity.
     np.testing.assert_array_equal(plant.MakeActuationMatrix(), np.eye(6))
 
 

@@ -22,7 +22,7 @@ Joints: position limits +-2 pi (elbow +-pi), velocity limits 3.14 / 6.28 rad/s, 
 No damping, friction or rotor inertia. Each joint has a SimpleTransmission, so Drake's parser adds one actuator
 per joint whose effort limit is the joint's <limit effort>.
 -->
-<robot name="ur5e">
+<robot name="ur5e" xmlns:drake="http://drake.mit.edu">
   <material name="ur_grey">
     <color rgba="0.70 0.72 0.75 1.0"/>
   </material>
@@ -262,6 +262,9 @@ per joint whose effort limit is the joint's <limit effort>.
     </joint>
     <actuator name="shoulder_pan_motor">
       <mechanicalReduction>1</mechanicalReduction>
+      <!-- Harmonic drive 101:1; the rotor inertia reflects as gear_ratio² × rotor_inertia (0.67 kg·m²). -->
+      <drake:rotor_inertia value="6.6e-05"/>
+      <drake:gear_ratio value="101"/>
     </actuator>
   </transmission>
   <transmission name="shoulder_lift_transmission">
@@ -271,6 +274,9 @@ per joint whose effort limit is the joint's <limit effort>.
     </joint>
     <actuator name="shoulder_lift_motor">
       <mechanicalReduction>1</mechanicalReduction>
+      <!-- Harmonic drive 101:1; the rotor inertia reflects as gear_ratio² × rotor_inertia (0.67 kg·m²). -->
+      <drake:rotor_inertia value="6.6e-05"/>
+      <drake:gear_ratio value="101"/>
     </actuator>
   </transmission>
   <transmission name="elbow_transmission">
@@ -280,6 +286,9 @@ per joint whose effort limit is the joint's <limit effort>.
     </joint>
     <actuator name="elbow_motor">
       <mechanicalReduction>1</mechanicalReduction>
+      <!-- Harmonic drive 101:1; the rotor inertia reflects as gear_ratio² × rotor_inertia (0.67 kg·m²). -->
+      <drake:rotor_inertia value="6.6e-05"/>
+      <drake:gear_ratio value="101"/>
     </actuator>
   </transmission>
   <transmission name="wrist_1_transmission">
@@ -289,6 +298,9 @@ per joint whose effort limit is the joint's <limit effort>.
     </joint>
     <actuator name="wrist_1_motor">
       <mechanicalReduction>1</mechanicalReduction>
+      <!-- Harmonic drive 101:1; the rotor inertia reflects as gear_ratio² × rotor_inertia (0.12 kg·m²). -->
+      <drake:rotor_inertia value="1.2e-05"/>
+      <drake:gear_ratio value="101"/>
     </actuator>
   </transmission>
   <transmission name="wrist_2_transmission">
@@ -298,6 +310,9 @@ per joint whose effort limit is the joint's <limit effort>.
     </joint>
     <actuator name="wrist_2_motor">
       <mechanicalReduction>1</mechanicalReduction>
+      <!-- Harmonic drive 101:1; the rotor inertia reflects as gear_ratio² × rotor_inertia (0.12 kg·m²). -->
+      <drake:rotor_inertia value="1.2e-05"/>
+      <drake:gear_ratio value="101"/>
     </actuator>
   </transmission>
   <transmission name="wrist_3_transmission">
@@ -307,6 +322,9 @@ per joint whose effort limit is the joint's <limit effort>.
     </joint>
     <actuator name="wrist_3_motor">
       <mechanicalReduction>1</mechanicalReduction>
+      <!-- Harmonic drive 101:1; the rotor inertia reflects as gear_ratio² × rotor_inertia (0.12 kg·m²). -->
+      <drake:rotor_inertia value="1.2e-05"/>
+      <drake:gear_ratio value="101"/>
     </actuator>
   </transmission>
 </robot>
