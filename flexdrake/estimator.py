@@ -78,6 +78,12 @@ class LinkEstimator:
         tare_strains: unloaded strains (N_e, 3) for selfweight="tare" (may also be given per call).
         shape_arc_lengths: arc lengths (m) at which `estimate` also returns the shape, (S,).
         max_step: integration step bound for order="exact" (m).
+        axial_force_prior: if given, σ_axial (N): the axial endpoint force gets a zero-mean Gaussian prior of this
+            standard deviation (a MAP estimate, see `EndpointWrenchSolver.solve`). The axial force is poorly
+            observable from bending and torsion gauges (math.md section 3); on a nearly straight link its
+            least-squares estimate is noise amplified ~100-fold, which leaks into the other components once the
+            wrench is re-expressed in another frame. None (default) is the paper's plain least squares.
+        strain_noise: σ_ε, the gauges' white-noise level (strain), which sets the prior's weight.
     """
 
     def __init__(
@@ -89,8 +95,15 @@ class LinkEstimator:
         tare_strains: np.ndarray | None = None,
         shape_arc_lengths: np.ndarray | None = None,
         max_step: float | None = None,
+        axial_force_prior: float | None = None,
+        strain_noise: float = 1e-6,
     ):
         link.validate()
+        if axial_force_prior is not None and not (np.isfinite(axial_force_prior) and axial_force_prior > 0):
+            raise ValueError(f"LinkEstimator: axial_force_prior={axial_force_prior!r}; expected None or > 0 (N)")
+        if not (np.isfinite(strain_noise) and strain_noise > 0):
+            raise ValueError(f"LinkEstimator: strain_noise={strain_noise!r}; expected > 0 (strain)")
+        self._axial_weight = 0.0 if axial_force_prior is None else (strain_noise / axial_force_prior) ** 2
         self.link = link
         self.order = _check_choice("order", order, ORDERS)
         self.selfweight = _check_choice("selfweight", selfweight, SELFWEIGHT_MODES)
@@ -227,7 +240,7 @@ class LinkEstimator:
 
         delta, use_w = self._strain_change(eps, use, all_used, a, p, R, gravity_C0, tare_strains, valid)
         C = self.wrench_solver.strain_matrix(p_i, R_i, p_n)
-        F_0 = self.wrench_solver.solve(C, delta, use_w)
+        F_0 = self.wrench_solver.solve(C, delta, use_w, axial=R_n[:, :, 0], axial_weight=self._axial_weight)
         F_n = rotate_wrench(np.swapaxes(R_n, -1, -2), F_0)
 
         if use_w is not None:

@@ -108,9 +108,7 @@ def read_gauge_log(
         has_gravity = all(g in index for g in gravity_cols)
         if need_gravity and not has_gravity:
             missing = next(g for g in gravity_cols if g not in index)
-            raise GaugeLogError(
-                f"{path}: row 1, column {missing!r}: missing; --selfweight model needs g_x, g_y, g_z"
-            )
+            raise GaugeLogError(f"{path}: row 1, column {missing!r}: missing; --selfweight model needs g_x, g_y, g_z")
         cols = [(name, index[name]) for name in wanted]
         if has_gravity:
             cols += [(g, index[g]) for g in gravity_cols]

@@ -137,9 +137,7 @@ def _add_welded_model(
     return model
 
 
-def AddUr5e(
-    plant: MultibodyPlant, *, X_WB: RigidTransform | None = None, name: str = "ur5e"
-) -> ModelInstanceIndex:
+def AddUr5e(plant: MultibodyPlant, *, X_WB: RigidTransform | None = None, name: str = "ur5e") -> ModelInstanceIndex:
     """Adds a UR5e (`package://flexdrake/ur5e/ur5e.urdf`) to `plant`, welding its `base_link` to the world.
 
     The model has six actuated revolute joints (`UR5E_JOINT_NAMES`, actuators with UR's effort limits) and a

@@ -65,8 +65,7 @@ def accuracy_rows(link: FlexibleLinkParams, cases: dict[str, RodSolution]) -> li
             # [torque; force]: F_y is index 4, M_x index 0, M_z index 2.
             # Relative errors only where the component is loaded (NaN where the truth is zero).
             errors = tuple(
-                float(100.0 * (F[k] - truth[k]) / truth[k]) if abs(truth[k]) > 1e-9 else float("nan")
-                for k in (4, 0, 2)
+                float(100.0 * (F[k] - truth[k]) / truth[k]) if abs(truth[k]) > 1e-9 else float("nan") for k in (4, 0, 2)
             )
             rows.append(
                 AccuracyRow(

@@ -75,9 +75,7 @@ def _position_rows(forms: QuadraticForms, base: int, n: tuple[int, int, int], s:
         forms.add_quad(base + Z, X, Z, tab.III(n[X], n[Z], s))
 
 
-def _rotation_vector_rows(
-    forms: QuadraticForms, base: int, n: tuple[int, int, int], s: float, second: bool
-) -> None:
+def _rotation_vector_rows(forms: QuadraticForms, base: int, n: tuple[int, int, int], s: float, second: bool) -> None:
     """Θ (+ ½∫Θ×κ if `second`) at rows base..base+2."""
     for k in range(3):
         forms.add_lin(base + k, k, tab.I(n[k], s))

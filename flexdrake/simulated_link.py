@@ -509,6 +509,4 @@ def AddPaperLoadFixture(
         X_BarG = RigidTransform(RotationMatrix.MakeFromOneVector(p, 2), p / 2.0)
         _register_visual(plant, bar, X_BarG, Cylinder(_BAR_RADIUS, length), "bar", _FIXTURE_COLOR)
     _register_visual(plant, weight, RigidTransform(), Sphere(_WEIGHT_RADIUS), "weight", _FIXTURE_COLOR)
-    return PaperLoadFixture(
-        model_instance=instance, bar_body=bar, weight_body=weight, mass=float(mass), p_CnoB_Cn=p
-    )
+    return PaperLoadFixture(model_instance=instance, bar_body=bar, weight_body=weight, mass=float(mass), p_CnoB_Cn=p)

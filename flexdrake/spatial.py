@@ -16,6 +16,7 @@ __all__ = [
     "se3_exp",
     "skew",
     "so3_exp",
+    "so3_log",
     "wrench_from_paper_order",
     "wrench_to_paper_order",
 ]
@@ -84,6 +85,17 @@ def so3_exp(phi: np.ndarray) -> np.ndarray:
         axis=-1,
     )
     return (features @ _RODRIGUES_BASIS).reshape(*phi.shape[:-1], 3, 3)
+
+
+def so3_log(R: np.ndarray) -> np.ndarray:
+    """Rotation vector φ with exp([φ]×) = R, |φ| ≤ π; shape (..., 3, 3) -> (..., 3). Via the unit quaternion."""
+    q = quaternion_from_rotation(R)  # w ≥ 0
+    v = q[..., 1:]
+    s = np.linalg.norm(v, axis=-1)
+    angle = 2.0 * np.arctan2(s, q[..., 0])
+    # φ = angle · v / s, with angle / s → 2 as s → 0.
+    scale = np.where(s > 1e-12, angle / np.where(s > 1e-12, s, 1.0), 2.0)
+    return v * scale[..., None]
 
 
 def se3_exp(omega: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

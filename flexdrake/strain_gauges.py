@@ -195,9 +195,7 @@ class StrainGaugeArray(LeafSystem):
         gauges = builder.AddSystem(
             StrainGaugeArray(link_model.strain_readout(plant), noise=noise, sample_period=sample_period)
         )
-        gauges.set_name(
-            name if name is not None else f"{plant.GetModelInstanceName(link_model.model_instance)}_gauges"
-        )
+        gauges.set_name(name if name is not None else f"{plant.GetModelInstanceName(link_model.model_instance)}_gauges")
         builder.Connect(plant.get_state_output_port(), gauges.get_input_port(0))
         return gauges
 

@@ -55,11 +55,24 @@ class EndpointWrenchSolver:
         C = np.concatenate([R_iT, R_iT @ skew(p_n[:, None] - p_i)], axis=-1) * self._inv_ce[:, None]
         return C.reshape(C.shape[0], -1, 6)
 
-    def solve(self, C: np.ndarray, delta_eps: np.ndarray, use: np.ndarray | None = None) -> np.ndarray:
+    def solve(
+        self,
+        C: np.ndarray,
+        delta_eps: np.ndarray,
+        use: np.ndarray | None = None,
+        *,
+        axial: np.ndarray | None = None,
+        axial_weight: float = 0.0,
+    ) -> np.ndarray:
         """Least-squares wrench (T, 6), [torque; force], from C (T, 3 N_e, 6) and Δε (T, N_e, 3).
 
         `use` (T, N_e) marks usable stations; the others (and NaN entries in their rows) carry zero weight.
         The wrench is expressed in whatever frame C maps from ({C0} for `strain_matrix`).
+
+        With `axial` (T, 3) unit vectors (the endpoint tangent) and `axial_weight` = (σ_ε / σ_axial)² > 0, the
+        estimate is the MAP one under a zero-mean Gaussian prior of std σ_axial on the axial force (axial · f):
+        minimise |C F − Δε|² + axial_weight (axial · f)². Where the axial force is observable this changes little;
+        where it is not (a nearly straight link), it returns ~0 instead of amplified noise.
         """
         T = C.shape[0]
         d = delta_eps.reshape(T, -1)
@@ -69,6 +82,9 @@ class EndpointWrenchSolver:
             C = np.where(w[..., None], C, 0.0)
         Ab = np.swapaxes(C, -1, -2) @ np.concatenate([C, d[..., None]], axis=-1)  # [CᵀC | Cᵀd], (T, 6, 7)
         As = Ab[..., :6] * self._scale2 + _RIDGE_EYE
+        if axial is not None and axial_weight > 0:
+            u = axial * self._scale[3:]
+            As[..., 3:, 3:] += axial_weight * (u[..., :, None] * u[..., None, :])
         return np.linalg.solve(As, Ab[..., 6:] * self._scale[:, None])[..., 0] * self._scale
 
     def self_weight_strains(

@@ -1,0 +1,210 @@
+"""Per-step cost of the sensing chain (gauges + estimator + endpoint) inside a running simulation (issue 4).
+
+The diagram: UR5e + 20-segment flexible link (1 ms SAP "lagged" step), the arm driven by Drake's
+InverseDynamicsController through a joint-space move (home → link horizontal). The same diagram is timed in this
+process with the sensing systems added one by one; a simulator monitor reads, after every step, what a controller
+would read (`strains`; then the estimator's `X_C0Cn`, `F_Cno_C0`, `valid`; then the endpoint's `X_WCn`,
+`F_Cno_W`, `J_WCn` and `valid`); the plain case runs an empty monitor, so the monitor's own call is in every case.
+Cases run interleaved, `--repeats` times each, and the best run counts (the least disturbed by other load).
+
+Reported: wall time per simulated step of each case, the increments, and the ratio
+(full − plant) / plant. Target (issue 4): ≤ 20 % at N = 20.
+
+    .venv/bin/python benchmarks/bench_sensing.py [--repeats 5] [--duration 2.0]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses as dc
+import importlib.metadata
+import math
+import os
+import time
+from collections.abc import Callable
+
+import numpy as np
+from _common import print_table, write_json
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.controllers import InverseDynamicsController
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder, EventStatus
+from pydrake.systems.primitives import TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+
+from flexdrake.estimator_system import FlexibleLinkEstimator
+from flexdrake.models import UR5E_HOME_Q, AddUr5e
+from flexdrake.params import FlexibleLinkParams
+from flexdrake.sensing import AddFlexibleLinkSensing
+from flexdrake.simulated_link import AddFlexibleLink
+from flexdrake.strain_gauges import StrainGaugeArray
+
+TIME_STEP = 1e-3  # s
+NUM_SEGMENTS = 20
+X_FC0 = RigidTransform(RotationMatrix.MakeYRotation(-math.pi / 2))  # link x along the flange's z axis
+Q_END = np.array([0.5, -math.pi / 2, math.pi / 2, 0.0, math.pi / 2, 0.0])  # rad: flange (and link) horizontal
+BANDWIDTH = 12.0  # rad/s: PID triple pole of the arm controller, well below the link's first mode
+TARGET_RATIO = 0.20
+
+
+@dc.dataclass(frozen=True)
+class Case:
+    label: str
+    stage: int  # 0 plant only, 1 + gauges, 2 + estimator, 3 + endpoint
+    selfweight: str = "none"
+    sample_period: float = 1e-3  # s, gauges and estimator
+
+
+CASES = (
+    Case("plant + controller", 0),
+    Case("+ gauges", 1),
+    Case("+ gauges + estimator", 2),
+    Case("+ gauges + estimator + endpoint", 3),
+    Case("full, selfweight='model'", 3, "model"),
+    Case("full, gauges at 200 Hz", 3, sample_period=5e-3),
+)
+
+
+@dc.dataclass
+class Built:
+    diagram: Diagram
+    context: Context
+    control_plant: MultibodyPlant  # kept alive: the controller and the endpoint do not own it
+    monitor: Callable[[Context], EventStatus]
+
+
+def _reader(ports: list) -> Callable[[Context], EventStatus]:
+    """A monitor that evaluates `ports` [(system, port name), ...] after every step."""
+    handles = [(system, system.GetOutputPort(name)) for system, name in ports]
+
+    def monitor(root: Context) -> EventStatus:
+        for system, port in handles:
+            port.Eval(system.GetMyContextFromRoot(root))
+        return EventStatus.Succeeded()
+
+    return monitor
+
+
+def build(case: Case, link: FlexibleLinkParams, duration: float) -> Built:
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlant(
+        MultibodyPlantConfig(time_step=TIME_STEP, discrete_contact_approximation="lagged"), builder
+    )
+    arm = AddUr5e(plant)
+    model = AddFlexibleLink(
+        plant, link, parent_frame=plant.GetFrameByName("flange", arm), X_PC0=X_FC0, num_segments=NUM_SEGMENTS
+    )
+    plant.Finalize()
+    control_plant = MultibodyPlant(0.0)
+    AddUr5e(control_plant)
+    control_plant.Finalize()
+    w = BANDWIDTH
+    kp, ki, kd = np.full(6, 3 * w**2), np.full(6, w**3), np.full(6, 3 * w)
+    controller = builder.AddSystem(InverseDynamicsController(control_plant, kp, ki, kd, False))
+    move = PiecewisePolynomial.CubicShapePreserving([0.0, duration], np.column_stack([UR5E_HOME_Q, Q_END]), True)
+    reference = builder.AddSystem(TrajectorySource(move, output_derivative_order=1))
+    builder.Connect(plant.get_state_output_port(arm), controller.get_input_port_estimated_state())
+    builder.Connect(reference.get_output_port(), controller.get_input_port_desired_state())
+    builder.Connect(controller.get_output_port_control(), plant.get_actuation_input_port(arm))
+
+    ports: list = []
+    if case.stage == 1:
+        gauges = StrainGaugeArray.AddToBuilder(builder=builder, plant=plant, link_model=model)
+        ports = [(gauges, "strains")]
+    elif case.stage == 2:
+        gauges = StrainGaugeArray.AddToBuilder(builder=builder, plant=plant, link_model=model)
+        estimator = FlexibleLinkEstimator.AddToBuilder(
+            builder=builder, link=link, strains_port=gauges.GetOutputPort("strains")
+        )
+        ports = [(estimator, name) for name in ("X_C0Cn", "F_Cno_C0", "valid")]
+    elif case.stage == 3:
+        sensing = AddFlexibleLinkSensing(
+            builder,
+            plant=plant,
+            control_plant=control_plant,
+            link_model=model,
+            selfweight=case.selfweight,
+            sample_period=case.sample_period,
+        )
+        ports = [(sensing.endpoint, name) for name in ("X_WCn", "F_Cno_W", "J_WCn")]
+        ports.append((sensing.estimator, "valid"))
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(context), arm, UR5E_HOME_Q)
+    return Built(diagram, context, control_plant, _reader(ports))
+
+
+def run(built: Built, duration: float) -> float:
+    """Wall time of one simulation of `duration` (s)."""
+    simulator = Simulator(built.diagram, built.context.Clone())
+    simulator.set_monitor(built.monitor)
+    simulator.Initialize()
+    start = time.perf_counter()
+    simulator.AdvanceTo(duration)
+    return time.perf_counter() - start
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--repeats", type=int, default=5, help="runs per case, interleaved; the best counts")
+    parser.add_argument("--duration", type=float, default=2.0, help="simulated seconds per run")
+    args = parser.parse_args()
+    link = FlexibleLinkParams()
+    built = [build(case, link, args.duration) for case in CASES]
+    runs: list[list[float]] = [[] for _ in CASES]
+    for _ in range(args.repeats):
+        for k, b in enumerate(built):
+            runs[k].append(run(b, args.duration))
+    steps = round(args.duration / TIME_STEP)
+    per_step = [min(r) / steps * 1e6 for r in runs]  # µs
+    plant_cost = per_step[0]
+    rows, cases = [], []
+    for k, case in enumerate(CASES):
+        increment = per_step[k] - per_step[k - 1] if k and case.stage == CASES[k - 1].stage + 1 else None
+        ratio = (per_step[k] - plant_cost) / plant_cost
+        rows.append([case.label, per_step[k], "" if increment is None else f"{increment:.1f}", f"{100 * ratio:.1f} %"])
+        cases.append(
+            {
+                "label": case.label,
+                "stage": case.stage,
+                "selfweight": case.selfweight,
+                "sample_period": case.sample_period,
+                "us_per_step": per_step[k],
+                "us_per_step_runs": [r / steps * 1e6 for r in runs[k]],
+                "overhead_ratio": ratio,
+            }
+        )
+    print_table(
+        f"Sensing cost per 1 ms step, UR5e + N={NUM_SEGMENTS} link ({args.repeats} runs of {args.duration} s, best)",
+        ["case", "µs/step", "increment µs", "vs plant"],
+        rows,
+    )
+    ratio = cases[3]["overhead_ratio"]
+    met = ratio <= TARGET_RATIO
+    print(
+        f"\nsensing overhead at N={NUM_SEGMENTS}: {100 * ratio:.1f} % of the plant step (target ≤ 20 %: "
+        f"{'met' if met else 'MISSED'})"
+    )
+    write_json(
+        "sensing",
+        {
+            "benchmark": "sensing",
+            "description": "UR5e + flexible link, InverseDynamicsController move, 1 ms SAP (lagged) step; cost of "
+            "gauges + estimator + endpoint (outputs read every step) relative to the plant + controller",
+            "drake_version": importlib.metadata.version("drake"),
+            "cpu_count": os.cpu_count(),
+            "num_segments": NUM_SEGMENTS,
+            "time_step": TIME_STEP,
+            "duration": args.duration,
+            "repeats": args.repeats,
+            "cases": cases,
+            "overhead_ratio": ratio,
+            "target_ratio": TARGET_RATIO,
+            "target_met": met,
+        },
+    )
+
+
+if __name__ == "__main__":
+    main()

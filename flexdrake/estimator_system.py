@@ -1,0 +1,376 @@
+"""The core estimator (`flexdrake.estimator.LinkEstimator`) as a Drake LeafSystem.
+
+`FlexibleLinkEstimator` turns the held gauge strains into the endpoint pose X_C0Cn and the endpoint wrench (the
+wrench applied by the environment on the link at the endpoint origin Cno, moment about Cno, Drake's
+[torque; force] order) in {Cn} and in {C0}.
+
+Evaluation cost and timing. One cache entry computes the estimate from the current inputs; the pose, wrench and
+validity outputs all read it, so the core runs once per distinct input sample, not once per port or per
+evaluation (the cache also remembers the last inputs it saw, so a plant stepping faster than the gauges sample
+does not trigger recomputations of an unchanged sample). Outputs have direct feedthrough from the inputs: there
+is no extra sample of delay between the gauges and the estimate. The display-only `shape_C0` output has its own
+cache entry, computed only when something evaluates it (e.g. the visualizer at 32 Hz), because the extra shape
+points cost about 20 % of an estimate.
+
+Invalid estimates (e.g. dead gauges leaving too few stations, or a non-finite gravity input). The core re-fits on
+the remaining stations where it can; where it cannot, `valid` is 0.0 and the pose, wrench and shape outputs hold
+the *last valid estimate* (they are never NaN). The last valid estimate is kept in this system's discrete state,
+updated by a periodic event at `sample_period` (the gauges' rate); before any valid sample it is the undeformed
+link (X_C0Cn = translation L e_x, straight shape) with zero wrench. A consumer must therefore gate on `valid`:
+a held estimate is a stale measurement, not a current one.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import math
+
+import numpy as np
+from pydrake.common.value import AbstractValue, Value
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.math import SpatialForce
+from pydrake.systems.framework import (
+    Context,
+    DiagramBuilder,
+    DiscreteValues,
+    InputPort,
+    LeafSystem,
+    OutputPort,
+    ValueProducer,
+)
+
+from flexdrake.estimator import ORDERS, SELFWEIGHT_MODES, LinkEstimator
+from flexdrake.params import FlexibleLinkParams
+
+__all__ = ["FlexibleLinkEstimator"]
+
+_NUM_SHAPE_POINTS = 21  # default number of shape points (20 display segments)
+
+# Layout of one packed estimate (the discrete state and the cache's `values`).
+_P = slice(0, 3)  # p_C0Cno_C0 (m)
+_R = slice(3, 12)  # R_C0Cn, row-major
+_F_CN = slice(12, 18)  # F_Cno_Cn, [torque; force] (N·m, N)
+_F_C0 = slice(18, 24)  # F_Cno_C0, [torque; force] (N·m, N)
+_HAS_VALID = 24  # 1.0 once a valid estimate has been stored
+_STRAINS = 25  # the strains of that estimate follow (3·N_e), for the shape
+
+
+@dc.dataclass
+class _Estimate:
+    """The cached estimate: what every output reads."""
+
+    values: np.ndarray
+    """Packed estimate (layout above) of the current sample, or the last valid one if this one is invalid."""
+    valid: bool
+    """Whether the current sample gave a valid estimate."""
+    X_C0Cn: RigidTransform
+    F_Cno_Cn: SpatialForce
+    F_Cno_C0: SpatialForce
+
+
+class FlexibleLinkEstimator(LeafSystem):
+    """Endpoint pose and wrench of a strain-gauged flexible link from its gauge strains.
+
+    .. pydrake_system::
+
+        name: FlexibleLinkEstimator
+        input_ports:
+        - strains
+        - gravity_C0 (selfweight="model" only)
+        - tare_strains (selfweight="tare" only, optional)
+        output_ports:
+        - X_C0Cn
+        - F_Cno_Cn
+        - F_Cno_C0
+        - shape_C0
+        - valid
+
+    Ports:
+    - `strains`: [ε_α, ε_y, ε_z] per station, stations concatenated, size 3·N_e (dimensionless).
+    - `gravity_C0`: gravity expressed in {C0} (m/s²), size 3; declared only when selfweight="model", and then
+      it must be connected (e.g. `FlexibleEndpoint`'s `gravity_C0` output).
+    - `tare_strains`: unloaded strains, size 3·N_e; declared only when selfweight="tare"; if unconnected, the
+      constructor's `tare_strains` are used.
+    - `X_C0Cn`: endpoint pose in {C0} (AbstractValue RigidTransform; m).
+    - `F_Cno_Cn`, `F_Cno_C0`: the wrench applied by the environment on the link at the endpoint origin Cno, moment
+      about Cno, expressed in {Cn} and in {C0} (AbstractValue SpatialForce, [torque; force], N·m and N).
+    - `shape_C0`: poses X_C0C(s) at `shape_arc_lengths` (AbstractValue list of RigidTransform), for display.
+    - `valid`: 1.0 if the current sample gave a valid estimate, else 0.0 (size 1). While it is 0.0 the other
+      outputs hold the last valid estimate (see the module docstring); they are never NaN.
+    """
+
+    def __init__(
+        self,
+        link: FlexibleLinkParams,
+        *,
+        order: str = "second",
+        selfweight: str = "none",
+        shape_arc_lengths: np.ndarray | None = None,
+        tare_strains: np.ndarray | None = None,
+        sample_period: float = 1e-3,
+        axial_force_prior: float | None = None,
+        strain_noise: float = 1e-6,
+    ) -> None:
+        """Args:
+        link: the link and its gauge stations.
+        order: "first", "second" or "exact" (see `LinkEstimator`).
+        selfweight: "none", "tare" or "model" (see `LinkEstimator`); decides which extra input is declared.
+        shape_arc_lengths: arc lengths (m) of the `shape_C0` poses, in [0, L]; 21 evenly spaced points from 0 to
+            L if None.
+        tare_strains: unloaded strains, shape (N_e, 3) or (3·N_e,), for selfweight="tare" when the
+            `tare_strains` input is not connected.
+        sample_period: period (s) of the event that stores the last valid estimate; the gauges' sample period.
+        axial_force_prior, strain_noise: the MAP prior on the poorly observable axial force (see `LinkEstimator`).
+        """
+        super().__init__()
+        if order not in ORDERS:
+            raise ValueError(f"FlexibleLinkEstimator: order={order!r}; expected one of {list(ORDERS)}")
+        if selfweight not in SELFWEIGHT_MODES:
+            raise ValueError(
+                f"FlexibleLinkEstimator: selfweight={selfweight!r}; expected one of {list(SELFWEIGHT_MODES)}"
+            )
+        if not (isinstance(sample_period, (int, float)) and math.isfinite(sample_period) and sample_period > 0):
+            raise ValueError(f"FlexibleLinkEstimator: sample_period={sample_period!r} must be positive (s)")
+        link.validate()
+        self._link = link
+        self._num_stations = link.num_stations
+        num_channels = 3 * link.num_stations
+        if tare_strains is not None:
+            tare = np.asarray(tare_strains, dtype=float)
+            if tare.size != num_channels or not np.all(np.isfinite(tare)):
+                raise ValueError(
+                    f"FlexibleLinkEstimator: tare_strains has shape {tare.shape}; expected {num_channels} finite "
+                    f"strains, (N_e, 3) = ({link.num_stations}, 3) or (3·N_e,)"
+                )
+            tare_strains = tare.reshape(link.num_stations, 3)
+        self._tare = tare_strains
+        if shape_arc_lengths is None:
+            shape_arc_lengths = np.linspace(0.0, link.length, _NUM_SHAPE_POINTS)
+        shape = np.asarray(shape_arc_lengths, dtype=float).ravel()
+        if shape.size == 0:
+            raise ValueError(f"FlexibleLinkEstimator: shape_arc_lengths={shape_arc_lengths!r} must not be empty")
+        self._core = LinkEstimator(
+            link,
+            order=order,
+            selfweight=selfweight,
+            tare_strains=tare_strains,
+            axial_force_prior=axial_force_prior,
+            strain_noise=strain_noise,
+        )
+        # The shape evaluator validates the arc lengths; the pose needs the full strains only, hence "none".
+        self._shape_core = LinkEstimator(link, order=order, selfweight="none", shape_arc_lengths=shape)
+        self._order = order
+        self._selfweight = selfweight
+        self._sample_period = float(sample_period)
+        self._memo_key: bytes | None = None
+        self._memo: _Estimate | None = None
+
+        self._strains = self.DeclareVectorInputPort("strains", num_channels)
+        self._gravity: InputPort | None = None
+        self._tare_input: InputPort | None = None
+        tickets = {self._strains.ticket()}
+        if selfweight == "model":
+            self._gravity = self.DeclareVectorInputPort("gravity_C0", 3)
+            tickets.add(self._gravity.ticket())
+        elif selfweight == "tare":
+            self._tare_input = self.DeclareVectorInputPort("tare_strains", num_channels)
+            tickets.add(self._tare_input.ticket())
+
+        default = np.zeros(_STRAINS + num_channels)
+        default[_P] = [link.length, 0.0, 0.0]
+        default[_R] = np.eye(3).ravel()
+        self._last_valid = self.DeclareDiscreteState(default)
+        tickets.add(self.discrete_state_ticket(self._last_valid))
+        self._estimate = self.DeclareCacheEntry(
+            "estimate",
+            ValueProducer(allocate=lambda: Value(self._make_estimate(default, False)), calc=self._calc_estimate),
+            prerequisites_of_calc=tickets,
+        )
+        estimate = {self._estimate.ticket()}
+        self.DeclareAbstractOutputPort(
+            "X_C0Cn",
+            lambda: Value(RigidTransform()),
+            lambda context, out: out.set_value(self._estimate.Eval(context).X_C0Cn),
+            prerequisites_of_calc=estimate,
+        )
+        self.DeclareAbstractOutputPort(
+            "F_Cno_Cn",
+            lambda: Value(SpatialForce.Zero()),
+            lambda context, out: out.set_value(self._estimate.Eval(context).F_Cno_Cn),
+            prerequisites_of_calc=estimate,
+        )
+        self.DeclareAbstractOutputPort(
+            "F_Cno_C0",
+            lambda: Value(SpatialForce.Zero()),
+            lambda context, out: out.set_value(self._estimate.Eval(context).F_Cno_C0),
+            prerequisites_of_calc=estimate,
+        )
+        self._shape = self.DeclareCacheEntry(
+            "shape",
+            ValueProducer(allocate=lambda: AbstractValue.Make([RigidTransform()]), calc=self._calc_shape),
+            prerequisites_of_calc=estimate,
+        )
+        self.DeclareAbstractOutputPort(
+            "shape_C0",
+            lambda: AbstractValue.Make([RigidTransform()] * shape.size),
+            lambda context, out: out.set_value(self._shape.Eval(context)),
+            prerequisites_of_calc={self._shape.ticket()},
+        )
+        self.DeclareVectorOutputPort(
+            "valid",
+            1,
+            lambda context, out: out.SetAtIndex(0, 1.0 if self._estimate.Eval(context).valid else 0.0),
+            prerequisites_of_calc=estimate,
+        )
+        self.DeclarePeriodicDiscreteUpdateEvent(self._sample_period, 0.0, self._store_last_valid)
+
+    @staticmethod
+    def AddToBuilder(
+        *,
+        builder: DiagramBuilder,
+        link: FlexibleLinkParams,
+        strains_port: OutputPort,
+        gravity_C0_port: OutputPort | None = None,
+        tare_strains_port: OutputPort | None = None,
+        name: str | None = None,
+        **kwargs: object,
+    ) -> FlexibleLinkEstimator:
+        """Adds an estimator to `builder` and connects its inputs.
+
+        Args:
+            builder: the diagram builder.
+            link: the link (see the constructor).
+            strains_port: the gauges' `strains` output (size 3·N_e).
+            gravity_C0_port: gravity in {C0} (size 3); required when selfweight="model".
+            tare_strains_port: unloaded strains (size 3·N_e) for selfweight="tare"; optional.
+            name: system name; "flexible_link_estimator" if None.
+            kwargs: the constructor's keyword arguments (order, selfweight, shape_arc_lengths, tare_strains,
+                sample_period).
+        """
+        estimator = FlexibleLinkEstimator(link, **kwargs)  # type: ignore[arg-type]
+        if estimator.selfweight == "model" and gravity_C0_port is None:
+            raise ValueError("FlexibleLinkEstimator.AddToBuilder: selfweight='model' needs gravity_C0_port")
+        for port, port_name, mode in (
+            (gravity_C0_port, "gravity_C0", "model"),
+            (tare_strains_port, "tare_strains", "tare"),
+        ):
+            if port is not None and estimator.selfweight != mode:
+                raise ValueError(
+                    f"FlexibleLinkEstimator.AddToBuilder: {port_name}_port is only used with selfweight={mode!r}, "
+                    f"not selfweight={estimator.selfweight!r}"
+                )
+        builder.AddSystem(estimator)
+        estimator.set_name(name if name is not None else "flexible_link_estimator")
+        builder.Connect(strains_port, estimator.get_strains_input_port())
+        if gravity_C0_port is not None:
+            builder.Connect(gravity_C0_port, estimator.GetInputPort("gravity_C0"))
+        if tare_strains_port is not None:
+            builder.Connect(tare_strains_port, estimator.GetInputPort("tare_strains"))
+        return estimator
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def link(self) -> FlexibleLinkParams:
+        """The link."""
+        return self._link
+
+    @property
+    def order(self) -> str:
+        """The pose order ("first", "second" or "exact")."""
+        return self._order
+
+    @property
+    def selfweight(self) -> str:
+        """The self-weight mode ("none", "tare" or "model")."""
+        return self._selfweight
+
+    @property
+    def sample_period(self) -> float:
+        """Period of the last-valid-estimate update (s)."""
+        return self._sample_period
+
+    @property
+    def shape_arc_lengths(self) -> np.ndarray:
+        """Arc lengths of the `shape_C0` poses (m), shape (S,)."""
+        return self._shape_core.shape_arc_lengths.copy()
+
+    def get_strains_input_port(self) -> InputPort:
+        """The `strains` input port."""
+        return self._strains
+
+    # ------------------------------------------------------------------ computation
+    def _inputs(self, context: Context) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+        strains = self._strains.Eval(context)
+        gravity = None
+        tare = None
+        if self._gravity is not None:
+            if not self._gravity.HasValue(context):
+                raise RuntimeError(
+                    "FlexibleLinkEstimator: selfweight='model' needs the gravity_C0 input (m/s², in {C0}) connected"
+                )
+            gravity = self._gravity.Eval(context)
+        if self._tare_input is not None:
+            if self._tare_input.HasValue(context):
+                tare = self._tare_input.Eval(context).reshape(self._num_stations, 3)
+            elif self._tare is None:
+                raise RuntimeError(
+                    "FlexibleLinkEstimator: selfweight='tare' needs the tare_strains input connected or "
+                    "tare_strains given to the constructor"
+                )
+        return strains, gravity, tare
+
+    def _core_estimate(
+        self, strains: np.ndarray, gravity: np.ndarray | None, tare: np.ndarray | None
+    ) -> _Estimate | None:
+        """The estimate of one sample, or None if it is invalid. A pure function of the sample: the last sample
+        and its result are remembered, so re-evaluations of an unchanged sample (e.g. a plant stepping faster
+        than the gauges) cost a comparison."""
+        key = strains.tobytes()
+        if gravity is not None:
+            key += gravity.tobytes()
+        if tare is not None:
+            key += tare.tobytes()
+        if key == self._memo_key:
+            return self._memo
+        est = self._core.estimate(strains.reshape(self._num_stations, 3), gravity_C0=gravity, tare_strains=tare)
+        result = None
+        if est.valid[0]:
+            values = np.concatenate(
+                [est.p_C0Cno[0], est.R_C0Cn[0].ravel(), est.F_Cno_Cn[0], est.F_Cno_C0[0], [1.0], strains]
+            )
+            result = self._make_estimate(values, True)
+        self._memo_key, self._memo = key, result
+        return result
+
+    @staticmethod
+    def _make_estimate(values: np.ndarray, valid: bool) -> _Estimate:
+        return _Estimate(
+            values=values,
+            valid=valid,
+            X_C0Cn=RigidTransform(RotationMatrix(values[_R].reshape(3, 3)), values[_P]),
+            F_Cno_Cn=SpatialForce(values[_F_CN]),
+            F_Cno_C0=SpatialForce(values[_F_C0]),
+        )
+
+    def _calc_estimate(self, context: Context, value: AbstractValue) -> None:
+        estimate = self._core_estimate(*self._inputs(context))
+        if estimate is None:  # invalid: the last valid estimate (a copy of the state), flagged invalid
+            estimate = self._make_estimate(np.array(context.get_discrete_state(self._last_valid).get_value()), False)
+        value.set_value(estimate)
+
+    def _calc_shape(self, context: Context, value: AbstractValue) -> None:
+        estimate: _Estimate = self._estimate.Eval(context)
+        if estimate.values[_HAS_VALID] == 0.0:  # nothing valid yet: the undeformed link
+            points = [RigidTransform([s, 0.0, 0.0]) for s in self._shape_core.shape_arc_lengths]
+        else:
+            strains = estimate.values[_STRAINS:].reshape(self._num_stations, 3)
+            shape = self._shape_core.estimate(strains)
+            points = [
+                RigidTransform(RotationMatrix(R), p) for p, R in zip(shape.shape_p[0], shape.shape_R[0], strict=True)
+            ]
+        value.set_value(points)
+
+    def _store_last_valid(self, context: Context, discrete_state: DiscreteValues) -> None:
+        estimate: _Estimate = self._estimate.Eval(context)
+        if estimate.valid:
+            discrete_state.set_value(self._last_valid, estimate.values)

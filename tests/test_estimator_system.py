@@ -1,0 +1,225 @@
+"""Tests of `FlexibleLinkEstimator`: ports, equality with the core estimator, one computation per sample,
+self-weight inputs, dead gauges (re-fit, then valid = 0 with the last valid estimate held), errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from flexdrake.estimator import LinkEstimator
+from flexdrake.estimator_system import FlexibleLinkEstimator
+from flexdrake.params import FlexibleLinkParams
+
+GRAVITY_C0 = np.array([0.0, -9.81, 0.0])  # m/s²
+
+
+def _strains(link: FlexibleLinkParams, rng: np.random.Generator, scale: float = 0.02) -> np.ndarray:
+    """Strains of a random quadratic curvature (|κ| ~ `scale` rad/m, tip deflection ~ 2 cm), shape (N_e, 3)."""
+    s = link.station_arc_lengths
+    coefficients = scale * rng.standard_normal((3, 3))  # [component, power]
+    kappa = np.stack([np.polyval(c[::-1], s) for c in coefficients], axis=1)
+    return kappa * link.active_radii
+
+
+def _fixed(system: FlexibleLinkEstimator, strains: np.ndarray, **inputs: np.ndarray):
+    context = system.CreateDefaultContext()
+    system.GetInputPort("strains").FixValue(context, np.asarray(strains).ravel())
+    for name, value in inputs.items():
+        system.GetInputPort(name).FixValue(context, value)
+    return context
+
+
+def _outputs(system: FlexibleLinkEstimator, context) -> dict:
+    return {name: system.GetOutputPort(name).Eval(context) for name in ("X_C0Cn", "F_Cno_Cn", "F_Cno_C0", "valid")}
+
+
+def _wrench(F) -> np.ndarray:
+    return np.concatenate([F.rotational(), F.translational()])
+
+
+@pytest.mark.parametrize("selfweight", ["none", "tare", "model"])
+def test_ports(link: FlexibleLinkParams, selfweight: str) -> None:
+    tare = np.zeros((link.num_stations, 3))
+    system = FlexibleLinkEstimator(link, selfweight=selfweight, tare_strains=tare if selfweight == "tare" else None)
+    inputs = {"none": ["strains"], "tare": ["strains", "tare_strains"], "model": ["strains", "gravity_C0"]}
+    assert [system.get_input_port(i).get_name() for i in range(system.num_input_ports())] == inputs[selfweight]
+    assert system.GetInputPort("strains").size() == 3 * link.num_stations
+    if selfweight == "model":
+        assert system.GetInputPort("gravity_C0").size() == 3
+    if selfweight == "tare":
+        assert system.GetInputPort("tare_strains").size() == 3 * link.num_stations
+    names = [system.get_output_port(i).get_name() for i in range(system.num_output_ports())]
+    assert names == ["X_C0Cn", "F_Cno_Cn", "F_Cno_C0", "shape_C0", "valid"]
+    assert system.GetOutputPort("valid").size() == 1
+
+
+@pytest.mark.parametrize("order", ["first", "second", "exact"])
+def test_outputs_equal_core_estimate(link: FlexibleLinkParams, rng: np.random.Generator, order: str) -> None:
+    strains = _strains(link, rng)
+    system = FlexibleLinkEstimator(link, order=order, selfweight="model")
+    context = _fixed(system, strains, gravity_C0=GRAVITY_C0)
+    out = _outputs(system, context)
+    core = LinkEstimator(link, order=order, selfweight="model").estimate(strains, gravity_C0=GRAVITY_C0)
+    assert out["valid"][0] == 1.0
+    # Same numbers as the core (only copied through Drake types): round-off.
+    np.testing.assert_allclose(out["X_C0Cn"].translation(), core.p_C0Cno[0], atol=1e-15)
+    np.testing.assert_allclose(out["X_C0Cn"].rotation().matrix(), core.R_C0Cn[0], atol=1e-15)
+    np.testing.assert_allclose(_wrench(out["F_Cno_Cn"]), core.F_Cno_Cn[0], rtol=1e-14, atol=1e-12)
+    np.testing.assert_allclose(_wrench(out["F_Cno_C0"]), core.F_Cno_C0[0], rtol=1e-14, atol=1e-12)
+    # The two wrench outputs are one wrench in two frames: F_C0 = R_C0Cn F_Cn blockwise.
+    np.testing.assert_allclose(
+        _wrench(out["F_Cno_Cn"].Rotate(out["X_C0Cn"].rotation())), _wrench(out["F_Cno_C0"]), atol=1e-9
+    )
+
+
+def test_shape_output(link: FlexibleLinkParams, rng: np.random.Generator) -> None:
+    strains = _strains(link, rng)
+    s = np.linspace(0.0, link.length, 8)
+    system = FlexibleLinkEstimator(link, shape_arc_lengths=s)
+    np.testing.assert_array_equal(system.shape_arc_lengths, s)
+    context = _fixed(system, strains)
+    shape = system.GetOutputPort("shape_C0").Eval(context)
+    assert len(shape) == s.size and all(isinstance(X, RigidTransform) for X in shape)
+    np.testing.assert_allclose(shape[0].GetAsMatrix4(), np.eye(4), atol=1e-15)  # C(0) = C0
+    X_C0Cn = system.GetOutputPort("X_C0Cn").Eval(context)
+    np.testing.assert_allclose(shape[-1].GetAsMatrix4(), X_C0Cn.GetAsMatrix4(), atol=1e-14)  # C(L) = Cn
+    core = LinkEstimator(link, shape_arc_lengths=s).estimate(strains)
+    np.testing.assert_allclose([X.translation() for X in shape], core.shape_p[0], atol=1e-15)
+    # Default: 21 points from 0 to L.
+    np.testing.assert_allclose(FlexibleLinkEstimator(link).shape_arc_lengths, np.linspace(0, link.length, 21))
+
+
+def test_one_computation_serves_every_output(link: FlexibleLinkParams, rng: np.random.Generator) -> None:
+    system = FlexibleLinkEstimator(link)
+    calls = []
+    estimate = system._core.estimate
+    system._core.estimate = lambda *args, **kwargs: calls.append(1) or estimate(*args, **kwargs)
+    strains = _strains(link, rng)
+    context = _fixed(system, strains)
+    for _ in range(3):
+        _outputs(system, context)
+        system.GetOutputPort("shape_C0").Eval(context)
+    assert len(calls) == 1
+    system.GetInputPort("strains").FixValue(context, 2.0 * strains.ravel())  # a new sample: one more
+    _outputs(system, context)
+    assert len(calls) == 2
+    # A simulation that holds the same sample: the periodic update re-evaluates, the core does not re-run.
+    simulator = Simulator(system, context)
+    simulator.AdvanceTo(0.0105)
+    assert len(calls) == 2
+
+
+def test_model_selfweight_needs_gravity(link: FlexibleLinkParams, rng: np.random.Generator) -> None:
+    system = FlexibleLinkEstimator(link, selfweight="model")
+    context = _fixed(system, _strains(link, rng))
+    with pytest.raises(RuntimeError, match="gravity_C0"):
+        system.GetOutputPort("X_C0Cn").Eval(context)
+
+
+def test_tare_input_overrides_constructor(link: FlexibleLinkParams, rng: np.random.Generator) -> None:
+    strains, tare_a, tare_b = (_strains(link, rng) for _ in range(3))
+    system = FlexibleLinkEstimator(link, selfweight="tare", tare_strains=tare_a)
+    context = _fixed(system, strains)
+    core = LinkEstimator(link, selfweight="tare")
+    F = _wrench(system.GetOutputPort("F_Cno_C0").Eval(context))
+    np.testing.assert_allclose(F, core.estimate(strains, tare_strains=tare_a).F_Cno_C0[0], rtol=1e-14, atol=1e-12)
+    system.GetInputPort("tare_strains").FixValue(context, tare_b.ravel())
+    F = _wrench(system.GetOutputPort("F_Cno_C0").Eval(context))
+    np.testing.assert_allclose(F, core.estimate(strains, tare_strains=tare_b).F_Cno_C0[0], rtol=1e-14, atol=1e-12)
+    no_tare = FlexibleLinkEstimator(link, selfweight="tare")
+    with pytest.raises(RuntimeError, match="tare_strains"):
+        no_tare.GetOutputPort("F_Cno_C0").Eval(_fixed(no_tare, strains))
+
+
+def test_one_dead_station_is_refit_like_the_core(link: FlexibleLinkParams, rng: np.random.Generator) -> None:
+    strains = _strains(link, rng)
+    strains[2, 1] = np.nan  # station 2's ε_y bridge is dead: the core drops station 2 and fits the other three
+    system = FlexibleLinkEstimator(link, selfweight="model")
+    out = _outputs(system, _fixed(system, strains, gravity_C0=GRAVITY_C0))
+    core = LinkEstimator(link, selfweight="model").estimate(strains, gravity_C0=GRAVITY_C0)
+    assert core.valid[0] and out["valid"][0] == 1.0
+    np.testing.assert_allclose(out["X_C0Cn"].translation(), core.p_C0Cno[0], atol=1e-15)
+    np.testing.assert_allclose(_wrench(out["F_Cno_C0"]), core.F_Cno_C0[0], rtol=1e-14, atol=1e-12)
+
+
+def test_invalid_sample_holds_last_valid_estimate(link: FlexibleLinkParams, rng: np.random.Generator) -> None:
+    good = _strains(link, rng)
+    bad = good.copy()
+    bad[[0, 3], 0] = np.nan  # two stations dead: 2 stations cannot fit order 2
+    assert not LinkEstimator(link).estimate(bad).valid[0]
+    system = FlexibleLinkEstimator(link, sample_period=1e-3)
+
+    # Before any valid sample: the undeformed link and zero wrench, valid = 0, no NaN.
+    out = _outputs(system, _fixed(system, bad))
+    assert out["valid"][0] == 0.0
+    np.testing.assert_array_equal(out["X_C0Cn"].GetAsMatrix4(), RigidTransform([link.length, 0, 0]).GetAsMatrix4())
+    np.testing.assert_array_equal(_wrench(out["F_Cno_C0"]), np.zeros(6))
+
+    # In a simulation: valid samples, then dead gauges. The outputs hold the last valid estimate.
+    simulator = Simulator(system)
+    context = simulator.get_mutable_context()
+    system.GetInputPort("strains").FixValue(context, good.ravel())
+    simulator.AdvanceTo(0.0035)
+    valid_out = _outputs(system, context)
+    valid_shape = system.GetOutputPort("shape_C0").Eval(context)
+    system.GetInputPort("strains").FixValue(context, bad.ravel())
+    simulator.AdvanceTo(0.0075)
+    held = _outputs(system, context)
+    assert held["valid"][0] == 0.0
+    np.testing.assert_array_equal(held["X_C0Cn"].GetAsMatrix4(), valid_out["X_C0Cn"].GetAsMatrix4())
+    np.testing.assert_array_equal(_wrench(held["F_Cno_Cn"]), _wrench(valid_out["F_Cno_Cn"]))
+    np.testing.assert_array_equal(_wrench(held["F_Cno_C0"]), _wrench(valid_out["F_Cno_C0"]))
+    held_shape = system.GetOutputPort("shape_C0").Eval(context)
+    for X_held, X_valid in zip(held_shape, valid_shape, strict=True):
+        np.testing.assert_array_equal(X_held.GetAsMatrix4(), X_valid.GetAsMatrix4())
+    # And recovers as soon as the gauges do.
+    system.GetInputPort("strains").FixValue(context, 0.5 * good.ravel())
+    recovered = _outputs(system, context)
+    assert recovered["valid"][0] == 1.0
+    expected = LinkEstimator(link).estimate(0.5 * good)
+    np.testing.assert_allclose(recovered["X_C0Cn"].translation(), expected.p_C0Cno[0], atol=1e-15)
+
+
+def test_add_to_builder_connects_inputs(link: FlexibleLinkParams, rng: np.random.Generator) -> None:
+    strains = _strains(link, rng)
+    builder = DiagramBuilder()
+    source = builder.AddSystem(ConstantVectorSource(strains.ravel()))
+    gravity = builder.AddSystem(ConstantVectorSource(GRAVITY_C0))
+    system = FlexibleLinkEstimator.AddToBuilder(
+        builder=builder,
+        link=link,
+        strains_port=source.get_output_port(),
+        gravity_C0_port=gravity.get_output_port(),
+        selfweight="model",
+        order="first",
+    )
+    assert system.get_name() == "flexible_link_estimator" and system.order == "first"
+    diagram = builder.Build()
+    context = system.GetMyContextFromRoot(diagram.CreateDefaultContext())
+    expected = LinkEstimator(link, order="first", selfweight="model").estimate(strains, gravity_C0=GRAVITY_C0)
+    np.testing.assert_allclose(
+        system.GetOutputPort("X_C0Cn").Eval(context).translation(), expected.p_C0Cno[0], atol=1e-15
+    )
+    with pytest.raises(ValueError, match="gravity_C0_port"):
+        FlexibleLinkEstimator.AddToBuilder(
+            builder=DiagramBuilder(), link=link, strains_port=source.get_output_port(), selfweight="model"
+        )
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"order": "third"}, "order='third'"),
+        ({"selfweight": "tared"}, "selfweight='tared'"),
+        ({"sample_period": 0.0}, "sample_period=0.0"),
+        ({"tare_strains": np.zeros(5)}, "tare_strains"),
+        ({"shape_arc_lengths": [0.0, 2.0]}, "shape_arc_lengths"),
+    ],
+)
+def test_constructor_errors_name_the_parameter(link: FlexibleLinkParams, kwargs: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        FlexibleLinkEstimator(link, **kwargs)
