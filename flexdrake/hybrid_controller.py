@@ -1,0 +1,313 @@
+"""A reference hybrid position/force controller (Raibert–Craig) acting through the flexible link's estimates.
+
+Task frame T is rigidly attached to the endpoint, X_WT = X_WCn · X_CnT; its desired pose X_WT_desired comes from a
+trajectory, and a 6-axis selection (in the axes of the desired task frame, Drake's [rotation; translation] order)
+makes each axis force- or motion-controlled. With S the selection and everything expressed in T_desired:
+
+    motion:  W_m = K_p e_X + K_i ∫e_X + K_d (V_desired − V)             (PID on the estimated pose X_WCn)
+    force:   W_f = F_desired + k_f (F_desired − F_press) + k_i ∫(F_desired − F_press) − D V
+    τ = J_WTᵀ · [S W_f + (I − S) W_m]  +  τ_gravity(q)  +  N(q) (−d_null v)          (saturated at effort limits)
+
+W is the wrench the arm applies **on the environment** through the endpoint (it drives the endpoint in free space
+and presses with it in contact). Sign convention: the estimators output F_Cno_W, the wrench the environment applies
+**on the link**; the press wrench is its negative, F_press = −F_Cno_W (shifted to T's origin). So "press 10 N down
+onto the table" is F_desired_T = [0, 0, 0, 0, 0, −10] when T's z axis points up (away from the table).
+
+Anti-windup: both integrators are clamped, and they do not integrate during a step whose torque saturated.
+Faults: while `valid` is 0, the estimates are not used at all. The controller holds the joint positions it had
+when the estimates became invalid (joint-space PD plus gravity) and freezes both integrators. The motion targets
+held are the last command's; when `valid` returns, the task-space law resumes from the frozen integrators.
+
+The controller is a discrete system at `control_period`: each update computes the torque from the inputs and stores
+it; the `actuation` output is that stored torque (zero-order hold, as on hardware).
+"""
+
+import dataclasses as dc
+import typing
+
+import numpy as np
+from pydrake.common.value import AbstractValue, Value
+from pydrake.math import RigidTransform
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import Frame, JacobianWrtVariable
+from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
+
+from flexdrake.params import FlexibleLinkParams
+from flexdrake.spatial import so3_log
+
+__all__ = ["HybridControllerGains", "HybridPositionForceController"]
+
+
+@dc.dataclass
+class HybridControllerGains:
+    """Gains of `HybridPositionForceController` (SI units; loadable with yaml_load_typed)."""
+
+    kp_translation: float = 1500.0
+    """Motion axes, translation: stiffness (N/m)."""
+    kp_rotation: float = 60.0
+    """Motion axes, rotation: stiffness (N·m/rad)."""
+    ki_translation: float = 3000.0
+    """Motion axes, translation: integral gain (N/(m·s)); removes the steady friction drag while sliding."""
+    ki_rotation: float = 60.0
+    """Motion axes, rotation: integral gain (N·m/(rad·s))."""
+    kd_translation: float = 120.0
+    """Motion axes, translation: damping (N·s/m)."""
+    kd_rotation: float = 6.0
+    """Motion axes, rotation: damping (N·m·s/rad)."""
+    kf: float = 0.5
+    """Force axes: proportional gain on the force error (N per N, dimensionless)."""
+    ki_force: float = 8.0
+    """Force axes: integral gain on the force error (1/s)."""
+    force_damping_translation: float = 150.0
+    """Force axes, translation: velocity damping (N·s/m); limits the approach speed in free space."""
+    force_damping_rotation: float = 6.0
+    """Force axes, rotation: velocity damping (N·m·s/rad)."""
+    integral_limit_force: float = 30.0
+    """Anti-windup clamp of each translational integral term (N)."""
+    integral_limit_moment: float = 5.0
+    """Anti-windup clamp of each rotational integral term (N·m)."""
+    null_space_damping: float = 2.0
+    """Joint damping in the null space of J_WTᵀ (N·m·s/rad)."""
+    hold_kp: float = 300.0
+    """Joint-space hold stiffness while the estimates are invalid (N·m/rad)."""
+    hold_kd: float = 30.0
+    """Joint-space hold damping while the estimates are invalid (N·m·s/rad)."""
+
+    def validate(self) -> None:
+        for f in dc.fields(self):
+            value = getattr(self, f.name)
+            if not np.isfinite(value) or value < 0:
+                raise ValueError(f"HybridControllerGains: {f.name}={value!r}; expected a finite value >= 0")
+
+
+def _shift_wrench(F: np.ndarray, p_AB: np.ndarray) -> np.ndarray:
+    """Wrench [m; f] about point A -> about point B, with p_AB from A to B (same expressed-in frame)."""
+    return np.concatenate([F[:3] - np.cross(p_AB, F[3:]), F[3:]])
+
+
+class HybridPositionForceController(LeafSystem):
+    """Raibert–Craig hybrid position/force control of the endpoint of a flexible link (see module docstring).
+
+    .. pydrake_system::
+
+        name: HybridPositionForceController
+        input_ports:
+        - arm_state
+        - X_WCn
+        - F_Cno_W
+        - J_WCn
+        - valid
+        - X_WT_desired
+        - V_WT_desired
+        - F_desired_T
+        - force_selection
+        output_ports:
+        - actuation
+
+    Args:
+        control_plant: the arm's model (finalised, nq == nv), for gravity compensation and effort limits.
+        flange_frame: the frame of `control_plant` to which the link's base is fixed.
+        X_FC0: pose of the link base {C0} in the flange frame.
+        link: if given, the link's own weight (q L, at the middle of the undeformed link) is compensated too,
+            through the flange; the arm-only control plant does not know about it.
+        X_CnT: task frame T in the endpoint frame (e.g. a rotation so that T's z is the pressing direction).
+        gains: `HybridControllerGains`.
+        force_selection: default 6-axis selection [rx, ry, rz, x, y, z] in T (True = force-controlled), used when
+            the `force_selection` input is not connected.
+        control_period: update period (s).
+
+    Inputs: `arm_state` [q; v]; `X_WCn` (RigidTransform); `F_Cno_W` (SpatialForce, on the link, about Cno, world
+    components); `J_WCn` (6 × n ndarray, rows [ω; v]; optional: when unconnected it is computed from the control
+    plant for the point of the flange body at X_WCn's origin); `valid` (1 = the estimates may be used);
+    `X_WT_desired` (RigidTransform); `V_WT_desired` (6, [ω; v] of T in world, optional, default zero);
+    `F_desired_T` (6, the press wrench [m; f] at T's origin in T_desired axes); `force_selection` (6, 0/1,
+    optional).
+    Output: `actuation` (n, N·m), saturated at the control plant's effort limits.
+    """
+
+    def __init__(
+        self,
+        control_plant: MultibodyPlant,
+        *,
+        flange_frame: Frame | str,
+        X_FC0: RigidTransform,
+        link: FlexibleLinkParams | None = None,
+        X_CnT: RigidTransform | None = None,
+        gains: HybridControllerGains | None = None,
+        force_selection: typing.Sequence[bool] = (False, False, False, False, False, True),
+        control_period: float = 1e-3,
+    ) -> None:
+        super().__init__()
+        if not control_plant.is_finalized():
+            raise ValueError("HybridPositionForceController: control_plant must be finalised")
+        if not control_period > 0:
+            raise ValueError(f"HybridPositionForceController: control_period={control_period!r}; expected > 0")
+        selection = np.asarray(force_selection, dtype=float)
+        if selection.shape != (6,):
+            raise ValueError(
+                f"HybridPositionForceController: force_selection={force_selection!r}; expected 6 flags "
+                "[rx, ry, rz, x, y, z]"
+            )
+        self._gains = gains or HybridControllerGains()
+        self._gains.validate()
+        self._plant = control_plant
+        self._plant_context = control_plant.CreateDefaultContext()
+        self._n = control_plant.num_velocities()
+        if control_plant.num_positions() != self._n:
+            raise ValueError("HybridPositionForceController: the control plant must have nq == nv (an arm)")
+        if isinstance(flange_frame, str):
+            flange_frame = control_plant.GetFrameByName(flange_frame)
+        self._flange = flange_frame
+        self._X_FC0 = X_FC0
+        # The link's weight, as a force at its undeformed centroid, in the flange frame.
+        self._link_weight = 0.0 if link is None else link.mass
+        self._p_F_link_centroid = X_FC0 @ np.array([0.0 if link is None else 0.5 * link.length, 0.0, 0.0])
+        self._gravity_W = control_plant.gravity_field().gravity_vector()
+        self._X_CnT = X_CnT or RigidTransform()
+        self._default_selection = selection
+        self._effort = self._effort_limits(control_plant)
+        self._period = control_period
+        g = self._gains
+        self._kp = np.array([g.kp_rotation] * 3 + [g.kp_translation] * 3)
+        self._ki = np.array([g.ki_rotation] * 3 + [g.ki_translation] * 3)
+        self._kd = np.array([g.kd_rotation] * 3 + [g.kd_translation] * 3)
+        self._df = np.array([g.force_damping_rotation] * 3 + [g.force_damping_translation] * 3)
+        self._ilim = np.array([g.integral_limit_moment] * 3 + [g.integral_limit_force] * 3)
+
+        n = self._n
+        self._arm_state = self.DeclareVectorInputPort("arm_state", 2 * n)
+        self._X_WCn = self.DeclareAbstractInputPort("X_WCn", Value(RigidTransform()))
+        self._F_Cno_W = self.DeclareAbstractInputPort("F_Cno_W", Value(SpatialForce.Zero()))
+        self._J_WCn = self.DeclareAbstractInputPort("J_WCn", AbstractValue.Make(np.zeros((6, n))))
+        self._valid = self.DeclareVectorInputPort("valid", 1)
+        self._X_WT_desired = self.DeclareAbstractInputPort("X_WT_desired", Value(RigidTransform()))
+        self._V_WT_desired = self.DeclareVectorInputPort("V_WT_desired", 6)
+        self._F_desired_T = self.DeclareVectorInputPort("F_desired_T", 6)
+        self._selection = self.DeclareVectorInputPort("force_selection", 6)
+        # State: [τ (n), motion integral (6), force integral (6), q_hold (n), hold_active (1), last selection (6)]
+        self._layout = np.cumsum([0, n, 6, 6, n, 1, 6])
+        self._state = self.DeclareDiscreteState(int(self._layout[-1]))
+        self.DeclarePeriodicDiscreteUpdateEvent(control_period, 0.0, self._update)
+        # The first torque is computed at initialisation, so the arm does not drop for one period.
+        self.DeclareInitializationDiscreteUpdateEvent(self._update)
+        self.DeclareVectorOutputPort(
+            "actuation",
+            BasicVector(n),
+            lambda context, out: out.SetFromVector(self._slice(context.get_discrete_state_vector().value(), 0)),
+            prerequisites_of_calc={self.xd_ticket()},
+        )
+
+    @staticmethod
+    def _effort_limits(plant: MultibodyPlant) -> np.ndarray:
+        limits = np.full(plant.num_velocities(), np.inf)
+        for index in plant.GetJointActuatorIndices():
+            actuator = plant.get_joint_actuator(index)
+            limit = actuator.effort_limit()
+            limits[actuator.joint().velocity_start()] = limit if np.isfinite(limit) and limit > 0 else np.inf
+        return limits
+
+    def _point_jacobian(self, p_WP: np.ndarray) -> np.ndarray:
+        """6 × n spatial Jacobian of the point of the flange body at p_WP (plant context already at q)."""
+        world = self._plant.world_frame()
+        p_FP = self._plant.CalcRelativeTransform(self._plant_context, self._flange, world) @ p_WP
+        return self._plant.CalcJacobianSpatialVelocity(
+            self._plant_context, JacobianWrtVariable.kV, self._flange, p_FP, world, world
+        )
+
+    def _gravity_compensation(self) -> np.ndarray:
+        """Torques that hold the arm (and the link's weight, if known) against gravity at the current q."""
+        tau = -self._plant.CalcGravityGeneralizedForces(self._plant_context)
+        if self._link_weight:
+            J = self._plant.CalcJacobianTranslationalVelocity(
+                self._plant_context,
+                JacobianWrtVariable.kV,
+                self._flange,
+                self._p_F_link_centroid,
+                self._plant.world_frame(),
+                self._plant.world_frame(),
+            )
+            tau -= J.T @ (self._link_weight * self._gravity_W)
+        return tau
+
+    def _slice(self, x: np.ndarray, k: int) -> np.ndarray:
+        return x[self._layout[k] : self._layout[k + 1]]
+
+    @property
+    def gains(self) -> HybridControllerGains:
+        return self._gains
+
+    def _input_or(self, port, context: Context, default: np.ndarray) -> np.ndarray:
+        return port.Eval(context) if port.HasValue(context) else default
+
+    def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
+        x = context.get_discrete_state_vector().value().copy()
+        tau_prev = self._slice(x, 0)
+        I_m, I_f = self._slice(x, 1).copy(), self._slice(x, 2).copy()
+        q_hold, hold_active = self._slice(x, 3).copy(), self._slice(x, 4)[0] > 0.5
+        n = self._n
+        state = self._arm_state.Eval(context)
+        q, v = state[:n], state[n:]
+        self._plant.SetPositions(self._plant_context, q)
+        tau_g = self._gravity_compensation()
+        saturated = bool(np.any(np.abs(tau_prev) >= self._effort - 1e-9))
+
+        valid = self._valid.Eval(context)[0] > 0.5
+        if not valid:
+            if not hold_active:
+                q_hold = q.copy()
+            tau = tau_g + self._gains.hold_kp * (q_hold - q) - self._gains.hold_kd * v
+            hold_active = True
+        else:
+            hold_active = False
+            S = self._input_or(self._selection, context, self._default_selection)
+            S = (S > 0.5).astype(float)
+            prev_S = self._slice(x, 5)
+            # An axis switching between motion and force control starts its new integrator from zero.
+            switched = S != prev_S
+            I_m[switched] = 0.0
+            I_f[switched] = 0.0
+            X_WT = self._X_WCn.Eval(context) @ self._X_CnT
+            X_WTd = self._X_WT_desired.Eval(context)
+            R_WTd = X_WTd.rotation().matrix()
+            J_WCn = (
+                self._J_WCn.Eval(context)
+                if self._J_WCn.HasValue(context)
+                else self._point_jacobian(self._X_WCn.Eval(context).translation())
+            )
+            # Jacobian of T's origin (a point fixed to the same body as the endpoint): v_T = v_Cn + ω × p_CnT.
+            p_CnT_W = X_WT.translation() - self._X_WCn.Eval(context).translation()
+            J_WT = J_WCn.copy()
+            J_WT[3:] = J_WCn[3:] - np.cross(p_CnT_W, J_WCn[:3].T).T
+            # Everything below in T_desired axes.
+            blockT = np.kron(np.eye(2), R_WTd.T)
+            V_T = blockT @ (J_WT @ v)
+            V_des = blockT @ self._input_or(self._V_WT_desired, context, np.zeros(6))
+            e_rot = so3_log(R_WTd @ X_WT.rotation().matrix().T)
+            e_X = blockT @ np.concatenate([e_rot, X_WTd.translation() - X_WT.translation()])
+            F = self._F_Cno_W.Eval(context)
+            F_on_link_W = _shift_wrench(np.concatenate([F.rotational(), F.translational()]), p_CnT_W)
+            F_press = -(blockT @ F_on_link_W)
+            F_des = self._F_desired_T.Eval(context)
+            e_F = F_des - F_press
+            if not saturated:
+                I_m = np.clip(I_m + self._ki * e_X * self._period, -self._ilim, self._ilim)
+                I_f = np.clip(I_f + self._gains.ki_force * e_F * self._period, -self._ilim, self._ilim)
+            I_m *= 1.0 - S
+            I_f *= S
+            W_m = self._kp * e_X + I_m + self._kd * (V_des - V_T)
+            W_f = F_des + self._gains.kf * e_F + I_f - self._df * V_T
+            W_W = blockT.T @ (S * W_f + (1.0 - S) * W_m)
+            tau = J_WT.T @ W_W + tau_g
+            # Damping in the null space of J_WTᵀ (empty for a 6-DoF arm away from singularities).
+            JJt = J_WT @ J_WT.T + 1e-6 * np.eye(6)
+            N = np.eye(n) - J_WT.T @ np.linalg.solve(JJt, J_WT)
+            tau += N @ (-self._gains.null_space_damping * v)
+            x[self._layout[5] : self._layout[6]] = S
+        tau = np.clip(tau, -self._effort, self._effort)
+        x[:n] = tau
+        x[self._layout[1] : self._layout[2]] = I_m
+        x[self._layout[2] : self._layout[3]] = I_f
+        x[self._layout[3] : self._layout[4]] = q_hold
+        x[self._layout[4]] = 1.0 if hold_active else 0.0
+        discrete_state.set_value(x)

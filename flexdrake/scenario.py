@@ -1,0 +1,180 @@
+"""Scenarios: one YAML document describes a whole run (arm, link, gauges, plant, controller, schedule, outputs).
+
+Every dataclass here loads with `pydrake.common.yaml.yaml_load_typed`; defaults are layered: the dataclass defaults,
+then an optional `base` document, then the scenario's own keys (`load_scenario`). Loading never mutates the caller's
+objects. (No `from __future__ import annotations` here: the YAML loader reads the field types at run time.)
+"""
+
+import copy
+import dataclasses as dc
+import typing
+from pathlib import Path
+
+import numpy as np
+from pydrake.common.yaml import yaml_load_typed
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.multibody.plant import MultibodyPlantConfig
+
+from flexdrake.hybrid_controller import HybridControllerGains
+from flexdrake.loads import LoadStep
+from flexdrake.models import MODELS_DIR
+from flexdrake.params import FlexibleLinkParams
+from flexdrake.strain_gauges import GaugeNoiseConfig
+from flexdrake.task_schedule import TaskSchedule
+
+__all__ = [
+    "ArmConfig",
+    "EstimatorConfig",
+    "LinkConfig",
+    "PoseConfig",
+    "Scenario",
+    "TableConfig",
+    "load_scenario",
+]
+
+
+@dc.dataclass
+class PoseConfig:
+    """A rigid transform as translation (m) and roll-pitch-yaw (rad)."""
+
+    xyz: list[float] = dc.field(default_factory=lambda: [0.0, 0.0, 0.0])
+    rpy: list[float] = dc.field(default_factory=lambda: [0.0, 0.0, 0.0])
+
+    def to_rigid_transform(self) -> RigidTransform:
+        return RigidTransform(RollPitchYaw(self.rpy), np.asarray(self.xyz, dtype=float))
+
+
+@dc.dataclass
+class ArmConfig:
+    """The rigid arm."""
+
+    model: str = "package://flexdrake/ur5e/ur5e.urdf"
+    """URDF/SDF of the arm (a `package://` URL or a file path); one model instance with actuated joints."""
+    name: str = "ur5e"
+    """Model instance name; station ports are `{name}.actuation` and `{name}.state`."""
+    base_frame: str = "base_link"
+    """Frame of the arm welded to the world."""
+    flange_frame: str = "flange"
+    """Frame of the arm to which the link's base {C0} is fixed."""
+    X_WB: PoseConfig = dc.field(default_factory=PoseConfig)
+    """Pose of the arm base in the world."""
+    initial_flange_pose: PoseConfig | None = None
+    """If given, the initial joint positions are solved for this flange pose (from `q0`); else `q0` is used."""
+    q0: list[float] = dc.field(default_factory=lambda: [0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0])
+    """Initial joint positions (rad), and the IK seed."""
+
+
+@dc.dataclass
+class LinkConfig:
+    """The flexible link: its parameter file and its simulation model."""
+
+    file: str = "links/paper_link.yaml"
+    """Link parameter file: relative to models/, or absolute."""
+    num_segments: int = 20
+    """Lumped segments of the simulated link."""
+    damping_ratio: float = 0.03
+    """First-mode damping ratio of the simulated link."""
+    X_FC0: PoseConfig = dc.field(default_factory=lambda: PoseConfig(xyz=[0.0, 0.0, 0.02], rpy=[0.0, -1.5708, 0.0]))
+    """Pose of the link base {C0} in the flange frame (default: link axis along the flange's z, 2 cm adapter)."""
+    probe_radius: float | None = 0.01
+    """Radius of the collision sphere at the endpoint (m); None for no probe."""
+    probe_friction: float = 0.2
+    """Coulomb friction coefficient of the probe (combined with the table's by Drake's rule)."""
+
+    def load_params(self) -> FlexibleLinkParams:
+        path = Path(self.file)
+        if not path.is_absolute():
+            path = MODELS_DIR / path
+        return FlexibleLinkParams.from_yaml(path)
+
+
+@dc.dataclass
+class EstimatorConfig:
+    """flexdrake's estimator settings."""
+
+    order: str = "second"
+    """Pose order: first, second, exact."""
+    selfweight: str = "model"
+    """Self-weight handling: none, tare, model (model uses gravity from the arm's kinematics)."""
+    sample_period: float = 1e-3
+    """Gauge sample period (s); the estimator runs at the same rate."""
+    axial_force_prior: float | None = None
+    """σ (N) of a zero-mean prior on the poorly observable axial force; None = plain least squares."""
+    strain_noise: float = 1e-6
+    """σ_ε of the gauges assumed by that prior (strain)."""
+
+
+@dc.dataclass
+class TableConfig:
+    """A table to push against."""
+
+    enabled: bool = False
+    X_WT: PoseConfig = dc.field(default_factory=PoseConfig)
+    """Pose of the table-top surface frame (z up) in the world."""
+
+
+@dc.dataclass
+class Scenario:
+    """One run."""
+
+    name: str = "scenario"
+    """Scenario name; outputs go to `{output_folder}/{name}`."""
+    random_seed: int = 0
+    """Seeds every random draw (gauge noise)."""
+    simulation_duration: float = 5.0
+    """Simulated time (s); 0 means the schedule's duration."""
+    output_folder: str = "out"
+    """Where runs write their results."""
+    plant_config: MultibodyPlantConfig = dc.field(
+        default_factory=lambda: MultibodyPlantConfig(time_step=1e-3, discrete_contact_approximation="lagged")
+    )
+    arm: ArmConfig = dc.field(default_factory=ArmConfig)
+    link: LinkConfig = dc.field(default_factory=LinkConfig)
+    gauges: GaugeNoiseConfig = dc.field(default_factory=GaugeNoiseConfig)
+    estimator: EstimatorConfig = dc.field(default_factory=EstimatorConfig)
+    controller: HybridControllerGains = dc.field(default_factory=HybridControllerGains)
+    schedule: TaskSchedule = dc.field(default_factory=TaskSchedule)
+    table: TableConfig = dc.field(default_factory=TableConfig)
+    loads: list[LoadStep] = dc.field(default_factory=list)
+    """Weights hung on the paper's extension bar at the tip, in turn (static_load); empty for none."""
+    visualization_fps: float = 32.0
+    """Frame rate of the Meshcat recording (Hz)."""
+    extra: dict[str, float] = dc.field(default_factory=dict)
+    """Simulation-specific numbers (documented by each sims/ script)."""
+
+    @property
+    def duration(self) -> float:
+        return self.simulation_duration if self.simulation_duration > 0 else self.schedule.duration
+
+    def output_dir(self) -> Path:
+        return Path(self.output_folder) / self.name
+
+
+def load_scenario(
+    *,
+    filename: str | Path | None = None,
+    data: str | None = None,
+    scenario_name: str | None = None,
+    defaults: Scenario | None = None,
+) -> Scenario:
+    """Loads a scenario from a YAML file or text, layered over `defaults` (or the dataclass defaults).
+
+    With `scenario_name`, the document is a map of named scenarios and that one is loaded. The returned scenario is a
+    new object; `defaults` is not modified.
+    """
+    if (filename is None) == (data is None):
+        raise ValueError("load_scenario: give exactly one of filename= or data=")
+    base = copy.deepcopy(defaults) if defaults is not None else Scenario()
+    kwargs: dict[str, typing.Any] = {"schema": Scenario, "defaults": base, "child_name": scenario_name}
+    if filename is not None:
+        if not Path(filename).is_file():
+            raise FileNotFoundError(f"load_scenario: no such file {str(filename)!r}")
+        kwargs["filename"] = str(filename)
+    else:
+        kwargs["data"] = data
+    scenario = yaml_load_typed(**kwargs)
+    if scenario_name is not None and scenario.name == "scenario":
+        scenario.name = scenario_name
+    scenario.schedule.validate()
+    scenario.controller.validate()
+    return scenario

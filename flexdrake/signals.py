@@ -1,0 +1,140 @@
+"""Small systems for evaluation and logging: simulation truth, contact force, and abstract-to-vector converters.
+
+Truth systems read the simulation plant (body poses, contact results); they exist to evaluate estimators and are
+never wired into an estimator or a controller by the library.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import AbstractValue, Value
+from pydrake.geometry import GeometryId
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.plant import ContactResults, MultibodyPlant
+from pydrake.multibody.tree import Frame
+from pydrake.systems.framework import BasicVector, Context, LeafSystem, ValueProducer
+
+__all__ = ["ContactForceSensor", "FramePoseTruth", "PoseToVector", "SpatialForceToVector"]
+
+
+class FramePoseTruth(LeafSystem):
+    """The true world pose of a frame of the simulation plant (for evaluation only).
+
+    .. pydrake_system::
+
+        name: FramePoseTruth
+        input_ports:
+        - body_poses
+        output_ports:
+        - X_WF
+    """
+
+    def __init__(self, plant: MultibodyPlant, frame: Frame) -> None:
+        super().__init__()
+        self._body_index = int(frame.body().index())
+        self._X_BF = frame.GetFixedPoseInBodyFrame()
+        self._poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self.DeclareAbstractOutputPort(
+            "X_WF",
+            lambda: Value(RigidTransform()),
+            lambda c, out: out.set_value(self._poses.Eval(c)[self._body_index] @ self._X_BF),
+            prerequisites_of_calc={self._poses.ticket()},
+        )
+
+
+class ContactForceSensor(LeafSystem):
+    """Total contact force on one geometry (e.g. the probe tip), in world components (for evaluation only).
+
+    .. pydrake_system::
+
+        name: ContactForceSensor
+        input_ports:
+        - contact_results
+        output_ports:
+        - f_W
+        - in_contact
+
+    `f_W` (3, N) is the force that the other bodies apply on the geometry's body through contacts of that geometry
+    (point contact); `in_contact` is 1 while any such contact exists.
+    """
+
+    def __init__(self, plant: MultibodyPlant, geometry: GeometryId) -> None:
+        super().__init__()
+        self._geometry = geometry
+        self._results = self.DeclareAbstractInputPort("contact_results", AbstractValue.Make(ContactResults()))
+        cache = self.DeclareCacheEntry(
+            "force",
+            ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(4)), calc=self._calc),
+            prerequisites_of_calc={self._results.ticket()},
+        )
+        self.DeclareVectorOutputPort(
+            "f_W", 3, lambda c, out: out.SetFromVector(cache.Eval(c)[:3]), prerequisites_of_calc={cache.ticket()}
+        )
+        self.DeclareVectorOutputPort(
+            "in_contact",
+            1,
+            lambda c, out: out.SetAtIndex(0, cache.Eval(c)[3]),
+            prerequisites_of_calc={cache.ticket()},
+        )
+
+    def _calc(self, context: Context, value: AbstractValue) -> None:
+        results: ContactResults = self._results.Eval(context)
+        total = np.zeros(4)
+        for k in range(results.num_point_pair_contacts()):
+            info = results.point_pair_contact_info(k)
+            pair = info.point_pair()
+            # contact_force() is the force on body B, applied at the contact point, in world.
+            if pair.id_B == self._geometry:
+                total[:3] += info.contact_force()
+                total[3] = 1.0
+            elif pair.id_A == self._geometry:
+                total[:3] -= info.contact_force()
+                total[3] = 1.0
+        value.set_value(total)
+
+
+class PoseToVector(LeafSystem):
+    """RigidTransform -> [x, y, z, roll, pitch, yaw] (m, rad), for logging.
+
+    .. pydrake_system::
+
+        name: PoseToVector
+        input_ports:
+        - X
+        output_ports:
+        - xyz_rpy
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        port = self.DeclareAbstractInputPort("X", Value(RigidTransform()))
+
+        def calc(context: Context, out: BasicVector) -> None:
+            X = port.Eval(context)
+            out.SetFromVector(np.concatenate([X.translation(), RollPitchYaw(X.rotation()).vector()]))
+
+        self.DeclareVectorOutputPort("xyz_rpy", 6, calc, prerequisites_of_calc={port.ticket()})
+
+
+class SpatialForceToVector(LeafSystem):
+    """SpatialForce -> [torque; force] 6-vector (Drake's order), for logging.
+
+    .. pydrake_system::
+
+        name: SpatialForceToVector
+        input_ports:
+        - F
+        output_ports:
+        - F_vector
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        port = self.DeclareAbstractInputPort("F", Value(SpatialForce.Zero()))
+        self.DeclareVectorOutputPort(
+            "F_vector",
+            6,
+            lambda c, out: out.SetFromVector(port.Eval(c).get_coeffs()),
+            prerequisites_of_calc={port.ticket()},
+        )

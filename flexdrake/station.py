@@ -1,0 +1,242 @@
+"""The flexible-arm station: arm + simulated flexible link + gauges + estimators (+ table, loads, Meshcat).
+
+`MakeFlexibleArmStation(scenario, meshcat=None)` returns a Diagram whose exported ports are the whole interface to a
+controller, named `{instance}.{port}`:
+
+| port | direction | what |
+|---|---|---|
+| `{arm}.actuation` | in | arm joint torques (N·m) |
+| `{arm}.state` | out | arm [q; v] |
+| `flexdrake.X_WCn`, `.F_Cno_W`, `.J_WCn`, `.valid` | out | flexdrake's estimates (gauges + joint kinematics) |
+| `flexdrake.X_WC0`, `.X_C0Cn`, `.F_Cno_Cn`, `.F_Cno_C0`, `.shape_C0` | out | the same estimate, other frames |
+| `baseline.X_WCn`, `.F_Cno_W`, `.J_WCn`, `.valid` | out | rigid-link kinematics + wrist force/torque sensor |
+| `gauges.strains`, `gauges.strains_true` | out | gauge readings, with and without non-idealities |
+| `truth.X_WCn`, `truth.contact_force_W`, `truth.in_contact` | out | simulation truth, for evaluation only |
+| `plant.state`, `plant.contact_results`, `plant.body_poses`, `plant.reaction_forces` | out | the plant's own |
+| `loads.mass` | out | the weight hanging on the extension bar now (kg), with `scenario.loads` |
+
+`truth.contact_force_W` is the force the table applies on the probe (world, N). `baseline.valid` is constant 1.
+The arm-only control plant that the estimators use is built by `MakeControlPlant(scenario)`; build another one with
+the same function for a controller.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+
+import numpy as np
+from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, ProximityProperties, Role
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import (
+    AddMultibodyPlant,
+    CoulombFriction,
+    MultibodyPlant,
+)
+from pydrake.multibody.tree import JacobianWrtVariable, ModelInstanceIndex
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from flexdrake.loads import HangingWeights
+from flexdrake.models import AddTable, make_parser
+from flexdrake.scenario import Scenario
+from flexdrake.sensing import AddFlexibleLinkSensing, FlexibleLinkSensing
+from flexdrake.signals import ContactForceSensor, FramePoseTruth
+from flexdrake.simulated_link import AddFlexibleLink, FlexibleLinkModel
+
+__all__ = ["MakeControlPlant", "MakeFlexibleArmStation", "StationParts", "solve_flange_ik"]
+
+_TABLE_HALF_THICKNESS = 0.025  # m, table.sdf: the surface frame is this far above the table body
+
+
+@dc.dataclass(eq=False)
+class StationParts:
+    """What `BuildFlexibleArmStation` added (for scripts that need the pieces, e.g. to set initial conditions)."""
+
+    plant: MultibodyPlant
+    arm: ModelInstanceIndex
+    link_model: FlexibleLinkModel
+    control_plant: MultibodyPlant
+    sensing: FlexibleLinkSensing
+    q0: np.ndarray
+    X_FC0: RigidTransform
+
+
+def _add_arm(plant: MultibodyPlant, scenario: Scenario) -> ModelInstanceIndex:
+    parser = make_parser(plant)
+    parser.SetAutoRenaming(True)
+    cfg = scenario.arm
+    url = cfg.model
+    models = parser.AddModels(url=url) if "://" in url else parser.AddModels(file_name=url)
+    if len(models) != 1:
+        raise ValueError(f"Scenario.arm.model={url!r} holds {len(models)} model instances; expected one arm")
+    arm = models[0]
+    if plant.GetModelInstanceName(arm) != cfg.name:
+        plant.RenameModelInstance(arm, cfg.name)
+    if not plant.HasFrameNamed(cfg.base_frame, arm):
+        raise ValueError(f"Scenario.arm.base_frame={cfg.base_frame!r} is not a frame of {url!r}")
+    if not plant.HasFrameNamed(cfg.flange_frame, arm):
+        raise ValueError(f"Scenario.arm.flange_frame={cfg.flange_frame!r} is not a frame of {url!r}")
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(cfg.base_frame, arm), cfg.X_WB.to_rigid_transform())
+    return arm
+
+
+def MakeControlPlant(scenario: Scenario) -> MultibodyPlant:
+    """The arm alone, finalised (continuous: it is a model for kinematics and gravity, not for simulation)."""
+    plant = MultibodyPlant(0.0)
+    _add_arm(plant, scenario)
+    plant.Finalize()
+    return plant
+
+
+def solve_flange_ik(
+    control_plant: MultibodyPlant, flange_frame: str, X_WF_desired: RigidTransform, q_seed: np.ndarray
+) -> np.ndarray:
+    """Joint positions putting the flange at X_WF_desired, by damped Newton from q_seed (raises if unreachable)."""
+    context = control_plant.CreateDefaultContext()
+    frame = control_plant.GetFrameByName(flange_frame)
+    world = control_plant.world_frame()
+    q = np.array(q_seed, dtype=float)
+    for _ in range(200):
+        control_plant.SetPositions(context, q)
+        X = control_plant.CalcRelativeTransform(context, world, frame)
+        R_err = X_WF_desired.rotation().multiply(X.rotation().inverse())
+        err = np.concatenate(
+            [R_err.ToAngleAxis().angle() * R_err.ToAngleAxis().axis(), X_WF_desired.translation() - X.translation()]
+        )
+        if np.linalg.norm(err) < 1e-10:
+            return (q + np.pi) % (2 * np.pi) - np.pi
+        J = control_plant.CalcJacobianSpatialVelocity(
+            context, JacobianWrtVariable.kQDot, frame, np.zeros(3), world, world
+        )
+        dq = J.T @ np.linalg.solve(J @ J.T + 1e-8 * np.eye(6), err)
+        # Small steps stay on the seed's branch (elbow, wrist), so the seed chooses the configuration.
+        q = q + dq * min(1.0, 0.2 / max(np.linalg.norm(dq), 1e-300))
+    raise ValueError(f"solve_flange_ik: no joint positions reach the flange pose {X_WF_desired} (residual {err})")
+
+
+def BuildFlexibleArmStation(
+    builder: DiagramBuilder, scenario: Scenario, meshcat: Meshcat | None = None
+) -> StationParts:
+    """Adds the station's systems to `builder` (see `MakeFlexibleArmStation`), without exporting ports."""
+    plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
+    plant.set_name("plant")
+    arm = _add_arm(plant, scenario)
+    link = scenario.link.load_params()
+    X_FC0 = scenario.link.X_FC0.to_rigid_transform()
+    probe_contact = None
+    if scenario.link.probe_radius is not None:
+        probe_contact = ProximityProperties()
+        mu = scenario.link.probe_friction
+        probe_contact.AddProperty("material", "coulomb_friction", CoulombFriction(mu, mu))
+        probe_contact.AddProperty("material", "point_contact_stiffness", 2e5)
+        probe_contact.AddProperty("material", "hunt_crossley_dissipation", 5.0)
+    link_model = AddFlexibleLink(
+        plant,
+        link,
+        parent_frame=plant.GetFrameByName(scenario.arm.flange_frame, arm),
+        X_PC0=X_FC0,
+        num_segments=scenario.link.num_segments,
+        damping_ratio=scenario.link.damping_ratio,
+        probe_radius=scenario.link.probe_radius,
+        probe_contact=probe_contact,
+    )
+    if scenario.table.enabled:
+        X_WS = scenario.table.X_WT.to_rigid_transform()
+        AddTable(plant, X_WT=X_WS @ RigidTransform([0.0, 0.0, -_TABLE_HALF_THICKNESS]))
+    plant.Finalize()
+
+    control_plant = MakeControlPlant(scenario)
+    q0 = np.asarray(scenario.arm.q0, dtype=float)
+    if scenario.arm.initial_flange_pose is not None:
+        q0 = solve_flange_ik(
+            control_plant, scenario.arm.flange_frame, scenario.arm.initial_flange_pose.to_rigid_transform(), q0
+        )
+    plant.SetDefaultPositions(arm, q0)
+
+    noise = dc.replace(scenario.gauges, seed=scenario.random_seed)
+    sensing = AddFlexibleLinkSensing(
+        builder,
+        plant=plant,
+        control_plant=control_plant,
+        link_model=link_model,
+        arm_model_instance=arm,
+        flange_frame_name=scenario.arm.flange_frame,
+        X_FC0=X_FC0,
+        noise=noise,
+        order=scenario.estimator.order,
+        selfweight=scenario.estimator.selfweight,
+        sample_period=scenario.estimator.sample_period,
+        add_baselines=True,
+        subtract_link_weight=True,
+        axial_force_prior=scenario.estimator.axial_force_prior,
+        strain_noise=scenario.estimator.strain_noise,
+    )
+
+    truth = builder.AddNamedSystem("truth_endpoint", FramePoseTruth(plant, link_model.endpoint_frame))
+    builder.Connect(plant.get_body_poses_output_port(), truth.get_input_port())
+    if link_model.probe_geometry is not None:
+        contact = builder.AddNamedSystem("truth_contact", ContactForceSensor(plant, link_model.probe_geometry))
+        builder.Connect(plant.get_contact_results_output_port(), contact.get_input_port())
+    if scenario.loads:
+        loads = builder.AddNamedSystem("loads", HangingWeights(plant, link_model, scenario.loads))
+        builder.Connect(loads.get_output_port(0), plant.get_applied_spatial_force_input_port())
+    if meshcat is not None:
+        params = MeshcatVisualizerParams(publish_period=1.0 / scenario.visualization_fps, role=Role.kIllustration)
+        MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, params)
+        from flexdrake.visualizer import EstimateVisualizer
+
+        EstimateVisualizer.AddToBuilder(
+            builder=builder,
+            meshcat=meshcat,
+            shape_port=sensing.estimator.GetOutputPort("shape_C0"),
+            X_WC0_port=sensing.endpoint.GetOutputPort("X_WC0"),
+            shape_arc_lengths=sensing.estimator.shape_arc_lengths,
+            F_port=sensing.endpoint.GetOutputPort("F_Cno_W"),
+            X_WCn_port=sensing.endpoint.GetOutputPort("X_WCn"),
+            valid_port=sensing.estimator.GetOutputPort("valid"),
+            publish_period=1.0 / scenario.visualization_fps,
+        )
+    return StationParts(
+        plant=plant,
+        arm=arm,
+        link_model=link_model,
+        control_plant=control_plant,
+        sensing=sensing,
+        q0=q0,
+        X_FC0=X_FC0,
+    )
+
+
+def MakeFlexibleArmStation(scenario: Scenario, meshcat: Meshcat | None = None) -> Diagram:
+    """The station Diagram for `scenario`, with the exported ports of the module docstring."""
+    builder = DiagramBuilder()
+    parts = BuildFlexibleArmStation(builder, scenario, meshcat)
+    plant, arm, sensing = parts.plant, parts.arm, parts.sensing
+    name = plant.GetModelInstanceName(arm)
+    builder.ExportInput(plant.get_actuation_input_port(arm), f"{name}.actuation")
+    builder.ExportOutput(plant.get_state_output_port(arm), f"{name}.state")
+    for port in ("X_WCn", "F_Cno_W", "J_WCn", "X_WC0"):
+        builder.ExportOutput(sensing.endpoint.GetOutputPort(port), f"flexdrake.{port}")
+    for port in ("X_C0Cn", "F_Cno_Cn", "F_Cno_C0", "shape_C0", "valid"):
+        builder.ExportOutput(sensing.estimator.GetOutputPort(port), f"flexdrake.{port}")
+    builder.ExportOutput(sensing.rigid_baseline.GetOutputPort("X_WCn"), "baseline.X_WCn")
+    builder.ExportOutput(sensing.rigid_baseline.GetOutputPort("J_WCn"), "baseline.J_WCn")
+    builder.ExportOutput(sensing.wrist_baseline.GetOutputPort("F_Cno_W"), "baseline.F_Cno_W")
+    always_valid = builder.AddNamedSystem("baseline_valid", ConstantVectorSource([1.0]))
+    builder.ExportOutput(always_valid.get_output_port(), "baseline.valid")
+    builder.ExportOutput(sensing.gauges.GetOutputPort("strains"), "gauges.strains")
+    builder.ExportOutput(sensing.gauges.GetOutputPort("strains_true"), "gauges.strains_true")
+    builder.ExportOutput(builder.GetSubsystemByName("truth_endpoint").get_output_port(), "truth.X_WCn")
+    if parts.link_model.probe_geometry is not None:
+        contact = builder.GetSubsystemByName("truth_contact")
+        builder.ExportOutput(contact.GetOutputPort("f_W"), "truth.contact_force_W")
+        builder.ExportOutput(contact.GetOutputPort("in_contact"), "truth.in_contact")
+    if scenario.loads:
+        builder.ExportOutput(builder.GetSubsystemByName("loads").GetOutputPort("mass"), "loads.mass")
+    builder.ExportOutput(plant.get_state_output_port(), "plant.state")
+    builder.ExportOutput(plant.get_contact_results_output_port(), "plant.contact_results")
+    builder.ExportOutput(plant.get_body_poses_output_port(), "plant.body_poses")
+    builder.ExportOutput(plant.get_reaction_forces_output_port(), "plant.reaction_forces")
+    diagram = builder.Build()
+    diagram.set_name(f"flexible_arm_station[{scenario.name}]")
+    return diagram

@@ -1,0 +1,69 @@
+"""The main job: hybrid position/force control through a strain-gauged flexible link, against a table.
+
+The UR5e holds the 1.4 m link horizontal; its probe tip comes down onto the table, establishes a 10 N normal force
+(transverse to the link, where the gauges see force well), slides 0.30 m along the table at 5 cm/s while holding it,
+then lifts off. The run is made twice in the same process with the same controller:
+
+- "flexdrake": endpoint pose from gauges + joint kinematics, endpoint wrench from the gauges;
+- "baseline": rigid-link kinematics (the link assumed straight) + a wrist force/torque sensor at the link's base.
+
+Writes `out/hybrid_force/` (or the scenario's output folder): `recording.html` (Meshcat, flexdrake's run),
+`force.png`, `tracking.png`, `log_flexdrake.npz`, `log_baseline.npz`, `summary.json`.
+
+    ./run sim                                   # this file, with the embedded default scenario
+    ./run python sims/hybrid_force.py --scenario sims/scenarios.yaml --scenario-name hybrid_force_noisy
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import sim_common
+
+DEFAULT_SCENARIO = """
+name: hybrid_force
+random_seed: 7
+simulation_duration: 0          # the schedule's length
+output_folder: out
+arm:
+  initial_flange_pose: {xyz: [-0.45, -0.133, 0.45], rpy: [1.5707963267948966, 0.0, -1.5707963267948966]}
+  q0: [0.0, -1.57, 1.57, 0.0, 1.57, 0.0]
+link:
+  file: links/paper_link.yaml
+  num_segments: 20
+  probe_radius: 0.01
+  probe_friction: 0.2
+gauges:
+  white_noise_stddev: [1.0e-6]  # 1 µε, a realistic bridge + amplifier
+estimator: {order: second, selfweight: model, sample_period: 0.001, axial_force_prior: 5.0, strain_noise: 1.0e-6}
+table:
+  enabled: true
+  X_WT: {xyz: [-1.8, 0.0, 0.4115], rpy: [0, 0, 0]}   # the surface: 3 cm below the probe's lowest point
+extra:
+  force_setpoint: 10.0          # N, pressed into the table
+  slide_distance: 0.30          # m, along world +y
+  slide_speed: 0.05             # m/s
+  approach_height: 0.004        # m, where the approach stops above the contact height
+schedule:
+  rpy_WT: [0, 0, 0]
+"""
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sim_common.add_common_arguments(parser)
+    parser.add_argument("--no-baseline", action="store_true", help="run flexdrake's estimates only")
+    args = parser.parse_args(argv)
+    scenario = sim_common.load(args, DEFAULT_SCENARIO)
+    scenario = sim_common.with_contact_schedule(scenario)
+    runs = ["flexdrake"] if args.no_baseline else ["flexdrake", "baseline"]
+    summary = sim_common.run_hybrid_force(scenario, runs=runs, quiet=args.quiet, record=not args.no_recording)
+    print(sim_common.format_hybrid_summary(summary))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

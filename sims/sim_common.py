@@ -1,0 +1,253 @@
+"""Shared by the scripts in sims/: argument handling, the controlled diagram, logging, metrics and plots.
+
+Each script embeds its default scenario (YAML) and can load another from a file (`--scenario`, `--scenario-name`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses as dc
+import time
+from pathlib import Path
+
+import numpy as np
+from pydrake.math import RigidTransform
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+
+from flexdrake.hybrid_controller import HybridPositionForceController
+from flexdrake.scenario import Scenario, load_scenario
+from flexdrake.signals import PoseToVector, SpatialForceToVector
+from flexdrake.sim_support import (
+    RunOutputs,
+    collect_logs,
+    log_vector_ports,
+    make_meshcat,
+    simulate_with_progress,
+    write_summary,
+)
+from flexdrake.station import MakeControlPlant, MakeFlexibleArmStation, solve_flange_ik
+from flexdrake.task_schedule import TaskPhase, TaskScheduleSource
+
+LOG_PERIOD = 2e-3  # s
+
+
+def add_common_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scenario", help="scenario YAML file (default: the script's embedded scenario)")
+    parser.add_argument("--scenario-name", help="name of the scenario in a file that holds several")
+    parser.add_argument("--duration", type=float, help="override the simulated time (s), e.g. for a smoke run")
+    parser.add_argument("--output-folder", help="override the scenario's output folder")
+    parser.add_argument("--quiet", action="store_true", help="no progress output")
+    parser.add_argument("--no-recording", action="store_true", help="skip the Meshcat recording")
+
+
+def load(args: argparse.Namespace, default_yaml: str) -> Scenario:
+    """The scenario from --scenario (layered over the embedded default) or the embedded default alone."""
+    scenario = load_scenario(data=default_yaml)
+    if args.scenario:
+        scenario = load_scenario(filename=args.scenario, scenario_name=args.scenario_name, defaults=scenario)
+    if args.output_folder:
+        scenario.output_folder = args.output_folder
+    if args.duration is not None:
+        scenario.simulation_duration = args.duration
+    return scenario
+
+
+def initial_pose(scenario: Scenario) -> tuple[np.ndarray, RigidTransform]:
+    """(q0, X_WC0) of the arm at the start (q0 from the IK of `initial_flange_pose` when given)."""
+    plant = MakeControlPlant(scenario)
+    q0 = np.asarray(scenario.arm.q0, dtype=float)
+    if scenario.arm.initial_flange_pose is not None:
+        q0 = solve_flange_ik(
+            plant, scenario.arm.flange_frame, scenario.arm.initial_flange_pose.to_rigid_transform(), q0
+        )
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q0)
+    X_WF = plant.CalcRelativeTransform(context, plant.world_frame(), plant.GetFrameByName(scenario.arm.flange_frame))
+    return q0, X_WF @ scenario.link.X_FC0.to_rigid_transform()
+
+
+def with_contact_schedule(scenario: Scenario) -> Scenario:
+    """Fills an empty schedule with settle, approach, press, slide, hold, lift (numbers from `scenario.extra`)."""
+    if scenario.schedule.phases:
+        return scenario
+    link = scenario.link.load_params()
+    _, X_WC0 = initial_pose(scenario)
+    p0 = X_WC0 @ np.array([link.length, 0.0, 0.0])
+    extra = scenario.extra
+    force = extra.get("force_setpoint", 10.0)
+    distance = extra.get("slide_distance", 0.30)
+    speed = extra.get("slide_speed", 0.05)
+    z_contact = scenario.table.X_WT.xyz[2] + (scenario.link.probe_radius or 0.0)
+    above = [p0[0], p0[1], z_contact + extra.get("approach_height", 0.004)]
+    slid = [above[0], above[1] + distance, above[2]]
+    press = [0.0] * 5 + [-force]
+    z_force = [False] * 5 + [True]
+    phases = [
+        TaskPhase(name="settle", duration=0.5),
+        TaskPhase(name="approach", duration=1.5, position=above),
+        TaskPhase(name="press", duration=2.0, wrench_T=press, force_ramp=1.0, force_axes=z_force),
+        TaskPhase(name="slide", duration=distance / speed, position=slid, wrench_T=press, force_axes=z_force,
+                  profile="linear"),
+        TaskPhase(name="hold", duration=0.5, wrench_T=press, force_axes=z_force),
+        TaskPhase(name="lift", duration=1.0, position=[slid[0], slid[1], slid[2] + 0.05]),
+    ]  # fmt: skip
+    schedule = dc.replace(scenario.schedule, start_position=list(p0), phases=phases)
+    return dc.replace(scenario, schedule=schedule)
+
+
+def build_controlled_diagram(scenario: Scenario, sensing: str, meshcat=None):
+    """Station + hybrid controller fed by `sensing` ("flexdrake" or "baseline") + schedule + loggers."""
+    builder = DiagramBuilder()
+    station = builder.AddNamedSystem("station", MakeFlexibleArmStation(scenario, meshcat))
+    control_plant = MakeControlPlant(scenario)
+    link = scenario.link.load_params()
+    X_FC0 = scenario.link.X_FC0.to_rigid_transform()
+    _, X_WC0 = initial_pose(scenario)
+    # Task frame T: world-aligned for the undeformed link at the start (T's z is the table normal).
+    X_CnT = RigidTransform(X_WC0.rotation().inverse(), np.zeros(3))
+    controller = builder.AddNamedSystem(
+        "controller",
+        HybridPositionForceController(
+            control_plant,
+            flange_frame=scenario.arm.flange_frame,
+            X_FC0=X_FC0,
+            link=link,
+            X_CnT=X_CnT,
+            gains=scenario.controller,
+        ),
+    )
+    schedule = builder.AddNamedSystem("schedule", TaskScheduleSource(scenario.schedule))
+    arm = scenario.arm.name
+    builder.Connect(station.GetOutputPort(f"{arm}.state"), controller.GetInputPort("arm_state"))
+    for port in ("X_WCn", "F_Cno_W", "J_WCn", "valid"):
+        builder.Connect(station.GetOutputPort(f"{sensing}.{port}"), controller.GetInputPort(port))
+    for port in ("X_WT_desired", "V_WT_desired", "F_desired_T", "force_selection"):
+        builder.Connect(schedule.GetOutputPort(port), controller.GetInputPort(port))
+    builder.Connect(controller.GetOutputPort("actuation"), station.GetInputPort(f"{arm}.actuation"))
+
+    def pose(port):
+        converter = builder.AddSystem(PoseToVector())
+        builder.Connect(port, converter.get_input_port())
+        return converter.get_output_port()
+
+    def wrench(port):
+        converter = builder.AddSystem(SpatialForceToVector())
+        builder.Connect(port, converter.get_input_port())
+        return converter.get_output_port()
+
+    ports = {
+        "X_WCn_true": pose(station.GetOutputPort("truth.X_WCn")),
+        "X_WCn_est": pose(station.GetOutputPort(f"{sensing}.X_WCn")),
+        "F_Cno_W_est": wrench(station.GetOutputPort(f"{sensing}.F_Cno_W")),
+        "X_WT_desired": pose(schedule.GetOutputPort("X_WT_desired")),
+        "F_desired_T": schedule.GetOutputPort("F_desired_T"),
+        "phase": schedule.GetOutputPort("phase"),
+        "valid": station.GetOutputPort(f"{sensing}.valid"),
+        "arm_state": station.GetOutputPort(f"{arm}.state"),
+        "actuation": controller.GetOutputPort("actuation"),
+    }
+    if scenario.link.probe_radius is not None:
+        ports["contact_force_W"] = station.GetOutputPort("truth.contact_force_W")
+        ports["in_contact"] = station.GetOutputPort("truth.in_contact")
+    loggers = log_vector_ports(builder, ports, LOG_PERIOD)
+    diagram = builder.Build()
+    return diagram, loggers, control_plant, station
+
+
+def simulate(scenario: Scenario, sensing: str, *, meshcat=None, quiet: bool = False) -> tuple[dict, float]:
+    """Runs one controlled simulation; returns (logs, real-time factor)."""
+    diagram, loggers, _control_plant, station = build_controlled_diagram(scenario, sensing, meshcat)
+    simulator = Simulator(diagram)
+    simulator.Initialize()
+    if meshcat is not None:
+        meshcat.StartRecording(frames_per_second=scenario.visualization_fps, set_visualizations_while_recording=False)
+    rtf = simulate_with_progress(
+        simulator,
+        scenario.duration,
+        label=f"{scenario.name}/{sensing}",
+        state_port=station.GetOutputPort("plant.state"),
+        quiet=quiet,
+    )
+    if meshcat is not None:
+        meshcat.StopRecording()
+        meshcat.PublishRecording()
+    return collect_logs(loggers, simulator.get_context()), rtf
+
+
+def hybrid_force_metrics(scenario: Scenario, log: dict) -> dict:
+    """Metrics of one hybrid_force run (see the issue): force errors while sliding, tangential error, contact."""
+    sched = scenario.schedule
+    t = log["t"]
+    force = scenario.extra.get("force_setpoint", 10.0)
+    k_slide = sched.phase_index("slide")
+    t_slide0, t_slide1 = sched.phase_start(k_slide), sched.phase_start(k_slide + 1)
+    t_press0, t_lift = sched.phase_start(sched.phase_index("press")), sched.phase_start(sched.phase_index("lift"))
+    slide = (t >= t_slide0) & (t <= t_slide1)
+    normal = log["contact_force_W"][:, 2]  # the table pushes the probe up (+z)
+    err = normal - force
+    est_normal = log["F_Cno_W_est"][:, 5]  # F_Cno_W is on the link: its +z force is the table's push
+    tangential = np.linalg.norm(log["X_WCn_true"][:, :2] - log["X_WT_desired"][:, :2], axis=1)
+    contact = log["in_contact"][:, 0] > 0.5
+    window = (t >= t_press0) & (t < t_lift)
+    first = int(np.argmax(contact & window)) if np.any(contact & window) else None
+    losses = 0
+    settling = float("nan")
+    if first is not None:
+        during = contact[first:][(t[first:] < t_lift)]
+        losses = int(np.sum(during[:-1] & ~during[1:]))
+        outside = np.nonzero((np.abs(err) > 0.05 * force) & (t >= t[first]) & (t < t_slide1))[0]
+        settling = float(t[outside[-1]] - t[first]) if outside.size else 0.0
+    return {
+        "slide_normal_force_rms_error_N": float(np.sqrt(np.mean(err[slide] ** 2))),
+        "slide_normal_force_max_error_N": float(np.max(np.abs(err[slide]))),
+        "slide_normal_force_mean_N": float(np.mean(normal[slide])),
+        "slide_estimated_vs_true_force_rms_N": float(np.sqrt(np.mean((est_normal[slide] - normal[slide]) ** 2))),
+        "slide_tangential_rms_error_mm": float(1e3 * np.sqrt(np.mean(tangential[slide] ** 2))),
+        "slide_tangential_max_error_mm": float(1e3 * np.max(tangential[slide])),
+        "contact_losses": losses,
+        "first_contact_time_s": float(t[first]) if first is not None else None,
+        "force_settling_time_s": settling,
+    }
+
+
+def run_hybrid_force(scenario: Scenario, *, runs: list[str], quiet: bool = False, record: bool = True) -> dict:
+    """Runs `runs` (flexdrake and/or baseline), writes all outputs atomically, returns the summary."""
+    from plots import plot_hybrid_force
+
+    summary: dict = {"scenario": scenario.name, "duration_s": scenario.duration, "runs": {}}
+    logs = {}
+    with RunOutputs(scenario.output_dir()) as folder:
+        for sensing in runs:
+            meshcat = make_meshcat() if record and sensing == "flexdrake" else None
+            start = time.perf_counter()
+            log, rtf = simulate(scenario, sensing, meshcat=meshcat, quiet=quiet)
+            logs[sensing] = log
+            np.savez_compressed(folder / f"log_{sensing}.npz", **log)
+            metrics = hybrid_force_metrics(scenario, log)
+            metrics["real_time_factor"] = rtf
+            metrics["wall_time_s"] = time.perf_counter() - start
+            summary["runs"][sensing] = metrics
+            if meshcat is not None:
+                (folder / "recording.html").write_text(meshcat.StaticHtml())
+        plot_hybrid_force(scenario, logs, folder)
+        write_summary(folder, summary)
+    summary["output_folder"] = str(Path(scenario.output_dir()).resolve())
+    return summary
+
+
+def format_hybrid_summary(summary: dict) -> str:
+    rows = [
+        ("RMS normal-force error while sliding (N)", "slide_normal_force_rms_error_N", "{:.3f}"),
+        ("max normal-force error while sliding (N)", "slide_normal_force_max_error_N", "{:.3f}"),
+        ("RMS tangential error of the true tip (mm)", "slide_tangential_rms_error_mm", "{:.2f}"),
+        ("contact losses", "contact_losses", "{}"),
+        ("force settling time after first contact (s)", "force_settling_time_s", "{:.2f}"),
+        ("real-time factor", "real_time_factor", "{:.2f}"),
+    ]
+    runs = list(summary["runs"])
+    lines = [f"{'':46s}" + "".join(f"{r:>14s}" for r in runs)]
+    for label, key, fmt in rows:
+        lines.append(f"{label:46s}" + "".join(f"{fmt.format(summary['runs'][r][key]):>14s}" for r in runs))
+    lines.append(f"outputs: {summary['output_folder']}")
+    return "\n".join(lines)
