@@ -27,14 +27,14 @@ import typing
 
 import numpy as np
 from pydrake.common.value import AbstractValue, Value
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
 from flexdrake.params import FlexibleLinkParams
-from flexdrake.spatial import so3_log
+from flexdrake.spatial import so3_exp, so3_log
 
 __all__ = ["HybridControllerGains", "HybridPositionForceController"]
 
@@ -43,32 +43,45 @@ __all__ = ["HybridControllerGains", "HybridPositionForceController"]
 class HybridControllerGains:
     """Gains of `HybridPositionForceController` (SI units; loadable with yaml_load_typed)."""
 
-    kp_translation: float = 1500.0
+    kp_translation: float = 800.0
     """Motion axes, translation: stiffness (N/m)."""
-    kp_rotation: float = 60.0
+    kp_rotation: float = 30.0
     """Motion axes, rotation: stiffness (N·m/rad)."""
-    ki_translation: float = 3000.0
+    ki_translation: float = 1500.0
     """Motion axes, translation: integral gain (N/(m·s)); removes the steady friction drag while sliding."""
-    ki_rotation: float = 60.0
+    ki_rotation: float = 10.0
     """Motion axes, rotation: integral gain (N·m/(rad·s))."""
-    kd_translation: float = 120.0
-    """Motion axes, translation: damping (N·s/m)."""
-    kd_rotation: float = 6.0
+    kd_translation: float = 30.0
+    """Motion axes, translation: damping (N·s/m); small, for the reason given at joint_damping_rate."""
+    kd_rotation: float = 2.0
     """Motion axes, rotation: damping (N·m·s/rad)."""
     kf: float = 0.5
     """Force axes: proportional gain on the force error (N per N, dimensionless)."""
     ki_force: float = 8.0
     """Force axes: integral gain on the force error (1/s)."""
-    force_damping_translation: float = 150.0
-    """Force axes, translation: velocity damping (N·s/m); limits the approach speed in free space."""
-    force_damping_rotation: float = 6.0
+    force_damping_translation: float = 20.0
+    """Force axes, translation: velocity damping (N·s/m). Small: like kd_translation it maps into large damping on the
+    wrist joints (see joint_damping_rate), which damp the free-space approach instead."""
+    force_damping_rotation: float = 2.0
     """Force axes, rotation: velocity damping (N·m·s/rad)."""
     integral_limit_force: float = 30.0
     """Anti-windup clamp of each translational integral term (N)."""
     integral_limit_moment: float = 5.0
     """Anti-windup clamp of each rotational integral term (N·m)."""
-    null_space_damping: float = 2.0
-    """Joint damping in the null space of J_WTᵀ (N·m·s/rad)."""
+    null_space_damping: float = 0.0
+    """Joint damping in the null space of J_WTᵀ (N·m·s/rad); for redundant arms."""
+    joint_damping_rate: float = 30.0
+    """Collocated joint damping τ = −c · diag(M(q)) · v, as a rate c (1/s) on the control plant's joint inertias.
+
+    Task-space damping at an endpoint 1.5 m beyond the wrist maps into large damping on the light wrist joints,
+    which a sampled controller cannot apply stably; joint damping scaled by each joint's inertia can."""
+    deflection_filter_hz: float = 2.0
+    """Cut-off (Hz) of the first-order low-pass on the link's deflection in the pose feedback; 0 disables it.
+
+    The pose fed back is X_WF(q)·X_FC0·(straight link) corrected by the low-passed difference between the
+    estimated X_WCn and that rigid pose: fast feedback stays collocated (joint kinematics) and the deflection,
+    seen through the soft link, is corrected below its first bending mode (non-collocated tip feedback above
+    the link's own stiffness would otherwise sustain the first mode). Needs `link`."""
     hold_kp: float = 300.0
     """Joint-space hold stiffness while the estimates are invalid (N·m/rad)."""
     hold_kd: float = 30.0
@@ -186,7 +199,11 @@ class HybridPositionForceController(LeafSystem):
         self._F_desired_T = self.DeclareVectorInputPort("F_desired_T", 6)
         self._selection = self.DeclareVectorInputPort("force_selection", 6)
         # State: [τ (n), motion integral (6), force integral (6), q_hold (n), hold_active (1), last selection (6)]
-        self._layout = np.cumsum([0, n, 6, 6, n, 1, 6])
+        # ..., filtered deflection [rotation vector (3), position (3)] in world, filter initialised (1)]
+        self._layout = np.cumsum([0, n, 6, 6, n, 1, 6, 6, 1])
+        fc = self._gains.deflection_filter_hz
+        self._filter_alpha = 1.0 if (fc == 0 or link is None) else 1.0 - np.exp(-2.0 * np.pi * fc * control_period)
+        self._p_C0Cn_straight = np.array([0.0 if link is None else link.length, 0.0, 0.0])
         self._state = self.DeclareDiscreteState(int(self._layout[-1]))
         self.DeclarePeriodicDiscreteUpdateEvent(control_period, 0.0, self._update)
         # The first torque is computed at initialisation, so the arm does not drop for one period.
@@ -230,6 +247,21 @@ class HybridPositionForceController(LeafSystem):
             tau -= J.T @ (self._link_weight * self._gravity_W)
         return tau
 
+    def _filtered_endpoint(
+        self, X_WCn: RigidTransform, deflection: np.ndarray, initialised: bool
+    ) -> tuple[RigidTransform, np.ndarray]:
+        """The pose used for feedback and the new filter state [φ (3), p (3), 1] (plant context already at q)."""
+        if self._filter_alpha >= 1.0:
+            return X_WCn, np.concatenate([deflection, [1.0]])
+        X_WF = self._plant.CalcRelativeTransform(self._plant_context, self._plant.world_frame(), self._flange)
+        X_WC0 = X_WF @ self._X_FC0
+        R_rigid = X_WC0.rotation().matrix()
+        p_rigid = X_WC0 @ self._p_C0Cn_straight
+        measured = np.concatenate([so3_log(X_WCn.rotation().matrix() @ R_rigid.T), X_WCn.translation() - p_rigid])
+        filtered = measured if not initialised else deflection + self._filter_alpha * (measured - deflection)
+        R = RotationMatrix(so3_exp(filtered[:3]) @ R_rigid)
+        return RigidTransform(R, p_rigid + filtered[3:]), np.concatenate([filtered, [1.0]])
+
     def _slice(self, x: np.ndarray, k: int) -> np.ndarray:
         return x[self._layout[k] : self._layout[k + 1]]
 
@@ -267,7 +299,10 @@ class HybridPositionForceController(LeafSystem):
             switched = S != prev_S
             I_m[switched] = 0.0
             I_f[switched] = 0.0
-            X_WT = self._X_WCn.Eval(context) @ self._X_CnT
+            X_WCn_fb, x[self._layout[6] : self._layout[8]] = self._filtered_endpoint(
+                self._X_WCn.Eval(context), self._slice(x, 6), self._slice(x, 7)[0] > 0.5
+            )
+            X_WT = X_WCn_fb @ self._X_CnT
             X_WTd = self._X_WT_desired.Eval(context)
             R_WTd = X_WTd.rotation().matrix()
             J_WCn = (
@@ -276,7 +311,7 @@ class HybridPositionForceController(LeafSystem):
                 else self._point_jacobian(self._X_WCn.Eval(context).translation())
             )
             # Jacobian of T's origin (a point fixed to the same body as the endpoint): v_T = v_Cn + ω × p_CnT.
-            p_CnT_W = X_WT.translation() - self._X_WCn.Eval(context).translation()
+            p_CnT_W = X_WT.translation() - X_WCn_fb.translation()
             J_WT = J_WCn.copy()
             J_WT[3:] = J_WCn[3:] - np.cross(p_CnT_W, J_WCn[:3].T).T
             # Everything below in T_desired axes.
@@ -303,6 +338,7 @@ class HybridPositionForceController(LeafSystem):
             JJt = J_WT @ J_WT.T + 1e-6 * np.eye(6)
             N = np.eye(n) - J_WT.T @ np.linalg.solve(JJt, J_WT)
             tau += N @ (-self._gains.null_space_damping * v)
+            tau -= self._gains.joint_damping_rate * self._plant.CalcMassMatrix(self._plant_context).diagonal() * v
             x[self._layout[5] : self._layout[6]] = S
         tau = np.clip(tau, -self._effort, self._effort)
         x[:n] = tau

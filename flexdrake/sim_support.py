@@ -61,9 +61,28 @@ def RunOutputs(target: str | Path) -> Iterator[Path]:
         shutil.rmtree(old, ignore_errors=True)
 
 
+@contextlib.contextmanager
+def _allow_meshcat() -> Iterator[None]:
+    """DRAKE_ALLOW_NETWORK=none (the test and run setting) also disables Meshcat; allow only Meshcat meanwhile."""
+    old = os.environ.get("DRAKE_ALLOW_NETWORK")
+    if old is not None and "meshcat" not in old.split(":"):
+        os.environ["DRAKE_ALLOW_NETWORK"] = "meshcat"
+    try:
+        yield
+    finally:
+        if old is None:
+            os.environ.pop("DRAKE_ALLOW_NETWORK", None)
+        else:
+            os.environ["DRAKE_ALLOW_NETWORK"] = old
+
+
 def make_meshcat() -> Meshcat:
-    """A Meshcat server on localhost only (for recordings; nothing is opened in a browser)."""
-    return Meshcat(MeshcatParams(host="localhost"))
+    """A Meshcat server bound to localhost only, on a free port (for recordings; no browser is opened).
+
+    Only the Meshcat component is let through DRAKE_ALLOW_NETWORK, and only while the server is created.
+    """
+    with _allow_meshcat():
+        return Meshcat(MeshcatParams(host="localhost"))
 
 
 def simulate_with_progress(
