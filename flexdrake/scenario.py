@@ -74,7 +74,7 @@ class LinkConfig:
     """Lumped segments of the simulated link."""
     damping_ratio: float = 0.03
     """First-mode damping ratio of the simulated link."""
-    X_FC0: PoseConfig = dc.field(default_factory=lambda: PoseConfig(xyz=[0.0, 0.0, 0.02], rpy=[0.0, -1.5708, 0.0]))
+    X_FC0: PoseConfig = dc.field(default_factory=lambda: PoseConfig(xyz=[0.0, 0.0, 0.02], rpy=[0.0, -np.pi / 2, 0.0]))
     """Pose of the link base {C0} in the flange frame (default: link axis along the flange's z, 2 cm adapter)."""
     probe_radius: float | None = 0.01
     """Radius of the collision sphere at the endpoint (m); None for no probe."""

@@ -198,13 +198,23 @@ def hybrid_force_metrics(scenario: Scenario, log: dict) -> dict:
         losses = int(np.sum(during[:-1] & ~during[1:]))
         outside = np.nonzero((np.abs(err) > 0.05 * force) & (t >= t[first]) & (t < t_slide1))[0]
         settling = float(t[outside[-1]] - t[first]) if outside.size else 0.0
+
+    def over_slide(values: np.ndarray, reduce) -> float | None:
+        # A run shorter than the schedule (a smoke run) has no slide to measure.
+        return float(reduce(values[slide])) if np.any(slide) else None
+
+    def rms(x: np.ndarray) -> float:
+        return np.sqrt(np.mean(x**2))
+
     return {
-        "slide_normal_force_rms_error_N": float(np.sqrt(np.mean(err[slide] ** 2))),
-        "slide_normal_force_max_error_N": float(np.max(np.abs(err[slide]))),
-        "slide_normal_force_mean_N": float(np.mean(normal[slide])),
-        "slide_estimated_vs_true_force_rms_N": float(np.sqrt(np.mean((est_normal[slide] - normal[slide]) ** 2))),
-        "slide_tangential_rms_error_mm": float(1e3 * np.sqrt(np.mean(tangential[slide] ** 2))),
-        "slide_tangential_max_error_mm": float(1e3 * np.max(tangential[slide])),
+        "slide_samples": int(np.sum(slide)),
+        "slide_normal_force_rms_error_N": over_slide(err, rms),
+        "slide_normal_force_max_error_N": over_slide(np.abs(err), np.max),
+        "slide_normal_force_mean_N": over_slide(normal, np.mean),
+        "slide_estimated_vs_true_force_rms_N": over_slide(est_normal - normal, rms),
+        "slide_tangential_rms_error_mm": over_slide(1e3 * tangential, rms),
+        "slide_tangential_max_error_mm": over_slide(1e3 * tangential, np.max),
+        "estimate_valid_fraction": float(np.mean(log["valid"][:, 0] > 0.5)),
         "contact_losses": losses,
         "first_contact_time_s": float(t[first]) if first is not None else None,
         "force_settling_time_s": settling,
@@ -248,6 +258,7 @@ def format_hybrid_summary(summary: dict) -> str:
     runs = list(summary["runs"])
     lines = [f"{'':46s}" + "".join(f"{r:>14s}" for r in runs)]
     for label, key, fmt in rows:
-        lines.append(f"{label:46s}" + "".join(f"{fmt.format(summary['runs'][r][key]):>14s}" for r in runs))
+        values = [summary["runs"][r][key] for r in runs]
+        lines.append(f"{label:46s}" + "".join(f"{'-' if v is None else fmt.format(v):>14s}" for v in values))
     lines.append(f"outputs: {summary['output_folder']}")
     return "\n".join(lines)

@@ -1,0 +1,245 @@
+"""HybridPositionForceController: the control law on fixed inputs against a hand computation, saturation,
+anti-windup, the invalid-estimate hold, and its validation."""
+
+import dataclasses as dc
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.framework import DiagramBuilder
+
+from flexdrake.hybrid_controller import HybridControllerGains, HybridPositionForceController
+from flexdrake.models import AddUr5e
+from flexdrake.params import FlexibleLinkParams
+
+Q0 = np.array([0.0, -1.666, 1.757, -0.092, 1.570, 0.0])
+X_FC0 = RigidTransform(RollPitchYaw(0.0, -np.pi / 2, 0.0), [0.0, 0.0, 0.02])
+PORTS_IN = [
+    "arm_state",
+    "X_WCn",
+    "F_Cno_W",
+    "J_WCn",
+    "valid",
+    "X_WT_desired",
+    "V_WT_desired",
+    "F_desired_T",
+    "force_selection",
+]
+
+
+@pytest.fixture(scope="module")
+def plant() -> MultibodyPlant:
+    plant = MultibodyPlant(0.0)
+    AddUr5e(plant)
+    plant.Finalize()
+    return plant
+
+
+def _kinematics(plant, q, L=1.4):
+    """X_WCn of a straight link and the Jacobian of that point, from Drake (the independent truth)."""
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    flange = plant.GetFrameByName("flange")
+    X_WF = plant.CalcRelativeTransform(context, plant.world_frame(), flange)
+    X_WCn = X_WF @ X_FC0 @ RigidTransform([L, 0.0, 0.0])
+    p_FCn = (X_FC0 @ RigidTransform([L, 0.0, 0.0])).translation()
+    w = plant.world_frame()
+    J = plant.CalcJacobianSpatialVelocity(context, JacobianWrtVariable.kV, flange, p_FCn, w, w)
+    tau_g = -plant.CalcGravityGeneralizedForces(context)
+    M = plant.CalcMassMatrix(context)
+    return X_WCn, J, tau_g, M
+
+
+def _controller(plant, **kwargs):
+    gains = kwargs.pop("gains", HybridControllerGains(deflection_filter_hz=0.0))
+    return HybridPositionForceController(plant, flange_frame="flange", X_FC0=X_FC0, gains=gains, **kwargs)
+
+
+def _fix(controller, context, plant, *, q=Q0, v=None, X_WCn=None, F=None, valid=1.0, X_des=None, F_des=None, S=None):
+    X, J, _, _ = _kinematics(plant, q)
+    controller.GetInputPort("arm_state").FixValue(context, np.concatenate([q, np.zeros(6) if v is None else v]))
+    controller.GetInputPort("X_WCn").FixValue(context, X if X_WCn is None else X_WCn)
+    controller.GetInputPort("F_Cno_W").FixValue(context, F or SpatialForce.Zero())
+    controller.GetInputPort("J_WCn").FixValue(context, J)
+    controller.GetInputPort("valid").FixValue(context, [valid])
+    controller.GetInputPort("X_WT_desired").FixValue(context, X if X_des is None else X_des)
+    controller.GetInputPort("V_WT_desired").FixValue(context, np.zeros(6))
+    controller.GetInputPort("F_desired_T").FixValue(context, np.zeros(6) if F_des is None else F_des)
+    controller.GetInputPort("force_selection").FixValue(context, np.zeros(6) if S is None else S)
+
+
+def _step(controller, context) -> np.ndarray:
+    """One periodic update; returns the new actuation."""
+    state = controller.EvalUniquePeriodicDiscreteUpdate(context)
+    context.SetDiscreteState(state.get_vector().value())
+    return controller.GetOutputPort("actuation").Eval(context)
+
+
+def test_ports(plant):
+    c = _controller(plant)
+    assert [c.get_input_port(i).get_name() for i in range(c.num_input_ports())] == PORTS_IN
+    assert [c.get_output_port(i).get_name() for i in range(c.num_output_ports())] == ["actuation"]
+    assert c.GetOutputPort("actuation").size() == 6
+
+
+def test_motion_law_matches_hand_computation(plant):
+    gains = HybridControllerGains(deflection_filter_hz=0.0)
+    c = _controller(plant, gains=gains)
+    context = c.CreateDefaultContext()
+    X, J, tau_g, _ = _kinematics(plant, Q0)
+    e = np.array([0.004, -0.01, 0.006])  # m, the desired endpoint is offset in world
+    X_des = RigidTransform(X.rotation(), X.translation() + e)
+    _fix(c, context, plant, X_des=X_des)
+    tau = _step(c, context)
+    # At rest (v = 0), with no rotation error: W = [0; kp e + ki e dt] in world, τ = τ_g + Jᵀ W.
+    W = np.concatenate([np.zeros(3), gains.kp_translation * e + gains.ki_translation * e * 1e-3])
+    np.testing.assert_allclose(tau, tau_g + J.T @ W, rtol=1e-9, atol=1e-9)
+
+
+def test_force_axis_presses_with_the_desired_force(plant):
+    """Selecting world z as a force axis: with the measured force equal to the desired one, the commanded wrench is
+    the feed-forward press F_desired (sign: F_Cno_W is on the link, the press is its negative)."""
+    X, J, tau_g, _ = _kinematics(plant, Q0)
+    T = RigidTransform(X.translation())  # world-aligned task frame at the endpoint
+    F_des = np.array([0, 0, 0, 0, 0, -10.0])  # press 10 N down
+    on_link = SpatialForce(np.zeros(3), [0.0, 0.0, 10.0])  # the table pushes the link up with 10 N
+    c2 = _controller(plant, X_CnT=X.inverse() @ T)
+    context = c2.CreateDefaultContext()
+    _fix(c2, context, plant, F=on_link, X_des=T, F_des=F_des, S=[0, 0, 0, 0, 0, 1])
+    tau = _step(c2, context)
+    np.testing.assert_allclose(tau, tau_g + J.T @ F_des, rtol=1e-9, atol=1e-9)
+    # A force error adds kf e + ki e dt on that axis only; motion errors on the force axis are ignored.
+    g = c2.gains
+    context = c2.CreateDefaultContext()
+    X_des = RigidTransform(T.translation() + [0.0, 0.0, 0.05])
+    _fix(c2, context, plant, F=SpatialForce.Zero(), X_des=X_des, F_des=F_des, S=[0, 0, 0, 0, 0, 1])
+    tau = _step(c2, context)
+    W = F_des * (1 + g.kf + g.ki_force * 1e-3)
+    np.testing.assert_allclose(tau, tau_g + J.T @ W, rtol=1e-9, atol=1e-9)
+
+
+def test_joint_damping_is_scaled_by_inertia(plant):
+    gains = HybridControllerGains(deflection_filter_hz=0.0, kd_translation=0.0, kd_rotation=0.0)
+    c = _controller(plant, gains=gains)
+    context = c.CreateDefaultContext()
+    v = np.array([0.1, -0.2, 0.05, 0.3, -0.1, 0.2])
+    _fix(c, context, plant, v=v)
+    tau = _step(c, context)
+    _, _, tau_g, M = _kinematics(plant, Q0)
+    np.testing.assert_allclose(tau, tau_g - gains.joint_damping_rate * M.diagonal() * v, rtol=1e-9, atol=1e-9)
+
+
+def test_saturation_and_anti_windup(plant):
+    c = _controller(plant)
+    context = c.CreateDefaultContext()
+    X, _, _, _ = _kinematics(plant, Q0)
+    far = RigidTransform(X.rotation(), X.translation() + [0.0, 0.5, 0.0])
+    _fix(c, context, plant, X_des=far)
+    limits = np.array([150, 150, 150, 28, 28, 28.0])
+    tau = _step(c, context)
+    assert np.all(np.abs(tau) <= limits + 1e-12) and np.any(np.isclose(np.abs(tau), limits))
+    integral_after_first = context.get_discrete_state_vector().value()[6:12].copy()
+    for _ in range(5):
+        _step(c, context)
+    # Saturated: the integrator does not grow any further.
+    np.testing.assert_array_equal(context.get_discrete_state_vector().value()[6:12], integral_after_first)
+
+
+def test_invalid_estimates_hold_the_joints_and_freeze_the_integrator(plant):
+    gains = HybridControllerGains(deflection_filter_hz=0.0)
+    c = _controller(plant, gains=gains)
+    context = c.CreateDefaultContext()
+    X, _, _, _ = _kinematics(plant, Q0)
+    X_des = RigidTransform(X.rotation(), X.translation() + [0.0, 0.002, 0.0])
+    _fix(c, context, plant, X_des=X_des)
+    _step(c, context)
+    integral = context.get_discrete_state_vector().value()[6:18].copy()
+    assert np.any(integral != 0)
+    # The estimates go bad (NaN pose) with valid = 0: joint-space hold at the q of that moment.
+    nan_pose = RigidTransform(X.rotation(), [np.nan] * 3)
+    _fix(c, context, plant, valid=0.0, X_WCn=nan_pose, X_des=X_des)
+    tau_hold = _step(c, context)
+    _, _, tau_g, _ = _kinematics(plant, Q0)
+    np.testing.assert_allclose(tau_hold, tau_g, atol=1e-9)
+    q1 = Q0 + 0.01
+    v1 = np.full(6, 0.1)
+    _fix(c, context, plant, q=q1, v=v1, valid=0.0, X_WCn=nan_pose, X_des=X_des)
+    tau = _step(c, context)
+    _, _, tau_g1, _ = _kinematics(plant, q1)
+    np.testing.assert_allclose(tau, tau_g1 + gains.hold_kp * (Q0 - q1) - gains.hold_kd * v1, rtol=1e-9, atol=1e-9)
+    assert np.all(np.isfinite(tau))
+    np.testing.assert_array_equal(context.get_discrete_state_vector().value()[6:18], integral)
+
+
+def test_deflection_filter_low_passes_the_endpoint_offset(plant):
+    link = FlexibleLinkParams()
+    gains = HybridControllerGains(deflection_filter_hz=2.0)
+    c = HybridPositionForceController(plant, flange_frame="flange", X_FC0=X_FC0, link=link, gains=gains)
+    context = c.CreateDefaultContext()
+    X, _, _, _ = _kinematics(plant, Q0, link.length)
+    _fix(c, context, plant)
+    _step(c, context)  # initialises the filter on the straight link
+    bent = RigidTransform(X.rotation(), X.translation() + [0.0, 0.0, -0.01])
+    _fix(c, context, plant, X_WCn=bent, X_des=X)
+    _step(c, context)
+    deflection = context.get_discrete_state_vector().value()[-7:-1]
+    alpha = 1 - np.exp(-2 * np.pi * 2.0 * 1e-3)
+    np.testing.assert_allclose(deflection[3:], [0.0, 0.0, -0.01 * alpha], atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"force_selection": [1, 0]}, "force_selection"),
+        ({"control_period": 0.0}, "control_period=0.0"),
+        ({"gains": HybridControllerGains(kp_translation=-1.0)}, "kp_translation=-1.0"),
+    ],
+)
+def test_bad_arguments_are_named(plant, kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        HybridPositionForceController(plant, flange_frame="flange", X_FC0=X_FC0, **kwargs)
+
+
+def test_unfinalised_plant_is_rejected():
+    plant = MultibodyPlant(0.0)
+    AddUr5e(plant)
+    with pytest.raises(ValueError, match="finalised"):
+        HybridPositionForceController(plant, flange_frame="flange", X_FC0=X_FC0)
+
+
+def test_gains_are_yaml_loadable():
+    from pydrake.common.yaml import yaml_load_typed
+
+    gains = yaml_load_typed(schema=HybridControllerGains, data="kf: 0.25\njoint_damping_rate: 10.0\n")
+    assert gains == dc.replace(HybridControllerGains(), kf=0.25, joint_damping_rate=10.0)
+
+
+def test_in_a_diagram_without_jacobian_input(plant):
+    """J_WCn may be left unconnected: the controller then computes the flange-point Jacobian itself."""
+    builder = DiagramBuilder()
+    c = builder.AddSystem(_controller(plant))
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    cc = c.GetMyContextFromRoot(context)
+    X, J, tau_g, _ = _kinematics(plant, Q0)
+    e = np.array([0.0, 0.0, 0.003])
+    _fix(c, cc, plant, X_des=RigidTransform(X.rotation(), X.translation() + e))
+    with_J = _step(c, cc)
+    np.testing.assert_allclose(
+        with_J, tau_g + J.T @ np.concatenate([np.zeros(3), 800.0 * e * (1 + 1.5e-3 / 0.8)]), rtol=1e-9, atol=1e-9
+    )
+    # A context where J_WCn (and the optional V_WT_desired) are simply not given.
+    c3 = _controller(plant)
+    cc3 = c3.CreateDefaultContext()
+    X_des = RigidTransform(X.rotation(), X.translation() + e)
+    c3.GetInputPort("arm_state").FixValue(cc3, np.concatenate([Q0, np.zeros(6)]))
+    c3.GetInputPort("X_WCn").FixValue(cc3, X)
+    c3.GetInputPort("F_Cno_W").FixValue(cc3, SpatialForce.Zero())
+    c3.GetInputPort("valid").FixValue(cc3, [1.0])
+    c3.GetInputPort("X_WT_desired").FixValue(cc3, X_des)
+    c3.GetInputPort("F_desired_T").FixValue(cc3, np.zeros(6))
+    c3.GetInputPort("force_selection").FixValue(cc3, np.zeros(6))
+    np.testing.assert_allclose(_step(c3, cc3), with_J, rtol=1e-9, atol=1e-9)

@@ -1,0 +1,158 @@
+"""The flexible-arm station: its exported ports, its initial pose, and a user's own controller driving it."""
+
+import sys
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import LogVectorOutput
+
+from flexdrake.scenario import load_scenario
+from flexdrake.station import MakeControlPlant, MakeFlexibleArmStation
+from tests.conftest import REPO
+
+sys.path.insert(0, str(REPO / "sims"))
+import hybrid_force
+
+EXPECTED_PORTS = {
+    "ur5e.state",
+    "flexdrake.X_WCn",
+    "flexdrake.F_Cno_W",
+    "flexdrake.J_WCn",
+    "flexdrake.valid",
+    "flexdrake.X_WC0",
+    "flexdrake.X_C0Cn",
+    "flexdrake.F_Cno_Cn",
+    "flexdrake.F_Cno_C0",
+    "flexdrake.shape_C0",
+    "baseline.X_WCn",
+    "baseline.F_Cno_W",
+    "baseline.J_WCn",
+    "baseline.valid",
+    "gauges.strains",
+    "gauges.strains_true",
+    "truth.X_WCn",
+    "truth.contact_force_W",
+    "truth.in_contact",
+    "plant.state",
+    "plant.contact_results",
+    "plant.body_poses",
+    "plant.reaction_forces",
+}
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario(data=hybrid_force.DEFAULT_SCENARIO)
+
+
+def test_exported_ports_and_initial_pose(scenario):
+    station = MakeFlexibleArmStation(scenario)
+    outputs = {station.get_output_port(i).get_name() for i in range(station.num_output_ports())}
+    inputs = {station.get_input_port(i).get_name() for i in range(station.num_input_ports())}
+    assert outputs == EXPECTED_PORTS
+    assert inputs == {"ur5e.actuation"}
+    context = station.CreateDefaultContext()
+    # The initial joint positions put the flange where the scenario asks (IK to 1e-10).
+    plant = MakeControlPlant(scenario)
+    pc = plant.CreateDefaultContext()
+    plant.SetPositions(pc, station.GetOutputPort("ur5e.state").Eval(context)[:6])
+    X_WF = plant.CalcRelativeTransform(pc, plant.world_frame(), plant.GetFrameByName("flange"))
+    X_want = scenario.arm.initial_flange_pose.to_rigid_transform()
+    np.testing.assert_allclose(X_WF.translation(), X_want.translation(), atol=1e-9)
+    np.testing.assert_allclose(X_WF.rotation().matrix(), X_want.rotation().matrix(), atol=1e-9)
+    # The link's endpoint lies L + 2 cm (adapter) beyond the flange along the flange's z axis, straight at t = 0.
+    X_WCn = station.GetOutputPort("truth.X_WCn").Eval(context)
+    np.testing.assert_allclose(X_WCn.translation(), X_WF @ np.array([0, 0, 1.42]), atol=1e-12)
+
+
+def test_a_short_run_estimates_the_true_endpoint(scenario):
+    station = MakeFlexibleArmStation(scenario)
+    builder = DiagramBuilder()
+    builder.AddSystem(station)
+    plant = MakeControlPlant(scenario)
+
+    class GravityHold(LeafSystem):
+        """Holds the arm against gravity (arm-only model; the link sags a little under its own weight)."""
+
+        def __init__(self):
+            super().__init__()
+            self._context = plant.CreateDefaultContext()
+            self.DeclareVectorInputPort("state", 12)
+            self.DeclareVectorOutputPort("tau", 6, self._calc)
+
+        def _calc(self, context, out: BasicVector):
+            x = self.get_input_port().Eval(context)
+            plant.SetPositions(self._context, x[:6])
+            out.SetFromVector(-plant.CalcGravityGeneralizedForces(self._context) - 20.0 * x[6:])
+
+    hold = builder.AddSystem(GravityHold())
+    builder.Connect(station.GetOutputPort("ur5e.state"), hold.get_input_port())
+    builder.Connect(hold.get_output_port(), station.GetInputPort("ur5e.actuation"))
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    simulator.AdvanceTo(0.05)
+    sc = station.GetMyContextFromRoot(simulator.get_context())
+    true = station.GetOutputPort("truth.X_WCn").Eval(sc)
+    est = station.GetOutputPort("flexdrake.X_WCn").Eval(sc)
+    rigid = station.GetOutputPort("baseline.X_WCn").Eval(sc)
+    assert station.GetOutputPort("flexdrake.valid").Eval(sc)[0] == 1.0
+    # The link is sagging and ringing (~2 mm): flexdrake follows it to the gauges' 1 µε noise level
+    # (0.04 mm, math.md) plus one 1 ms sample of lag at ~0.1 m/s; the straight-link baseline misses the sag.
+    sag = np.linalg.norm(true.translation() - rigid.translation())
+    assert sag > 1e-3
+    assert np.linalg.norm(true.translation() - est.translation()) < 0.2e-3
+
+
+class CartesianImpedance(LeafSystem):
+    """A user's own minimal controller: τ = g(q) + Jᵀ K (p_desired − p) − c diag(M) v, on the station's ports."""
+
+    def __init__(self, plant, p_desired: np.ndarray, stiffness: float = 300.0):
+        super().__init__()
+        self._plant = plant
+        self._context = plant.CreateDefaultContext()
+        self._p_desired = p_desired
+        self._k = stiffness
+        self._state = self.DeclareVectorInputPort("state", 12)
+        self._X = self.DeclareAbstractInputPort("X_WCn", __import__("pydrake").common.value.Value(RigidTransform()))
+        self._J = self.DeclareAbstractInputPort(
+            "J_WCn", __import__("pydrake").common.value.AbstractValue.Make(np.zeros((6, 6)))
+        )
+        self.DeclareVectorOutputPort("tau", 6, self._calc)
+
+    def _calc(self, context, out: BasicVector):
+        x = self._state.Eval(context)
+        self._plant.SetPositions(self._context, x[:6])
+        J = self._J.Eval(context)
+        f = self._k * (self._p_desired - self._X.Eval(context).translation())
+        M = self._plant.CalcMassMatrix(self._context)
+        tau = -self._plant.CalcGravityGeneralizedForces(self._context) + J[3:].T @ f - 30.0 * M.diagonal() * x[6:]
+        out.SetFromVector(tau)
+
+
+def test_bring_your_own_controller_makes_contact(scenario):
+    """The station's ports are the whole interface: a controller written here presses the probe on the table."""
+    station = MakeFlexibleArmStation(scenario)
+    builder = DiagramBuilder()
+    builder.AddSystem(station)
+    plant = MakeControlPlant(scenario)
+    context = station.CreateDefaultContext()
+    p0 = station.GetOutputPort("truth.X_WCn").Eval(context).translation()
+    table_z = scenario.table.X_WT.xyz[2]
+    target = np.array([p0[0], p0[1], table_z - 0.02])  # 2 cm below the table surface: it must press
+    controller = builder.AddSystem(CartesianImpedance(plant, target))
+    builder.Connect(station.GetOutputPort("ur5e.state"), controller.GetInputPort("state"))
+    builder.Connect(station.GetOutputPort("flexdrake.X_WCn"), controller.GetInputPort("X_WCn"))
+    builder.Connect(station.GetOutputPort("flexdrake.J_WCn"), controller.GetInputPort("J_WCn"))
+    builder.Connect(controller.get_output_port(), station.GetInputPort("ur5e.actuation"))
+    force_log = LogVectorOutput(station.GetOutputPort("truth.contact_force_W"), builder, publish_period=0.01)
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    simulator.AdvanceTo(1.5)
+    log = force_log.FindLog(simulator.get_context())
+    normal = log.data()[2]
+    # Contact is made and held: K·(gap + 2 cm) ≈ 300 N/m × 6 cm ≈ 18 N, less what the soft link takes up.
+    assert normal[0] == 0.0  # not in contact at the start
+    assert normal[-10:].min() > 1.0

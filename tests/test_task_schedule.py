@@ -1,0 +1,78 @@
+"""TaskSchedule / TaskScheduleSource: profiles, velocities, force ramps, validation."""
+
+import numpy as np
+import pytest
+
+from flexdrake.task_schedule import TaskPhase, TaskSchedule, TaskScheduleSource
+
+
+def _schedule() -> TaskSchedule:
+    return TaskSchedule(
+        start_position=[0.0, 0.0, 1.0],
+        phases=[
+            TaskPhase(name="move", duration=2.0, position=[0.2, 0.0, 1.0]),
+            TaskPhase(name="press", duration=1.0, wrench_T=[0, 0, 0, 0, 0, -10.0], force_ramp=0.5,
+                      force_axes=[False] * 5 + [True]),
+            TaskPhase(name="slide", duration=4.0, position=[0.2, 0.4, 1.0], wrench_T=[0, 0, 0, 0, 0, -10.0],
+                      force_axes=[False] * 5 + [True], profile="linear"),
+        ],
+    )  # fmt: skip
+
+
+def test_positions_velocities_and_ramps():
+    s = _schedule()
+    p = s.evaluate(0.0)[0]
+    np.testing.assert_allclose(p, [0, 0, 1.0])
+    np.testing.assert_allclose(s.evaluate(2.0)[0], [0.2, 0, 1.0], atol=1e-12)  # end of the min-jerk move
+    # Minimum jerk: half way at mid-time, peak speed 1.875 × the average.
+    p_mid, v_mid, _, _ = s.evaluate(1.0)
+    np.testing.assert_allclose(p_mid, [0.1, 0, 1.0], atol=1e-12)
+    assert v_mid[0] == pytest.approx(1.875 * 0.2 / 2.0)
+    # Velocity is the derivative of position (central differences, h = 1e-6 s: error O(h²)).
+    for t in (0.3, 1.7, 3.5, 6.2):
+        h = 1e-6
+        fd = (s.evaluate(t + h)[0] - s.evaluate(t - h)[0]) / (2 * h)
+        np.testing.assert_allclose(s.evaluate(t)[1], fd, atol=1e-7)
+    # Press: the wrench ramps linearly over 0.5 s, the z axis is force-controlled.
+    np.testing.assert_allclose(s.evaluate(2.25)[2], [0, 0, 0, 0, 0, -5.0])
+    np.testing.assert_array_equal(s.evaluate(2.25)[3], [0, 0, 0, 0, 0, 1])
+    # Linear slide: constant 0.1 m/s along y.
+    np.testing.assert_allclose(s.evaluate(4.0)[1], [0, 0.1, 0])
+    np.testing.assert_allclose(s.evaluate(5.0)[0], [0.2, 0.2, 1.0], atol=1e-12)
+    # After the end: the last target, at rest.
+    p, v, w, _ = s.evaluate(100.0)
+    np.testing.assert_allclose(p, [0.2, 0.4, 1.0])
+    np.testing.assert_allclose(v, 0.0)
+    np.testing.assert_allclose(w, [0, 0, 0, 0, 0, -10.0])
+    assert s.duration == 7.0 and s.phase_at(2.5) == 1 and s.phase_start(2) == 3.0
+    assert s.phase_index("slide") == 2
+
+
+def test_source_ports():
+    src = TaskScheduleSource(_schedule())
+    context = src.CreateDefaultContext()
+    context.SetTime(4.0)
+    names = [src.get_output_port(i).get_name() for i in range(src.num_output_ports())]
+    assert names == ["X_WT_desired", "V_WT_desired", "F_desired_T", "force_selection", "phase"]
+    np.testing.assert_allclose(src.GetOutputPort("X_WT_desired").Eval(context).translation(), [0.2, 0.1, 1.0])
+    np.testing.assert_allclose(src.GetOutputPort("V_WT_desired").Eval(context), [0, 0, 0, 0, 0.1, 0])
+    assert src.GetOutputPort("phase").Eval(context)[0] == 2
+
+
+@pytest.mark.parametrize(
+    "phase, message",
+    [
+        (TaskPhase(duration=0.0), "duration=0.0"),
+        (TaskPhase(position=[1.0, 2.0]), "position="),
+        (TaskPhase(profile="cubic"), "profile='cubic'"),
+        (TaskPhase(force_ramp=-1.0), "force_ramp=-1.0"),
+    ],
+)
+def test_validation_names_the_phase_and_value(phase, message):
+    with pytest.raises(ValueError, match=message):
+        TaskScheduleSource(TaskSchedule(phases=[phase]))
+
+
+def test_empty_schedule_is_rejected():
+    with pytest.raises(ValueError, match="phases is empty"):
+        TaskScheduleSource(TaskSchedule())
