@@ -24,20 +24,33 @@ _LAZY: dict[str, str] = {
     # simulated link and arm
     "AddFlexibleLink": "flexdrake.simulated_link",
     "FlexibleLinkModel": "flexdrake.simulated_link",
+    "AddPaperLoadFixture": "flexdrake.simulated_link",
+    "SolveLinkStaticEquilibrium": "flexdrake.simulated_link",
     "StrainGaugeArray": "flexdrake.strain_gauges",
     "GaugeNoiseConfig": "flexdrake.strain_gauges",
+    "ChannelFault": "flexdrake.strain_gauges",
+    "HangingWeights": "flexdrake.loads",
+    "LoadStep": "flexdrake.loads",
+    "AddUr5e": "flexdrake.models",
+    "AddTable": "flexdrake.models",
     # Drake systems
     "FlexibleLinkEstimator": "flexdrake.estimator_system",
     "FlexibleEndpoint": "flexdrake.endpoint_system",
     "AddFlexibleLinkSensing": "flexdrake.sensing",
+    "FlexibleLinkSensing": "flexdrake.sensing",
     "RigidLinkBaseline": "flexdrake.baselines",
     "WristForceTorqueBaseline": "flexdrake.baselines",
     "EstimateVisualizer": "flexdrake.visualizer",
     # control and scenarios
     "HybridPositionForceController": "flexdrake.hybrid_controller",
     "HybridControllerGains": "flexdrake.hybrid_controller",
+    "TaskPhase": "flexdrake.task_schedule",
+    "TaskSchedule": "flexdrake.task_schedule",
+    "TaskScheduleSource": "flexdrake.task_schedule",
     "Scenario": "flexdrake.scenario",
+    "load_scenario": "flexdrake.scenario",
     "MakeFlexibleArmStation": "flexdrake.station",
+    "MakeControlPlant": "flexdrake.station",
 }
 
 __all__ = ["FlexibleLinkParams", *_LAZY]
