@@ -26,6 +26,7 @@ import dataclasses as dc
 import typing
 
 import numpy as np
+from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.common.value import AbstractValue, Value
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.math import SpatialForce
@@ -34,7 +35,6 @@ from pydrake.multibody.tree import Frame, JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
 from flexdrake.params import FlexibleLinkParams
-from flexdrake.spatial import so3_exp, so3_log
 
 __all__ = ["HybridControllerGains", "HybridPositionForceController"]
 
@@ -94,9 +94,32 @@ class HybridControllerGains:
                 raise ValueError(f"HybridControllerGains: {f.name}={value!r}; expected a finite value >= 0")
 
 
+_ZERO6 = np.zeros(6)
+
+
+def _skew(p: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -p[2], p[1]], [p[2], 0.0, -p[0]], [-p[1], p[0], 0.0]])
+
+
 def _shift_wrench(F: np.ndarray, p_AB: np.ndarray) -> np.ndarray:
     """Wrench [m; f] about point A -> about point B, with p_AB from A to B (same expressed-in frame)."""
-    return np.concatenate([F[:3] - np.cross(p_AB, F[3:]), F[3:]])
+    return np.concatenate([F[:3] - _skew(p_AB) @ F[3:], F[3:]])
+
+
+def _rotate_pair(R: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """blockdiag(R, R) x for a 6-vector of two 3-vectors ([ω; v] or [m; f])."""
+    return (x.reshape(2, 3) @ R.T).reshape(6)
+
+
+def _rotation_vector(R: RotationMatrix) -> np.ndarray:
+    """φ with exp([φ]×) = R (Drake's angle-axis, |φ| ≤ π)."""
+    aa = R.ToAngleAxis()
+    return aa.angle() * aa.axis()
+
+
+def _rotation_from_vector(phi: np.ndarray) -> RotationMatrix:
+    angle = float(np.linalg.norm(phi))
+    return RotationMatrix() if angle < 1e-300 else RotationMatrix(AngleAxis(angle, phi / angle))
 
 
 class HybridPositionForceController(LeafSystem):
@@ -255,11 +278,12 @@ class HybridPositionForceController(LeafSystem):
             return X_WCn, np.concatenate([deflection, [1.0]])
         X_WF = self._plant.CalcRelativeTransform(self._plant_context, self._plant.world_frame(), self._flange)
         X_WC0 = X_WF @ self._X_FC0
-        R_rigid = X_WC0.rotation().matrix()
         p_rigid = X_WC0 @ self._p_C0Cn_straight
-        measured = np.concatenate([so3_log(X_WCn.rotation().matrix() @ R_rigid.T), X_WCn.translation() - p_rigid])
+        measured = np.concatenate(
+            [_rotation_vector(X_WCn.rotation() @ X_WC0.rotation().inverse()), X_WCn.translation() - p_rigid]
+        )
         filtered = measured if not initialised else deflection + self._filter_alpha * (measured - deflection)
-        R = RotationMatrix(so3_exp(filtered[:3]) @ R_rigid)
+        R = _rotation_from_vector(filtered[:3]) @ X_WC0.rotation()
         return RigidTransform(R, p_rigid + filtered[3:]), np.concatenate([filtered, [1.0]])
 
     def _slice(self, x: np.ndarray, k: int) -> np.ndarray:
@@ -304,7 +328,7 @@ class HybridPositionForceController(LeafSystem):
             )
             X_WT = X_WCn_fb @ self._X_CnT
             X_WTd = self._X_WT_desired.Eval(context)
-            R_WTd = X_WTd.rotation().matrix()
+            R_TdW = X_WTd.rotation().matrix().T
             J_WCn = (
                 self._J_WCn.Eval(context)
                 if self._J_WCn.HasValue(context)
@@ -313,16 +337,15 @@ class HybridPositionForceController(LeafSystem):
             # Jacobian of T's origin (a point fixed to the same body as the endpoint): v_T = v_Cn + ω × p_CnT.
             p_CnT_W = X_WT.translation() - X_WCn_fb.translation()
             J_WT = J_WCn.copy()
-            J_WT[3:] = J_WCn[3:] - np.cross(p_CnT_W, J_WCn[:3].T).T
-            # Everything below in T_desired axes.
-            blockT = np.kron(np.eye(2), R_WTd.T)
-            V_T = blockT @ (J_WT @ v)
-            V_des = blockT @ self._input_or(self._V_WT_desired, context, np.zeros(6))
-            e_rot = so3_log(R_WTd @ X_WT.rotation().matrix().T)
-            e_X = blockT @ np.concatenate([e_rot, X_WTd.translation() - X_WT.translation()])
+            J_WT[3:] = J_WCn[3:] - _skew(p_CnT_W) @ J_WCn[:3]  # v_T = v_Cn + ω × p_CnT = v_Cn − p_CnT × ω
+            # Everything below in T_desired axes: rotate the [ω; v] and [m; f] halves by R_TdW.
+            V_T = _rotate_pair(R_TdW, J_WT @ v)
+            V_des = _rotate_pair(R_TdW, self._input_or(self._V_WT_desired, context, _ZERO6))
+            e_rot = _rotation_vector(X_WTd.rotation() @ X_WT.rotation().inverse())
+            e_X = _rotate_pair(R_TdW, np.concatenate([e_rot, X_WTd.translation() - X_WT.translation()]))
             F = self._F_Cno_W.Eval(context)
             F_on_link_W = _shift_wrench(np.concatenate([F.rotational(), F.translational()]), p_CnT_W)
-            F_press = -(blockT @ F_on_link_W)
+            F_press = -_rotate_pair(R_TdW, F_on_link_W)
             F_des = self._F_desired_T.Eval(context)
             e_F = F_des - F_press
             if not saturated:
@@ -332,12 +355,12 @@ class HybridPositionForceController(LeafSystem):
             I_f *= S
             W_m = self._kp * e_X + I_m + self._kd * (V_des - V_T)
             W_f = F_des + self._gains.kf * e_F + I_f - self._df * V_T
-            W_W = blockT.T @ (S * W_f + (1.0 - S) * W_m)
+            W_W = _rotate_pair(R_TdW.T, S * W_f + (1.0 - S) * W_m)
             tau = J_WT.T @ W_W + tau_g
-            # Damping in the null space of J_WTᵀ (empty for a 6-DoF arm away from singularities).
-            JJt = J_WT @ J_WT.T + 1e-6 * np.eye(6)
-            N = np.eye(n) - J_WT.T @ np.linalg.solve(JJt, J_WT)
-            tau += N @ (-self._gains.null_space_damping * v)
+            if self._gains.null_space_damping:
+                # Damping in the null space of J_WTᵀ (empty for a 6-DoF arm away from singularities).
+                N = np.eye(n) - J_WT.T @ np.linalg.solve(J_WT @ J_WT.T + 1e-6 * np.eye(6), J_WT)
+                tau -= N @ (self._gains.null_space_damping * v)
             tau -= self._gains.joint_damping_rate * self._plant.CalcMassMatrix(self._plant_context).diagonal() * v
             x[self._layout[5] : self._layout[6]] = S
         tau = np.clip(tau, -self._effort, self._effort)
