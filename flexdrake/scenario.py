@@ -133,6 +133,8 @@ class Scenario:
     gauges: GaugeNoiseConfig = dc.field(default_factory=GaugeNoiseConfig)
     estimator: EstimatorConfig = dc.field(default_factory=EstimatorConfig)
     controller: HybridControllerGains = dc.field(default_factory=HybridControllerGains)
+    control_period: float = 2e-3
+    """Period of the hybrid controller (s); 500 Hz is the UR5e's own control rate."""
     schedule: TaskSchedule = dc.field(default_factory=TaskSchedule)
     table: TableConfig = dc.field(default_factory=TableConfig)
     loads: list[LoadStep] = dc.field(default_factory=list)

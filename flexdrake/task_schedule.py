@@ -10,9 +10,9 @@ of `HybridPositionForceController`.
 import dataclasses as dc
 
 import numpy as np
-from pydrake.common.value import Value
+from pydrake.common.value import AbstractValue, Value
 from pydrake.math import RigidTransform, RollPitchYaw
-from pydrake.systems.framework import BasicVector, Context, LeafSystem
+from pydrake.systems.framework import BasicVector, Context, LeafSystem, ValueProducer
 
 __all__ = ["TaskPhase", "TaskSchedule", "TaskScheduleSource"]
 
@@ -133,7 +133,16 @@ class TaskScheduleSource(LeafSystem):
         schedule.validate()
         self._schedule = schedule
         self._R_WT = RollPitchYaw(schedule.rpy_WT).ToRotationMatrix()
-        time = {self.time_ticket()}
+        # One evaluation per time serves all four outputs.
+        self._cache = self.DeclareCacheEntry(
+            "setpoints",
+            ValueProducer(
+                allocate=lambda: AbstractValue.Make((np.zeros(3), np.zeros(3), np.zeros(6), np.zeros(6))),
+                calc=lambda c, value: value.set_value(self._schedule.evaluate(c.get_time())),
+            ),
+            prerequisites_of_calc={self.time_ticket()},
+        )
+        time = {self._cache.ticket()}
         self.DeclareAbstractOutputPort(
             "X_WT_desired",
             lambda: Value(RigidTransform()),
@@ -156,7 +165,7 @@ class TaskScheduleSource(LeafSystem):
             "phase",
             BasicVector(1),
             lambda c, out: out.SetAtIndex(0, schedule.phase_at(c.get_time())),
-            prerequisites_of_calc=time,
+            prerequisites_of_calc={self.time_ticket()},
         )
 
     @property
@@ -164,4 +173,4 @@ class TaskScheduleSource(LeafSystem):
         return self._schedule
 
     def _eval(self, context: Context) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        return self._schedule.evaluate(context.get_time())
+        return self._cache.Eval(context)

@@ -38,7 +38,8 @@ link:
   probe_friction: 0.2
 gauges:
   white_noise_stddev: [1.0e-6]  # 1 µε, a realistic bridge + amplifier
-estimator: {order: second, selfweight: model, sample_period: 0.001, axial_force_prior: 5.0, strain_noise: 1.0e-6}
+estimator: {order: second, selfweight: model, sample_period: 0.002, axial_force_prior: 5.0, strain_noise: 1.0e-6}
+control_period: 0.002           # 500 Hz, the UR5e's control rate; gauges and estimator run at the same rate
 table:
   enabled: true
   X_WT: {xyz: [-1.8, 0.0, 0.4115], rpy: [0, 0, 0]}   # the surface: 3 cm below the probe's lowest point

@@ -115,6 +115,7 @@ def build_controlled_diagram(scenario: Scenario, sensing: str, meshcat=None):
             link=link,
             X_CnT=X_CnT,
             gains=scenario.controller,
+            control_period=scenario.control_period,
         ),
     )
     schedule = builder.AddNamedSystem("schedule", TaskScheduleSource(scenario.schedule))
