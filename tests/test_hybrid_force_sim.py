@@ -47,3 +47,28 @@ def test_a_failed_run_leaves_the_previous_result(tmp_path, monkeypatch):
         hybrid_force.main(["--duration", "0.05", "--output-folder", str(tmp_path), "--quiet", "--no-recording"])
     assert (folder / "summary.json").read_text() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["hybrid_force"]  # no half-written temporary folder
+
+
+@pytest.mark.parametrize("name", ["hybrid_force_noisy", "hybrid_force_dead_gauge"])
+def test_shipped_scenarios_smoke(tmp_path, name):
+    scenarios = str(REPO / "sims" / "scenarios.yaml")
+    argv = ["--scenario", scenarios, "--scenario-name", name, "--duration", "0.1"]
+    assert hybrid_force.main([*argv, "--output-folder", str(tmp_path), "--quiet", "--no-recording"]) == 0
+    summary = json.loads((tmp_path / name / "summary.json").read_text())
+    assert summary["scenario"] == name and summary["duration_s"] == 0.1
+    log = np.load(tmp_path / name / "log_flexdrake.npz")
+    assert np.all(np.isfinite(log["X_WCn_est"])) and np.all(log["valid"] == 1.0)
+
+
+def test_dead_gauge_is_survived(tmp_path):
+    """A bridge that dies mid-slide: the estimate stays valid (re-fit on three stations) and contact holds."""
+    scenarios = str(REPO / "sims" / "scenarios.yaml")
+    argv = ["--scenario", scenarios, "--scenario-name", "hybrid_force_dead_gauge", "--output-folder", str(tmp_path)]
+    # Only the part around the fault: settle + approach + press + 3 s of slide, flexdrake only.
+    assert hybrid_force.main([*argv, "--duration", "8.0", "--quiet", "--no-recording", "--no-baseline"]) == 0
+    log = np.load(tmp_path / "hybrid_force_dead_gauge" / "log_flexdrake.npz")
+    t, normal = log["t"], log["contact_force_W"][:, 2]
+    after = t > 7.1
+    assert np.all(log["valid"][after] == 1.0)
+    # With three stations the force estimate is noisier but unbiased: within 0.5 N of the 10 N setpoint.
+    assert np.abs(normal[after] - 10.0).max() < 0.5

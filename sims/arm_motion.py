@@ -1,0 +1,224 @@
+"""The arm moves through a multi-joint trajectory with the flexible link swinging; the endpoint pose is tracked.
+
+All six joints follow a smooth rest-to-rest trajectory through four waypoints (`joint_space.rest_to_rest_trajectory`,
+C², peak joint speeds 0.4–3 rad/s, within the UR5e's limits) under a joint-space controller (`joint_space.py`);
+then the arm stops and the link's swing decays. Compared with the true endpoint pose (`truth.X_WCn`):
+
+- "flexdrake": gauges + joint kinematics (`flexdrake.X_WCn`). The pose uses the full measured strains, so the
+  link's bending by its own inertial loads while moving is seen too;
+- "baseline": rigid-link kinematics, the link assumed straight (`baseline.X_WCn`).
+
+Writes `out/arm_motion/` (or the scenario's output folder): `recording.html`, `tracking.png`, `endpoint.png`,
+`log.npz` (every plotted signal), `summary.json` (RMS/max position error in mm and orientation error in degrees of
+both, over the whole run and while moving).
+
+    ./run python sims/arm_motion.py
+
+`scenario.extra` keys (besides the controller gains of `joint_space.py`): `motion_start` (s, default 0.5),
+`segment_time` (s per waypoint, default 1.5), `motion_scale` (scales the waypoint offsets, default 1.0).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import sim_common
+from joint_space import (
+    build_joint_space_diagram,
+    effort_utilisation,
+    poses_from_log,
+    rest_to_rest_trajectory,
+    rotation_angle_deg,
+    simulate_run,
+)
+
+from flexdrake.scenario import Scenario
+from flexdrake.sim_support import RunOutputs, make_meshcat, write_summary
+
+DEFAULT_SCENARIO = """
+name: arm_motion
+random_seed: 5
+simulation_duration: 5.5
+output_folder: out
+arm:
+  initial_flange_pose: {xyz: [-0.45, -0.133, 0.45], rpy: [1.5707963267948966, 0.0, -1.5707963267948966]}
+  q0: [0.0, -1.57, 1.57, 0.0, 1.57, 0.0]
+link:
+  file: links/paper_link.yaml
+  num_segments: 20
+  probe_radius: null
+gauges:
+  white_noise_stddev: [1.0e-6]  # 1 µε
+estimator: {order: second, selfweight: model, sample_period: 0.001, axial_force_prior: 5.0}
+extra:
+  motion_start: 0.5
+  segment_time: 0.8
+  motion_scale: 1.0
+"""
+
+# Joint offsets (rad) from the initial q of the waypoints after it; the last returns to the start. The tip swings
+# about ±0.3 m in each direction and stays above z = 0.1 m.
+WAYPOINT_OFFSETS = np.array(
+    [
+        [0.60, -0.20, 0.30, 0.10, 0.50, 0.80],
+        [-0.45, 0.15, -0.25, -0.05, -0.45, -0.60],
+        [0.15, -0.10, 0.20, 0.05, 0.25, 0.40],
+        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    ]
+)
+ESTIMATES = ("flexdrake", "baseline")
+
+
+def joint_trajectory(scenario: Scenario):
+    """(trajectory, (t_start, t_end) of the motion) from the scenario's initial q and `extra`."""
+    q0, _ = sim_common.initial_pose(scenario)
+    start = scenario.extra.get("motion_start", 0.5)
+    segment = scenario.extra.get("segment_time", 1.5)
+    scale = scenario.extra.get("motion_scale", 1.0)
+    waypoints = np.vstack([q0, q0 + scale * WAYPOINT_OFFSETS])
+    times = start + segment * np.arange(len(waypoints))
+    return rest_to_rest_trajectory(times, waypoints), (float(times[0]), float(times[-1]))
+
+
+def pose_errors(log: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Per estimate: position error (mm) and orientation error (deg) against the true endpoint pose, (T,) each."""
+    p_true, R_true = poses_from_log(log["X_WCn_true"])
+    out = {}
+    for name, key in (("flexdrake", "X_WCn_est"), ("baseline", "X_WCn_baseline")):
+        p, R = poses_from_log(log[key])
+        out[f"{name}_position_error_mm"] = 1e3 * np.linalg.norm(p - p_true, axis=1)
+        out[f"{name}_orientation_error_deg"] = rotation_angle_deg(R, R_true)
+    return out
+
+
+def metrics(log: dict[str, np.ndarray], errors: dict[str, np.ndarray], motion: tuple[float, float]) -> dict:
+    """RMS and max errors of both estimates, over the whole run and while the arm moves."""
+    t = log["t"]
+    windows = {"all": np.ones_like(t, dtype=bool), "moving": (t >= motion[0]) & (t <= motion[1])}
+    out: dict = {}
+    for name in ESTIMATES:
+        out[name] = {}
+        for window, mask in windows.items():
+            if not mask.any():
+                continue
+            pos, ang = errors[f"{name}_position_error_mm"][mask], errors[f"{name}_orientation_error_deg"][mask]
+            out[name][window] = {
+                "position_rms_mm": float(np.sqrt(np.mean(pos**2))),
+                "position_max_mm": float(pos.max()),
+                "orientation_rms_deg": float(np.sqrt(np.mean(ang**2))),
+                "orientation_max_deg": float(ang.max()),
+            }
+    out["valid_fraction"] = float(np.mean(log["valid"][:, 0] > 0.5))
+    return out
+
+
+def format_summary(summary: dict) -> str:
+    rows = [
+        ("RMS position error (mm)", "position_rms_mm", "{:.3f}"),
+        ("max position error (mm)", "position_max_mm", "{:.3f}"),
+        ("RMS orientation error (deg)", "orientation_rms_deg", "{:.4f}"),
+        ("max orientation error (deg)", "orientation_max_deg", "{:.4f}"),
+    ]
+    lines = [f"arm_motion [{summary['scenario']}]: endpoint pose X_WCn vs truth"]
+    for window in ("all", "moving"):
+        if window not in summary["flexdrake"]:
+            continue
+        lines.append(f"  {'(' + window + ')':34s}" + "".join(f"{name:>12s}" for name in ESTIMATES))
+        for label, key, fmt in rows:
+            values = "".join(f"{fmt.format(summary[name][window][key]):>12s}" for name in ESTIMATES)
+            lines.append(f"  {label:34s}{values}")
+    lines.append(f"  estimate valid {100 * summary['valid_fraction']:.1f} % of samples")
+    lines.append("max |τ| / effort limit per joint: " + " ".join(f"{u:.2f}" for u in summary["effort_utilisation"]))
+    lines.append(f"real-time factor {summary['real_time_factor']:.2f}; outputs: {summary['output_folder']}")
+    return "\n".join(lines)
+
+
+def plot(log: dict[str, np.ndarray], errors: dict[str, np.ndarray], motion: tuple[float, float], folder: Path) -> None:
+    """tracking.png (pose errors of both estimates, joints) and endpoint.png (endpoint position, all three)."""
+    t = log["t"]
+    colors = {"flexdrake": "tab:green", "baseline": "tab:red"}
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    for name in ESTIMATES:
+        axes[0].plot(t, errors[f"{name}_position_error_mm"], color=colors[name], lw=0.8, label=name)
+        axes[1].plot(t, errors[f"{name}_orientation_error_deg"], color=colors[name], lw=0.8, label=name)
+    n = log["q_desired"].shape[1] // 2
+    for j in range(n):
+        line = axes[2].plot(t, log["arm_state"][:, j], lw=1.0, label=f"q{j + 1}")[0]
+        axes[2].plot(t, log["q_desired"][:, j], color=line.get_color(), lw=0.8, ls=":")
+    axes[0].set_ylabel("position error (mm)")
+    axes[1].set_ylabel("orientation error (deg)")
+    axes[2].set_ylabel("joints (rad); dotted: desired")
+    axes[2].set_xlabel("time (s)")
+    for ax in axes:
+        ax.axvspan(*motion, color="0.95", zorder=0)
+    axes[0].set_title("endpoint pose error vs truth: flexdrake (gauges + joints) and rigid-link baseline")
+    axes[0].legend(fontsize=8)
+    axes[2].legend(fontsize=7, ncol=6)
+    fig.tight_layout()
+    fig.savefig(folder / "tracking.png", dpi=110)
+    plt.close(fig)
+
+    fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+    for i, ax in enumerate(axes):
+        ax.plot(t, 1e3 * log["X_WCn_true"][:, i], color="black", lw=2.0, label="true")
+        ax.plot(t, 1e3 * log["X_WCn_est"][:, i], color=colors["flexdrake"], lw=0.8, label="flexdrake")
+        ax.plot(t, 1e3 * log["X_WCn_baseline"][:, i], color=colors["baseline"], lw=0.8, ls="--", label="baseline")
+        ax.set_ylabel(f"endpoint {'xyz'[i]} (mm)")
+        ax.axvspan(*motion, color="0.95", zorder=0)
+    axes[0].legend(fontsize=8)
+    axes[0].set_title("endpoint position in the world")
+    axes[-1].set_xlabel("time (s)")
+    fig.tight_layout()
+    fig.savefig(folder / "endpoint.png", dpi=110)
+    plt.close(fig)
+
+
+def run(scenario: Scenario, *, quiet: bool = False, record: bool = True) -> dict:
+    """Simulates, evaluates, plots and writes `scenario.output_dir()` atomically; returns the summary."""
+    trajectory, motion = joint_trajectory(scenario)
+    with RunOutputs(scenario.output_dir()) as folder:
+        meshcat = make_meshcat() if record else None
+        start = time.perf_counter()
+        job = build_joint_space_diagram(scenario, trajectory, meshcat=meshcat)
+        log, rtf = simulate_run(job, scenario, meshcat=meshcat, quiet=quiet)
+        errors = pose_errors(log)
+        summary = metrics(log, errors, motion)
+        summary.update(
+            scenario=scenario.name,
+            duration_s=scenario.duration,
+            motion_window_s=list(motion),
+            real_time_factor=rtf,
+            wall_time_s=time.perf_counter() - start,
+            effort_utilisation=effort_utilisation(job, log),
+        )
+        if meshcat is not None:
+            (folder / "recording.html").write_text(meshcat.StaticHtml())
+        np.savez_compressed(folder / "log.npz", **log, **errors)
+        plot(log, errors, motion, folder)
+        write_summary(folder, summary)
+    summary["output_folder"] = str(Path(scenario.output_dir()).resolve())
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sim_common.add_common_arguments(parser)
+    args = parser.parse_args(argv)
+    scenario = sim_common.load(args, DEFAULT_SCENARIO)
+    summary = run(scenario, quiet=args.quiet, record=not args.no_recording)
+    print(format_summary(summary))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,418 @@
+"""The paper's static experiment in simulation: the arm holds the link horizontal, two weights are hung in turn.
+
+The UR5e holds the 1.4 m link horizontal with {C0}'s y axis up (gravity along −y of {C0}, as in the paper's Fig. 4)
+under a joint-space controller (`joint_space.py`). The paper's weights (1.357 kg, then 2.273 kg) hang in turn from
+the extension bar at the tip (`scenario.loads`), with unloaded periods between. The gauges have realistic noise.
+The endpoint wrench is estimated two ways, both from the same noisy gauge readings:
+
+- "tare": the unloaded strains averaged over the period before each weight are subtracted (as the paper does);
+- "model": the link's self-weight strains are computed on the estimated shape for gravity from the arm's
+  kinematics (what the station runs live).
+
+The "actual" wrench 0F_a is the applied one: the weight's force m·g at its hanging point, moment about the true
+(deformed) endpoint, expressed in {C0} (and in the true {Cn} for reference). Printed: the paper's Tables 1–3 beside
+ours (means over each loaded window after settling). Plots: analogues of the paper's Figs. 5–7.
+
+The arm's wrist is turned (q5 ≈ 0.67 rad, base yaw −0.9 rad) so that the heavier weight's bending moment is carried
+by the shoulder and elbow, not by the 28 N·m wrist joints.
+
+Writes `out/static_load/` (or the scenario's output folder): `recording.html`, `fig5_endpoint_response.png`,
+`fig6_nFn.png`, `fig7_0Fn.png`, `log.npz` (every plotted signal), `summary.json`.
+
+    ./run python sims/static_load.py
+    ./run python sims/static_load.py --scenario sims/scenarios.yaml --scenario-name static_load_misaligned
+
+`scenario.extra` keys (besides the controller gains of `joint_space.py`): `settle_time` (s after a weight is fully
+on before its averaging window opens, default 1.5), `tare_time` (s of the unloaded period before each weight that
+is averaged for the tare, default 0.5).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import sim_common
+from joint_space import (
+    build_joint_space_diagram,
+    effort_utilisation,
+    gravity_W,
+    hold_trajectory,
+    poses_from_log,
+    simulate_run,
+)
+
+from flexdrake import paper
+from flexdrake.estimator import LinkEstimate, LinkEstimator
+from flexdrake.scenario import Scenario
+from flexdrake.sim_support import RunOutputs, make_meshcat, write_summary
+from flexdrake.spatial import cross, rotate_wrench, so3_log, wrench_to_paper_order
+
+DEFAULT_SCENARIO = """
+name: static_load
+random_seed: 11
+simulation_duration: 10.5
+output_folder: out
+arm:
+  initial_flange_pose: {xyz: [-0.4216, 0.1918, 0.45], rpy: [1.5707963267948966, 0.0, -1.5707963267948966]}
+  q0: [-0.9, -1.666, 1.757, -0.092, 0.67, 0.0]
+link:
+  file: links/paper_link.yaml
+  num_segments: 20
+  probe_radius: null
+gauges:
+  white_noise_stddev: [1.0e-6]  # 1 µε, a realistic bridge + amplifier
+estimator: {order: second, selfweight: model, sample_period: 0.001, axial_force_prior: null}
+loads:
+  - {mass: 1.357, start: 2.0, end: 5.5, ramp: 0.3}
+  - {mass: 2.273, start: 7.0, end: 10.5, ramp: 0.3}
+extra:
+  settle_time: 1.5
+  tare_time: 0.5
+"""
+
+MODES = ("tare", "model")
+COMPONENTS = ("F_x", "F_y", "F_z", "M_x", "M_y", "M_z")  # the paper's order
+ERROR_COMPONENTS = {"F_y": 1, "M_x": 3, "M_z": 5}  # Table 3's columns, as indices in the paper's order
+PAPER_TABLES = (paper.PAPER_TABLE1_F_C0, paper.PAPER_TABLE2_F_C0)
+# The paper's estimated rows (Tables 1-2), [F_x, F_y, F_z, M_x, M_y, M_z]; not in flexdrake.paper, which holds
+# only what the simulation needs as input or target.
+PAPER_nF_n = (
+    np.array([1.17, -12.48, -1.20, -8.28, -0.30, -1.21]),
+    np.array([2.64, -20.48, -2.21, -13.75, -0.85, -2.16]),
+)
+PAPER_0F_n = (
+    np.array([-0.54, -13.55, -0.40, -8.28, 0.28, -1.19]),
+    np.array([-0.54, -22.04, -0.55, -13.72, 0.32, -2.02]),
+)
+# Fig. 5 (1.357 kg): p_y (mm), θ_x, θ_y (deg) as read from the paper's text (p_x, p_z are not reproducible,
+# math.md section 4, item 11).
+PAPER_FIG5 = {"p_y_mm": 25.0, "theta_x_deg": 1.25, "theta_y_deg": 0.08}
+
+
+def applied_wrench(log: dict[str, np.ndarray], g_W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The true wrench of the hanging weight on the link at the true endpoint, [torque; force], in {C0} and {Cn}.
+
+    f = m(t)·g at the hanging point B (fixed in {Cn} at `paper.p_CnoB_Cn`, as `flexdrake.loads.HangingWeights`
+    applies it), moment about the true endpoint Cno.
+    """
+    _, R_WCn = poses_from_log(log["X_WCn_true"])
+    _, R_WC0 = poses_from_log(log["X_WC0"])
+    f_W = log["load_mass"][:, :1] * g_W[None, :]
+    p_CnoB_W = R_WCn @ paper.p_CnoB_Cn
+    F_W = np.concatenate([cross(p_CnoB_W, f_W), f_W], axis=1)
+    return rotate_wrench(np.swapaxes(R_WC0, 1, 2), F_W), rotate_wrench(np.swapaxes(R_WCn, 1, 2), F_W)
+
+
+def windows(scenario: Scenario) -> list[dict[str, tuple[float, float]]]:
+    """Per weight: the tare window (unloaded, just before it) and the loaded averaging window (s)."""
+    settle = scenario.extra.get("settle_time", 1.5)
+    tare = scenario.extra.get("tare_time", 0.5)
+    return [
+        {"tare": (step.start - tare, step.start), "loaded": (step.start + step.ramp + settle, step.end)}
+        for step in scenario.loads
+    ]
+
+
+def estimate_offline(
+    scenario: Scenario,
+    log: dict[str, np.ndarray],
+    mode: str,
+    *,
+    g_W: np.ndarray | None = None,
+    tare: np.ndarray | None = None,
+) -> LinkEstimate:
+    """flexdrake's estimate from the logged noisy strains, with self-weight handling `mode`: "tare" (needs `tare`,
+    the unloaded strains (N_e, 3)) or "model" (needs `g_W`; gravity in {C0} from the logged X_WC0)."""
+    link = scenario.link.load_params()
+    est = LinkEstimator(
+        link,
+        order=scenario.estimator.order,
+        selfweight=mode,
+        axial_force_prior=scenario.estimator.axial_force_prior,
+        strain_noise=scenario.estimator.strain_noise,
+    )
+    strains = log["strains"].reshape(-1, link.num_stations, 3)
+    if mode == "tare":
+        return est.estimate(strains, tare_strains=tare)
+    _, R_WC0 = poses_from_log(log["X_WC0"])
+    return est.estimate(strains, gravity_C0=np.einsum("tji,j->ti", R_WC0, g_W))
+
+
+def analyse(scenario: Scenario, log: dict[str, np.ndarray], g_W: np.ndarray) -> tuple[dict, dict[str, np.ndarray]]:
+    """(summary of the loads, derived arrays for the log and plots): Tables 1-3 and Fig. 5's numbers from the log.
+
+    Both estimates are recomputed from the logged noisy strains, so they see the same samples ("model" reproduces
+    the station's live estimate `F_Cno_C0_est` to rounding; the tests check it).
+    """
+    t = log["t"]
+    link = scenario.link.load_params()
+    F_a_C0, F_a_Cn = applied_wrench(log, g_W)
+    derived: dict[str, np.ndarray] = {"F_a_C0": F_a_C0, "F_a_Cn": F_a_Cn}
+    model = estimate_offline(scenario, log, "model", g_W=g_W)
+    derived["F_Cno_C0_model"], derived["F_Cno_Cn_model"] = model.F_Cno_C0, model.F_Cno_Cn
+    derived["F_Cno_C0_tare"] = np.full_like(F_a_C0, np.nan)
+    derived["F_Cno_Cn_tare"] = np.full_like(F_a_C0, np.nan)
+    # True endpoint pose in {C0}.
+    p_WC0, R_WC0 = poses_from_log(log["X_WC0"])
+    p_WCn, R_WCn = poses_from_log(log["X_WCn_true"])
+    R_C0W = np.swapaxes(R_WC0, 1, 2)
+    derived["p_C0Cn_true"] = np.einsum("tij,tj->ti", R_C0W, p_WCn - p_WC0)
+    derived["R_C0Cn_true"] = R_C0W @ R_WCn
+    derived["p_C0Cn_est"], derived["R_C0Cn_est"] = poses_from_log(log["X_C0Cn_est"])
+
+    loads = []
+    for step, win in zip(scenario.loads, windows(scenario), strict=True):
+        tare_mask = (t >= win["tare"][0]) & (t < win["tare"][1])
+        loaded = (t >= win["loaded"][0]) & (t < win["loaded"][1])
+        entry: dict = {
+            "mass_kg": step.mass,
+            "tare_window_s": list(win["tare"]),
+            "loaded_window_s": list(win["loaded"]),
+            "covered": bool(tare_mask.sum() > 10 and loaded.sum() > 10),
+        }
+        j = _paper_index(step.mass)
+        if j is not None:
+            entry["paper"] = {
+                "table": j + 1,
+                "0F_a": PAPER_TABLES[j],
+                "nF_n": PAPER_nF_n[j],
+                "0F_n": PAPER_0F_n[j],
+                "abs_rel_error_pct": dict(zip(ERROR_COMPONENTS, paper.PAPER_TABLE3_ERRORS[j], strict=True)),
+            }
+        if not entry["covered"]:
+            loads.append(entry)
+            continue
+        tare_strains = log["strains"][tare_mask].reshape(-1, link.num_stations, 3).mean(axis=0)
+        tare = estimate_offline(scenario, {**log, "strains": log["strains"][loaded]}, "tare", tare=tare_strains)
+        derived["F_Cno_C0_tare"][loaded], derived["F_Cno_Cn_tare"][loaded] = tare.F_Cno_C0, tare.F_Cno_Cn
+        actual = wrench_to_paper_order(F_a_C0[loaded].mean(axis=0))
+        entry["0F_a"] = actual
+        entry["nF_a"] = wrench_to_paper_order(F_a_Cn[loaded].mean(axis=0))
+        entry["estimates"] = {}
+        for mode in MODES:
+            F_C0 = derived[f"F_Cno_C0_{mode}"][loaded]
+            F_Cn = derived[f"F_Cno_Cn_{mode}"][loaded]
+            detected = wrench_to_paper_order(F_C0.mean(axis=0))
+            entry["estimates"][mode] = {
+                "nF_n": wrench_to_paper_order(F_Cn.mean(axis=0)),
+                "0F_n": detected,
+                "0F_n_sample_std": wrench_to_paper_order(F_C0.std(axis=0)),
+                "rel_error_pct": {
+                    name: 100.0 * (actual[i] - detected[i]) / actual[i] for name, i in ERROR_COMPONENTS.items()
+                },
+            }
+        # Fig. 5: the endpoint's response to the weight (loaded minus unloaded), true and estimated.
+        response = {}
+        for which in ("true", "est"):
+            p, R = derived[f"p_C0Cn_{which}"], derived[f"R_C0Cn_{which}"]
+            dp = 1e3 * (p[loaded].mean(axis=0) - p[tare_mask].mean(axis=0))
+            dtheta = np.degrees(_small_angles(R[tare_mask].mean(axis=0), R[loaded].mean(axis=0)))
+            response[which] = {"p_mm": dp, "theta_deg": dtheta}
+        entry["endpoint_response"] = response
+        loads.append(entry)
+    return {"loads": loads}, derived
+
+
+def _paper_index(mass: float) -> int | None:
+    """Which of the paper's weights (and tables) `mass` (kg) is, or None."""
+    matches = [j for j, m in enumerate(paper.PAPER_MASSES) if abs(m - mass) < 1e-9]
+    return matches[0] if matches else None
+
+
+def _small_angles(R_0: np.ndarray, R_1: np.ndarray) -> np.ndarray:
+    """Rotation vector (rad) of R_1 relative to R_0 (averaged rotation matrices, re-orthonormalised), expressed in
+    the base frame: log(R_1 R_0ᵀ); R_1 may be a batch (T, 3, 3)."""
+
+    def orthonormal(R: np.ndarray) -> np.ndarray:
+        U, _, Vt = np.linalg.svd(R)
+        return U @ Vt
+
+    return so3_log(orthonormal(R_1) @ orthonormal(R_0).T)
+
+
+def below_paper(summary: dict) -> dict[str, bool | None]:
+    """Per mode: whether every |e_r| of every covered weight is below the paper's Table 3 value."""
+    out: dict[str, bool | None] = {}
+    for mode in MODES:
+        checks = [
+            abs(entry["estimates"][mode]["rel_error_pct"][name]) < entry["paper"]["abs_rel_error_pct"][name]
+            for entry in summary["loads"]
+            if entry["covered"] and "paper" in entry
+            for name in ERROR_COMPONENTS
+        ]
+        out[mode] = all(checks) if checks else None
+    return out
+
+
+def format_tables(summary: dict) -> str:
+    """The paper's Tables 1-3 beside ours."""
+
+    def row(label: str, values) -> str:
+        return f"  {label:28s}" + "".join(f"{v:9.2f}" for v in values)
+
+    noise = summary["gauge_white_noise_stddev"]
+    lines = [f"static_load [{summary['scenario']}]: gauge white noise {noise} strain; means over the loaded windows"]
+    for k, entry in enumerate(summary["loads"]):
+        table = f"Table {entry['paper']['table']}" if "paper" in entry else f"Weight {k + 1} (not in the paper)"
+        lines.append(f"{table}: endpoint force under load {entry['mass_kg']} kg (N, N·m)")
+        lines.append(f"  {'':28s}" + "".join(f"{c:>9s}" for c in COMPONENTS))
+        if not entry["covered"]:
+            lines.append("  (the run does not cover this weight's windows)")
+            continue
+        p = entry.get("paper")
+        if p is not None:
+            lines.append(row("paper 0F_a", p["0F_a"]))
+        lines.append(row("ours  0F_a (applied, truth)", entry["0F_a"]))
+        lines.append(row("ours  nF_a (applied, truth)", entry["nF_a"]))
+        for frame in ("nF_n", "0F_n"):
+            if p is not None:
+                lines.append(row(f"paper {frame}", p[frame]))
+            for mode in MODES:
+                lines.append(row(f"ours  {frame} ({mode})", entry["estimates"][mode][frame]))
+    lines.append("Table 3: |relative error| of 0F_n vs 0F_a (%)")
+    lines.append(f"  {'':28s}" + "".join(f"{c:>9s}" for c in ERROR_COMPONENTS))
+    for entry in summary["loads"]:
+        if not entry["covered"]:
+            continue
+        if "paper" in entry:
+            lines.append(row(f"{entry['mass_kg']} kg paper", entry["paper"]["abs_rel_error_pct"].values()))
+        for mode in MODES:
+            errors = entry["estimates"][mode]["rel_error_pct"].values()
+            lines.append(f"  {entry['mass_kg']} kg ours ({mode})".ljust(30) + "".join(f"{abs(e):9.3f}" for e in errors))
+    for mode, ok in summary["below_paper_table3"].items():
+        lines.append(f"  ours ({mode}) below the paper's Table 3 everywhere: {ok}")
+    first = next((e for e in summary["loads"] if e["covered"]), None)
+    if first is not None:
+        lines.append(f"Fig. 5 ({first['mass_kg']} kg): endpoint response, loaded minus unloaded, in {{C0}}")
+        for which in ("true", "est"):
+            r = first["endpoint_response"][which]
+            lines.append(
+                f"  {which:5s} p = [{', '.join(f'{v:7.2f}' for v in r['p_mm'])}] mm   "
+                f"θ = [{', '.join(f'{v:6.3f}' for v in r['theta_deg'])}] deg"
+            )
+        if _paper_index(first["mass_kg"]) == 0:
+            lines.append(
+                f"  paper |p_y| ≈ {PAPER_FIG5['p_y_mm']} mm, |θ_x| ≈ {PAPER_FIG5['theta_x_deg']}°, "
+                f"|θ_y| ≈ {PAPER_FIG5['theta_y_deg']}° (magnitudes read from the text)"
+            )
+    lines.append("max |τ| / effort limit per joint: " + " ".join(f"{u:.2f}" for u in summary["effort_utilisation"]))
+    lines.append(f"real-time factor {summary['real_time_factor']:.2f}; outputs: {summary['output_folder']}")
+    return "\n".join(lines)
+
+
+def plot(scenario: Scenario, log: dict[str, np.ndarray], derived: dict[str, np.ndarray], folder: Path) -> None:
+    """fig5_endpoint_response.png, fig6_nFn.png, fig7_0Fn.png (estimated vs true)."""
+    t = log["t"]
+    tare = windows(scenario)[0]["tare"]
+    unloaded = (t >= tare[0]) & (t < tare[1])  # the reference of Fig. 5: before the first weight
+    if not np.any(unloaded):
+        unloaded = t <= t[0]
+
+    def shade(ax) -> None:
+        for step in scenario.loads:
+            ax.axvspan(step.start, step.end + step.ramp, color="0.93", zorder=0)
+
+    fig, axes = plt.subplots(2, 3, figsize=(12, 6), sharex=True)
+    labels = ("p_x (mm)", "p_y (mm)", "p_z (mm)", "θ_x (deg)", "θ_y (deg)", "θ_z (deg)")
+    for which, style in (("true", {"color": "black", "lw": 2.0}), ("est", {"color": "tab:green", "lw": 0.6})):
+        p, R = derived[f"p_C0Cn_{which}"], derived[f"R_C0Cn_{which}"]
+        dp = 1e3 * (p - p[unloaded].mean(axis=0))
+        dtheta = np.degrees(_small_angles(R[unloaded].mean(axis=0), R))
+        name = "true" if which == "true" else "flexdrake (gauges)"
+        for i, ax in enumerate(axes.flat):
+            ax.plot(t, (dp if i < 3 else dtheta)[:, i % 3], label=name, **style)
+    for ax, label in zip(axes.flat, labels, strict=True):
+        shade(ax)
+        ax.set_ylabel(label)
+    for ax in axes[1]:
+        ax.set_xlabel("time (s)")
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle("Fig. 5 analogue: endpoint position and orientation in {C0}, change from unloaded")
+    fig.tight_layout()
+    fig.savefig(folder / "fig5_endpoint_response.png", dpi=110)
+    plt.close(fig)
+
+    for frame, number, title in (
+        ("Cn", 6, "nF_n: endpoint wrench in {Cn}"),
+        ("C0", 7, "0F_n: endpoint wrench in {C0}"),
+    ):
+        fig, axes = plt.subplots(2, 3, figsize=(12, 6), sharex=True)
+        curves = (
+            (derived[f"F_a_{frame}"], "applied (truth)", {"color": "black", "lw": 2.0}),
+            (log[f"F_Cno_{frame}_est"], "flexdrake live (model)", {"color": "tab:green", "lw": 0.5, "alpha": 0.8}),
+            (derived[f"F_Cno_{frame}_tare"], "tare (offline)", {"color": "tab:blue", "lw": 0.5, "alpha": 0.8}),
+        )
+        for data, name, style in curves:
+            paper_order = wrench_to_paper_order(data)
+            for i, ax in enumerate(axes.flat):
+                ax.plot(t, paper_order[:, i], label=name, **style)
+        for i, ax in enumerate(axes.flat):
+            shade(ax)
+            ax.set_ylabel(f"{COMPONENTS[i]} ({'N' if i < 3 else 'N·m'})")
+            truth = wrench_to_paper_order(derived[f"F_a_{frame}"])[:, i]
+            lo, hi = min(truth.min(), 0.0), max(truth.max(), 0.0)
+            # F_x, the axial force, is poorly observable from bending and torsion gauges (noisy, as in the
+            # paper, and much more so on the straight unloaded link): its axis is clipped.
+            pad = 40.0 if i == 0 else 0.15 * max(hi - lo, 0.5)
+            ax.set_ylim(lo - pad, hi + pad)
+        for ax in axes[1]:
+            ax.set_xlabel("time (s)")
+        axes[0, 1].legend(fontsize=8)
+        fig.suptitle(f"Fig. {number} analogue: {title}, estimated vs applied")
+        fig.tight_layout()
+        fig.savefig(folder / f"fig{number}_{'nFn' if frame == 'Cn' else '0Fn'}.png", dpi=110)
+        plt.close(fig)
+
+
+def run(scenario: Scenario, *, quiet: bool = False, record: bool = True) -> dict:
+    """Simulates, analyses, plots and writes `scenario.output_dir()` atomically; returns the summary."""
+    if not scenario.loads:
+        raise ValueError(f"static_load: scenario {scenario.name!r} hangs no weights (scenario.loads is empty)")
+    with RunOutputs(scenario.output_dir()) as folder:
+        meshcat = make_meshcat() if record else None
+        q0, _ = sim_common.initial_pose(scenario)
+        start = time.perf_counter()
+        job = build_joint_space_diagram(scenario, hold_trajectory(q0), meshcat=meshcat)
+        log, rtf = simulate_run(job, scenario, meshcat=meshcat, quiet=quiet)
+        summary, derived = analyse(scenario, log, gravity_W(job))
+        summary.update(
+            scenario=scenario.name,
+            duration_s=scenario.duration,
+            real_time_factor=rtf,
+            wall_time_s=time.perf_counter() - start,
+            gauge_white_noise_stddev=scenario.gauges.white_noise_stddev,
+            estimator_order=scenario.estimator.order,
+            effort_utilisation=effort_utilisation(job, log),
+        )
+        summary["below_paper_table3"] = below_paper(summary)
+        if meshcat is not None:
+            (folder / "recording.html").write_text(meshcat.StaticHtml())
+        np.savez_compressed(folder / "log.npz", **log, **derived)
+        plot(scenario, log, derived, folder)
+        write_summary(folder, summary)
+    summary["output_folder"] = str(Path(scenario.output_dir()).resolve())
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sim_common.add_common_arguments(parser)
+    args = parser.parse_args(argv)
+    scenario = sim_common.load(args, DEFAULT_SCENARIO)
+    summary = run(scenario, quiet=args.quiet, record=not args.no_recording)
+    print(format_tables(summary))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
