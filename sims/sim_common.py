@@ -231,6 +231,9 @@ def run_hybrid_force(scenario: Scenario, *, runs: list[str], quiet: bool = False
     with RunOutputs(scenario.output_dir()) as folder:
         for sensing in runs:
             meshcat = make_meshcat() if record and sensing == "flexdrake" else None
+            if meshcat is not None:
+                # A view from the front-left of the arm, onto the link and the table.
+                meshcat.SetCameraPose(camera_in_world=[0.4, -1.9, 1.3], target_in_world=[-1.2, 0.0, 0.35])
             start = time.perf_counter()
             log, rtf = simulate(scenario, sensing, meshcat=meshcat, quiet=quiet)
             logs[sensing] = log
