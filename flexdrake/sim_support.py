@@ -93,11 +93,16 @@ def simulate_with_progress(
     state_port: OutputPort | None = None,
     chunks: int = 20,
     quiet: bool = False,
+    meshcat: Meshcat | None = None,
+    fps: float = 32.0,
 ) -> float:
     """Advances `simulator` to `duration` in `chunks` steps; returns the real-time factor (sim s / wall s).
 
-    Raises SimulationDiverged if `state_port` (evaluated after each chunk) holds a non-finite value.
+    With `meshcat`, the run is recorded at `fps` frames per second and the recording published (ready for
+    `StaticHtml`). Raises SimulationDiverged if `state_port` (evaluated after each chunk) is not finite.
     """
+    if meshcat is not None:
+        meshcat.StartRecording(frames_per_second=fps, set_visualizations_while_recording=False)
     context = simulator.get_context()
     start_wall = time.perf_counter()
     t0 = context.get_time()
@@ -117,6 +122,9 @@ def simulate_with_progress(
     wall = time.perf_counter() - start_wall
     if not quiet:
         sys.stderr.write("\n")
+    if meshcat is not None:
+        meshcat.StopRecording()
+        meshcat.PublishRecording()
     return duration / max(wall, 1e-9)
 
 

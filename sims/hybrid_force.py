@@ -53,17 +53,24 @@ schedule:
 """
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    sim_common.add_common_arguments(parser)
-    parser.add_argument("--no-baseline", action="store_true", help="run flexdrake's estimates only")
-    args = parser.parse_args(argv)
-    scenario = sim_common.load(args, DEFAULT_SCENARIO)
-    scenario = sim_common.with_contact_schedule(scenario)
+def _run(scenario, args: argparse.Namespace) -> dict:
     runs = ["flexdrake"] if args.no_baseline else ["flexdrake", "baseline"]
-    summary = sim_common.run_hybrid_force(scenario, runs=runs, quiet=args.quiet, record=not args.no_recording)
-    print(sim_common.format_hybrid_summary(summary))
-    return 0
+    return sim_common.run_hybrid_force(
+        sim_common.with_contact_schedule(scenario), runs=runs, quiet=args.quiet, record=not args.no_recording
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    return sim_common.script_main(
+        argv,
+        description=__doc__.split("\n\n")[0],
+        default_yaml=DEFAULT_SCENARIO,
+        run=_run,
+        report=sim_common.format_hybrid_summary,
+        configure=lambda parser: parser.add_argument(
+            "--no-baseline", action="store_true", help="run flexdrake's estimates only"
+        ),
+    )
 
 
 if __name__ == "__main__":

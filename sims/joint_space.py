@@ -233,18 +233,15 @@ def simulate_run(
     plant.SetPositions(plant_context, q)
     _warm_start_integral(run, context, tau_hold)
     simulator.Initialize()
-    if meshcat is not None:
-        meshcat.StartRecording(frames_per_second=scenario.visualization_fps, set_visualizations_while_recording=False)
     rtf = simulate_with_progress(
         simulator,
         scenario.duration,
         label=scenario.name,
         state_port=run.station.GetOutputPort("plant.state"),
         quiet=quiet,
+        meshcat=meshcat,
+        fps=scenario.visualization_fps,
     )
-    if meshcat is not None:
-        meshcat.StopRecording()
-        meshcat.PublishRecording()
     return collect_logs(run.loggers, simulator.get_context()), rtf
 
 

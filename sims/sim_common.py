@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import dataclasses as dc
 import time
+import typing
 from pathlib import Path
 
 import numpy as np
@@ -51,6 +52,25 @@ def load(args: argparse.Namespace, default_yaml: str) -> Scenario:
     if args.duration is not None:
         scenario.simulation_duration = args.duration
     return scenario
+
+
+def script_main(
+    argv: list[str] | None,
+    *,
+    description: str,
+    default_yaml: str,
+    run: typing.Callable[[Scenario, argparse.Namespace], dict],
+    report: typing.Callable[[dict], str],
+    configure: typing.Callable[[argparse.ArgumentParser], None] | None = None,
+) -> int:
+    """The command line of every sim: parse, load the scenario, `run`, print `report(summary)`."""
+    parser = argparse.ArgumentParser(description=description)
+    add_common_arguments(parser)
+    if configure is not None:
+        configure(parser)
+    args = parser.parse_args(argv)
+    print(report(run(load(args, default_yaml), args)))
+    return 0
 
 
 def initial_pose(scenario: Scenario) -> tuple[np.ndarray, RigidTransform]:
@@ -161,18 +181,15 @@ def simulate(scenario: Scenario, sensing: str, *, meshcat=None, quiet: bool = Fa
     diagram, loggers, _control_plant, station = build_controlled_diagram(scenario, sensing, meshcat)
     simulator = Simulator(diagram)
     simulator.Initialize()
-    if meshcat is not None:
-        meshcat.StartRecording(frames_per_second=scenario.visualization_fps, set_visualizations_while_recording=False)
     rtf = simulate_with_progress(
         simulator,
         scenario.duration,
         label=f"{scenario.name}/{sensing}",
         state_port=station.GetOutputPort("plant.state"),
         quiet=quiet,
+        meshcat=meshcat,
+        fps=scenario.visualization_fps,
     )
-    if meshcat is not None:
-        meshcat.StopRecording()
-        meshcat.PublishRecording()
     return collect_logs(loggers, simulator.get_context()), rtf
 
 

@@ -29,7 +29,6 @@ is averaged for the tare, default 0.5).
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from pathlib import Path
@@ -405,13 +404,13 @@ def run(scenario: Scenario, *, quiet: bool = False, record: bool = True) -> dict
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    sim_common.add_common_arguments(parser)
-    args = parser.parse_args(argv)
-    scenario = sim_common.load(args, DEFAULT_SCENARIO)
-    summary = run(scenario, quiet=args.quiet, record=not args.no_recording)
-    print(format_tables(summary))
-    return 0
+    return sim_common.script_main(
+        argv,
+        description=__doc__.split("\n\n")[0],
+        default_yaml=DEFAULT_SCENARIO,
+        run=lambda scenario, args: run(scenario, quiet=args.quiet, record=not args.no_recording),
+        report=format_tables,
+    )
 
 
 if __name__ == "__main__":
