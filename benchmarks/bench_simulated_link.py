@@ -87,9 +87,7 @@ def build(case: Case, link: FlexibleLinkParams) -> tuple[Diagram, MultibodyPlant
     if case.num_segments is None:
         _add_rigid_link(plant, link, flange)
     else:
-        model = AddFlexibleLink(
-            plant, link, parent_frame=flange, X_PC0=X_FLANGE_C0, num_segments=case.num_segments
-        )
+        model = AddFlexibleLink(plant, link, parent_frame=flange, X_PC0=X_FLANGE_C0, num_segments=case.num_segments)
     plant.Finalize()
     if case.gauges:
         StrainGaugeArray.AddToBuilder(builder=builder, plant=plant, link_model=model)
@@ -103,18 +101,14 @@ def build(case: Case, link: FlexibleLinkParams) -> tuple[Diagram, MultibodyPlant
     control_context = control_plant.CreateDefaultContext()
     control_plant.SetPositions(control_context, UR5E_HOME_Q)
     arm_v = [
-        plant.get_joint(j).velocity_start()
-        for j in plant.GetJointIndices(arm)
-        if plant.get_joint(j).num_velocities()
+        plant.get_joint(j).velocity_start() for j in plant.GetJointIndices(arm) if plant.get_joint(j).num_velocities()
     ]
     ratio = np.diag(plant.CalcMassMatrix(context))[arm_v] / np.diag(control_plant.CalcMassMatrix(control_context))
     w = CONTROL_BANDWIDTH
     controller = builder.AddSystem(
         InverseDynamicsController(control_plant, 3 * w**2 * ratio, w**3 * ratio, 3 * w * ratio, False)
     )
-    move = PiecewisePolynomial.CubicShapePreserving(
-        [0.0, MOVE_DURATION], np.column_stack([UR5E_HOME_Q, Q_END]), True
-    )
+    move = PiecewisePolynomial.CubicShapePreserving([0.0, MOVE_DURATION], np.column_stack([UR5E_HOME_Q, Q_END]), True)
     reference = builder.AddSystem(TrajectorySource(move, output_derivative_order=1))
     builder.Connect(plant.get_state_output_port(arm), controller.get_input_port_estimated_state())
     builder.Connect(reference.get_output_port(), controller.get_input_port_desired_state())

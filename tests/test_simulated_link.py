@@ -114,9 +114,7 @@ def test_static_deflection_error_shrinks_with_segments() -> None:
     assert np.all((errors[:-1] / errors[1:] > 3.8) & (errors[:-1] / errors[1:] < 4.2))
 
 
-@pytest.mark.parametrize(
-    ("force", "torque"), [((0.0, 0.4, -0.3), (0.0, 0.0, 0.0)), ((0.0, 0.0, 0.0), (0.8, 0.0, 0.0))]
-)
+@pytest.mark.parametrize(("force", "torque"), [((0.0, 0.4, -0.3), (0.0, 0.0, 0.0)), ((0.0, 0.0, 0.0), (0.8, 0.0, 0.0))])
 def test_gauge_curvature_and_strain_vs_beam_moment(force: tuple, torque: tuple) -> None:
     """A tip force (bending about y and z) or a tip torque (twist): N(s) = [T, −F_z (L − s), F_y (L − s)]."""
     _, plant, model, context = _static_pose(20, force=force, torque=torque)
@@ -129,15 +127,11 @@ def test_gauge_curvature_and_strain_vs_beam_moment(force: tuple, torque: tuple) 
     scale = np.abs(kappa_exact).max()
     np.testing.assert_allclose(kappa, kappa_exact, rtol=1e-3, atol=1e-6 * scale)
     strains_exact = (kappa_exact * LINK.active_radii).ravel()
-    np.testing.assert_allclose(
-        model.station_strains(context), strains_exact, rtol=1e-3, atol=1e-6 * scale * 0.0127
-    )
+    np.testing.assert_allclose(model.station_strains(context), strains_exact, rtol=1e-3, atol=1e-6 * scale * 0.0127)
     # The constant state read-out matrices give the same numbers as the joint-angle read-out.
     x = plant.GetPositionsAndVelocities(context)
     np.testing.assert_allclose(model.curvature_readout(plant) @ x, kappa.ravel(), rtol=1e-12, atol=1e-15)
-    np.testing.assert_allclose(
-        model.strain_readout(plant) @ x, model.station_strains(context), rtol=1e-12, atol=1e-18
-    )
+    np.testing.assert_allclose(model.strain_readout(plant) @ x, model.station_strains(context), rtol=1e-12, atol=1e-18)
 
 
 def test_station_interpolation_is_exact_for_linear_fields_and_extrapolates() -> None:
@@ -384,9 +378,7 @@ def test_arm_with_link_stable_through_joint_space_move() -> None:
     control_context = control_plant.CreateDefaultContext()
     control_plant.SetPositions(control_context, UR5E_HOME_Q)
     arm_v = [
-        plant.get_joint(j).velocity_start()
-        for j in plant.GetJointIndices(arm)
-        if plant.get_joint(j).num_velocities()
+        plant.get_joint(j).velocity_start() for j in plant.GetJointIndices(arm) if plant.get_joint(j).num_velocities()
     ]
     ratio = np.diag(plant.CalcMassMatrix(context))[arm_v] / np.diag(control_plant.CalcMassMatrix(control_context))
     w = 12.0
@@ -410,9 +402,7 @@ def test_arm_with_link_stable_through_joint_space_move() -> None:
     x = log.data()
     assert np.all(np.isfinite(x))
     arm_q = [
-        plant.get_joint(j).position_start()
-        for j in plant.GetJointIndices(arm)
-        if plant.get_joint(j).num_positions()
+        plant.get_joint(j).position_start() for j in plant.GetJointIndices(arm) if plant.get_joint(j).num_positions()
     ]
     desired = np.column_stack([move.value(t).ravel() for t in log.sample_times()])
     assert np.abs(x[arm_q] - desired).max() < 0.1  # rad (measured 0.044, wrist 3)
@@ -421,14 +411,9 @@ def test_arm_with_link_stable_through_joint_space_move() -> None:
     # At rest, the sag relative to {C0} is the self-weight sag for gravity's component across the link: issue 3
     # asks for 1 % of qL⁴/(8EI); measured −0.125 % (the lumped bias −1/(2N²)) and 3e-6 from the lumped value.
     plant_context = plant.GetMyContextFromRoot(root)
-    g_C0 = (
-        model.base_frame.CalcRotationMatrixInWorld(plant_context).inverse()
-        @ plant.gravity_field().gravity_vector()
-    )
+    g_C0 = model.base_frame.CalcRotationMatrixInWorld(plant_context).inverse() @ plant.gravity_field().gravity_vector()
     N = model.num_segments
     sag_exact = LINK.mass_per_length * g_C0[1:] * L**4 / (8 * EI)
     sag = model.calc_X_C0Cn(plant_context).translation()[1:]
     assert np.linalg.norm(g_C0[1:]) > 9.7  # the move ends with the link horizontal
-    np.testing.assert_allclose(
-        sag, sag_exact * (1 - 1 / (2 * N**2)), rtol=0, atol=0.01 * np.linalg.norm(sag_exact)
-    )
+    np.testing.assert_allclose(sag, sag_exact * (1 - 1 / (2 * N**2)), rtol=0, atol=0.01 * np.linalg.norm(sag_exact))
