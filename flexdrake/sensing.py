@@ -5,12 +5,12 @@ control plant, and adds
 
     plant state ──> StrainGaugeArray ──strains──> FlexibleLinkEstimator ──X_C0Cn, F_Cno_C0──> FlexibleEndpoint
     plant arm state ──> Demultiplexer (q | v) ──arm_position──────────────────────────────────^
-    FlexibleEndpoint.gravity_C0 ──> ZeroOrderHold ──> FlexibleLinkEstimator.gravity_C0   (selfweight="model" only)
+    FlexibleEndpoint.gravity_C0 ──> InitializedZeroOrderHold ──> FlexibleLinkEstimator.gravity_C0   ("model" only)
 
-The zero-order hold samples gravity at the gauges' instants, so the estimator's two inputs change together and it
-computes once per gauge sample. (Without it, with the plant's default sampled output ports, the arm's q — and so
-gravity in {C0} — changes at a different point of the step than the gauges' strains, and the estimate would be
-computed twice per step.)
+The zero-order hold samples gravity at the gauges' instants (and at initialisation, so that it never reads zero),
+so the estimator's two inputs change together and it computes once per gauge sample. (Without it, with the plant's
+default sampled output ports, the arm's q — and so gravity in {C0} — changes at a different point of the step than
+the gauges' strains, and the estimate would be computed twice per step.)
 
 plus, with `add_baselines=True`, a `RigidLinkBaseline` on the same q and a `WristForceTorqueBaseline` on the
 plant's reaction forces.
@@ -26,11 +26,12 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import Demultiplexer, ZeroOrderHold
+from pydrake.systems.primitives import Demultiplexer
 
 from flexdrake.baselines import RigidLinkBaseline, WristForceTorqueBaseline
 from flexdrake.endpoint_system import FlexibleEndpoint
 from flexdrake.estimator_system import FlexibleLinkEstimator
+from flexdrake.sample_hold import InitializedZeroOrderHold
 from flexdrake.strain_gauges import GaugeNoiseConfig, StrainGaugeArray
 
 if typing.TYPE_CHECKING:
@@ -53,7 +54,7 @@ class FlexibleLinkSensing:
     """Splits the arm instance's state [q; v]; output 0 is q (the endpoint's `arm_position`)."""
     X_FC0: RigidTransform
     """Pose of {C0} in the flange frame used by the endpoint."""
-    gravity_hold: ZeroOrderHold | None = None
+    gravity_hold: InitializedZeroOrderHold | None = None
     """Samples the endpoint's gravity_C0 for the estimator at the gauges' instants (selfweight="model" only)."""
     rigid_baseline: RigidLinkBaseline | None = None
     """Straight-link kinematics on the same q (with add_baselines=True)."""
@@ -170,7 +171,7 @@ def AddFlexibleLinkSensing(
     builder.Connect(split.get_output_port(0), endpoint.get_arm_position_input_port())
     gravity_hold = None
     if selfweight == "model":
-        gravity_hold = builder.AddSystem(ZeroOrderHold(sample_period, 3))
+        gravity_hold = builder.AddSystem(InitializedZeroOrderHold(sample_period, 3))
         gravity_hold.set_name(f"{prefix}_gravity_hold")
         builder.Connect(endpoint.GetOutputPort("gravity_C0"), gravity_hold.get_input_port())
     estimator = FlexibleLinkEstimator.AddToBuilder(

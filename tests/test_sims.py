@@ -96,9 +96,9 @@ def test_static_load_tables(tmp_path: Path) -> None:
         for k, name in enumerate(("F_y", "M_x", "M_z")):
             assert abs(errors[name]) < paper.PAPER_TABLE3_ERRORS[1, k], (mode, name, errors[name])
     assert summary["below_paper_table3"] == {"tare": True, "model": True}
-    # The table's "model" estimate, recomputed offline from the logged strains, is the station's live estimate
-    # (from the second sample on: at t = 0 the station's gravity hold has not sampled yet and reads zero).
-    np.testing.assert_allclose(log["F_Cno_C0_model"][1:], log["F_Cno_C0_est"][1:], atol=1e-8)
+    # The table's "model" estimate, recomputed offline from the logged strains, is the station's live estimate,
+    # from the first sample on (the gravity hold samples at initialisation).
+    np.testing.assert_allclose(log["F_Cno_C0_model"], log["F_Cno_C0_est"], atol=1e-8)
     # The tare estimate is computed on the loaded window only.
     loaded = (log["t"] >= entry["loaded_window_s"][0]) & (log["t"] < entry["loaded_window_s"][1])
     assert np.all(np.isfinite(log["F_Cno_C0_tare"][loaded])) and np.all(np.isnan(log["F_Cno_C0_tare"][~loaded]))
