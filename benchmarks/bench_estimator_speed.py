@@ -45,7 +45,7 @@ def main() -> dict:
         est = LinkEstimator(link, order=order)
         n = BATCH if order != "exact" else BATCH // 5
         rate = n / best_time(lambda est=est, n=n: est.estimate(strains[:n]), repeat=3)
-        single = best_time(lambda est=est: est.estimate(eps0), repeat=5, number=500)
+        single = best_time(lambda est=est: est.estimate(eps0), repeat=25, number=200)
         rows.append([order, rate, rate / lstsq_rate, single * 1e6, targets[order] or "-"])
         results[order] = {
             "samples_per_s": rate,
@@ -55,7 +55,7 @@ def main() -> dict:
     est = LinkEstimator(link, order="second", selfweight="model")
     g = np.array([0.0, -9.8, 0.0])
     rate = BATCH / best_time(lambda: est.estimate(strains, gravity_C0=g), repeat=3)
-    single = best_time(lambda: est.estimate(eps0, gravity_C0=g), repeat=5, number=500)
+    single = best_time(lambda: est.estimate(eps0, gravity_C0=g), repeat=25, number=200)
     rows.append(["second+model", rate, rate / lstsq_rate, single * 1e6, "-"])
     results["second_selfweight_model"] = {
         "samples_per_s": rate,

@@ -5,12 +5,14 @@ InverseDynamicsController through a joint-space move (home → link horizontal).
 process with the sensing systems added one by one; a simulator monitor reads, after every step, what a controller
 would read (`strains`; then the estimator's `X_C0Cn`, `F_Cno_C0`, `valid`; then the endpoint's `X_WCn`,
 `F_Cno_W`, `J_WCn` and `valid`); the plain case runs an empty monitor, so the monitor's own call is in every case.
-Cases run interleaved, `--repeats` times each, and the best run counts (the least disturbed by other load).
+Cases run interleaved, `--repeats` times each. Each run is timed in slices of `--slice` simulated seconds; a case's
+cost is the sum over slices of the best time of that slice over the repeats (the same part of the same motion in
+every case, each slice from its least disturbed run: robust to other load on a shared machine).
 
 Reported: wall time per simulated step of each case, the increments, and the ratio
 (full − plant) / plant. Target (issue 4): ≤ 20 % at N = 20.
 
-    .venv/bin/python benchmarks/bench_sensing.py [--repeats 5] [--duration 2.0]
+    .venv/bin/python benchmarks/bench_sensing.py [--repeats 5] [--duration 2.0] [--slice 0.1]
 """
 
 from __future__ import annotations
@@ -135,29 +137,33 @@ def build(case: Case, link: FlexibleLinkParams, duration: float) -> Built:
     return Built(diagram, context, control_plant, _reader(ports))
 
 
-def run(built: Built, duration: float) -> float:
-    """Wall time of one simulation of `duration` (s)."""
+def run(built: Built, duration: float, slice_duration: float) -> list[float]:
+    """Wall time of each slice of one simulation of `duration` (s)."""
     simulator = Simulator(built.diagram, built.context.Clone())
     simulator.set_monitor(built.monitor)
     simulator.Initialize()
-    start = time.perf_counter()
-    simulator.AdvanceTo(duration)
-    return time.perf_counter() - start
+    times = []
+    for k in range(1, math.ceil(duration / slice_duration - 1e-9) + 1):
+        start = time.perf_counter()
+        simulator.AdvanceTo(min(k * slice_duration, duration))
+        times.append(time.perf_counter() - start)
+    return times
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeats", type=int, default=5, help="runs per case, interleaved; the best counts")
     parser.add_argument("--duration", type=float, default=2.0, help="simulated seconds per run")
+    parser.add_argument("--slice", type=float, default=0.1, help="simulated seconds per timed slice")
     args = parser.parse_args()
     link = FlexibleLinkParams()
     built = [build(case, link, args.duration) for case in CASES]
-    runs: list[list[float]] = [[] for _ in CASES]
+    runs: list[list[list[float]]] = [[] for _ in CASES]  # [case][repeat][slice]
     for _ in range(args.repeats):
         for k, b in enumerate(built):
-            runs[k].append(run(b, args.duration))
+            runs[k].append(run(b, args.duration, args.slice))
     steps = round(args.duration / TIME_STEP)
-    per_step = [min(r) / steps * 1e6 for r in runs]  # µs
+    per_step = [float(np.min(r, axis=0).sum()) / steps * 1e6 for r in runs]  # µs
     plant_cost = per_step[0]
     rows, cases = [], []
     for k, case in enumerate(CASES):
@@ -171,12 +177,13 @@ def main() -> None:
                 "selfweight": case.selfweight,
                 "sample_period": case.sample_period,
                 "us_per_step": per_step[k],
-                "us_per_step_runs": [r / steps * 1e6 for r in runs[k]],
+                "us_per_step_runs": [sum(r) / steps * 1e6 for r in runs[k]],
                 "overhead_ratio": ratio,
             }
         )
     print_table(
-        f"Sensing cost per 1 ms step, UR5e + N={NUM_SEGMENTS} link ({args.repeats} runs of {args.duration} s, best)",
+        f"Sensing cost per 1 ms step, UR5e + N={NUM_SEGMENTS} link ({args.repeats} runs of {args.duration} s, best "
+        f"per {args.slice} s slice)",
         ["case", "µs/step", "increment µs", "vs plant"],
         rows,
     )
@@ -198,6 +205,7 @@ def main() -> None:
             "time_step": TIME_STEP,
             "duration": args.duration,
             "repeats": args.repeats,
+            "slice": args.slice,
             "cases": cases,
             "overhead_ratio": ratio,
             "target_ratio": TARGET_RATIO,

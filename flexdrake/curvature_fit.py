@@ -59,10 +59,10 @@ class CurvatureFit:
     def usable_stations(self, strains: np.ndarray, mask: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
         """Stations used per sample, (T, N_e) bool: all three channels finite and not masked out; and whether
         that is every station of every sample."""
-        use = np.isfinite(strains).all(axis=-1)
+        use = np.logical_and.reduce(np.isfinite(strains), axis=-1)
         if mask is not None:
             use &= mask
-        return use, bool(use.all())
+        return use, bool(np.logical_and.reduce(use, axis=None))
 
     def fit(self, strains: np.ndarray, use: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         """Coefficients a (T, M) and validity (T,) for strains (T, N_e, 3) and usable stations `use` (T, N_e),

@@ -5,9 +5,15 @@ so it serves any arm model: X_WCn = X_WF(q) · X_FC0 · X_C0Cn, the endpoint wre
 the spatial Jacobian of the endpoint for controllers. `_ArmEndpointKinematics` holds what it shares with
 `flexdrake.baselines.RigidLinkBaseline` (the same outputs for a link assumed straight).
 
-The system owns a context of the control plant and sets its positions from the `arm_position` input; one cache
-entry per q holds X_WF, X_WC0 and the flange's Jacobian, from which every output follows with a few numpy
-operations (the endpoint's Jacobian is the flange's shifted to the deflected endpoint).
+The system owns a context of the control plant and sets its positions from the `arm_position` input (only when q
+differs from the last q it set, so the plant's own kinematics cache serves repeated queries). One cache entry per
+q holds X_WF and X_WC0; every output follows from it with one or two Drake operations, each computed only when
+that output is evaluated (its own output cache): `gravity_C0` rotates gravity, `J_WCn` is the plant's Jacobian of
+the point Cn fixed to the flange (so `J_WCn` costs nothing unless a controller reads it).
+
+The outputs are direct-feedthrough functions of the current inputs (no sampling here): the arm's q changes at
+every plant step, so holding the endpoint at the gauges' rate would save no computation and would lag X_WCn by up
+to one gauge sample.
 """
 
 from __future__ import annotations
@@ -16,7 +22,7 @@ import dataclasses as dc
 
 import numpy as np
 from pydrake.common.value import AbstractValue, Value
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, JacobianWrtVariable
@@ -29,12 +35,11 @@ __all__ = ["FlexibleEndpoint"]
 class _Kinematics:
     """The arm's kinematics at one q."""
 
+    q: np.ndarray
+    """The positions these are for."""
     X_WF: RigidTransform
     X_WC0: RigidTransform
-    gravity_C0: np.ndarray
-    """Gravity of the control plant expressed in {C0} (m/s²), (3,)."""
-    J_WF: np.ndarray
-    """Spatial-velocity Jacobian of F's origin w.r.t. v, in the world, rows [ω; v], (6, n_v)."""
+    R_WC0: RotationMatrix
 
 
 class _ArmEndpointKinematics(LeafSystem):
@@ -61,7 +66,10 @@ class _ArmEndpointKinematics(LeafSystem):
         self._flange = flange_frame
         self._world = control_plant.world_frame()
         self._X_FC0 = RigidTransform(X_FC0)
+        self._R_FC0 = self._X_FC0.rotation().matrix()
+        self._p_FoC0_F = self._X_FC0.translation()
         self._gravity_W = np.array(control_plant.gravity_field().gravity_vector())
+        self._q_set: bytes | None = None  # the q last set in the plant context
         self._num_positions = control_plant.num_positions()
         self._num_velocities = control_plant.num_velocities()
 
@@ -81,7 +89,7 @@ class _ArmEndpointKinematics(LeafSystem):
         self.DeclareVectorOutputPort(
             "gravity_C0",
             3,
-            lambda context, out: out.SetFromVector(self._kinematics.Eval(context).gravity_C0),
+            lambda context, out: out.SetFromVector(self._kinematics.Eval(context).R_WC0.inverse() @ self._gravity_W),
             prerequisites_of_calc=kinematics,
         )
 
@@ -128,38 +136,38 @@ class _ArmEndpointKinematics(LeafSystem):
     def _allocate_kinematics(self) -> AbstractValue:
         return Value(
             _Kinematics(
-                X_WF=RigidTransform(),
-                X_WC0=RigidTransform(),
-                gravity_C0=np.zeros(3),
-                J_WF=np.zeros((6, self._num_velocities)),
+                q=np.zeros(self._num_positions), X_WF=RigidTransform(), X_WC0=RigidTransform(), R_WC0=RotationMatrix()
             )
         )
 
+    def _set_positions(self, q: np.ndarray) -> None:
+        """Sets q in the plant context unless it is already there (keeping the plant's kinematics cache)."""
+        key = q.tobytes()
+        if key != self._q_set:
+            self._plant.SetPositions(self._plant_context, q)
+            self._q_set = key
+
     def _compute_kinematics(self, q: np.ndarray) -> _Kinematics:
-        self._plant.SetPositions(self._plant_context, q)
+        q = np.array(q)
+        self._set_positions(q)
         X_WF = self._flange.CalcPoseInWorld(self._plant_context)
         X_WC0 = X_WF @ self._X_FC0
-        J_WF = self._plant.CalcJacobianSpatialVelocity(
-            self._plant_context, JacobianWrtVariable.kV, self._flange, np.zeros(3), self._world, self._world
-        )
-        return _Kinematics(
-            X_WF=X_WF,
-            X_WC0=X_WC0,
-            gravity_C0=X_WC0.rotation().inverse() @ self._gravity_W,
-            J_WF=J_WF,
-        )
+        return _Kinematics(q=q, X_WF=X_WF, X_WC0=X_WC0, R_WC0=X_WC0.rotation())
 
     def _calc_kinematics(self, context: Context, value: AbstractValue) -> None:
         value.set_value(self._compute_kinematics(self._arm_position.Eval(context)))
 
     def _calc_J_WCn(self, context: Context, value: AbstractValue) -> None:
-        """J_WCn from the flange's Jacobian: v_Cn = v_Fo + ω × p_FoCn_W, so J_v,Cn = J_v,Fo − [p_FoCn_W]× J_ω."""
+        """J_WCn: the plant's spatial-velocity Jacobian of the point Cn fixed to the flange, p_FoCn = X_FC0 p_C0Cn
+        (so v_Cn = v_Fo + ω × p_FoCn)."""
         kinematics: _Kinematics = self._kinematics.Eval(context)
-        p_FoCn_W = kinematics.X_WF.rotation() @ (self._X_FC0 @ self._X_C0Cn(context).translation())
-        J_w = kinematics.J_WF[:3]
-        J = kinematics.J_WF.copy()
-        J[3:] -= np.cross(p_FoCn_W[:, None], J_w, axis=0)
-        value.set_value(J)
+        self._set_positions(kinematics.q)
+        p_FoCn_F = self._R_FC0 @ self._X_C0Cn(context).translation() + self._p_FoC0_F
+        value.set_value(
+            self._plant.CalcJacobianSpatialVelocity(
+                self._plant_context, JacobianWrtVariable.kV, self._flange, p_FoCn_F, self._world, self._world
+            )
+        )
 
 
 class FlexibleEndpoint(_ArmEndpointKinematics):
@@ -217,5 +225,4 @@ class FlexibleEndpoint(_ArmEndpointKinematics):
         return self._X_C0Cn_input.Eval(context)
 
     def _calc_F_Cno_W(self, context: Context, value: AbstractValue) -> None:
-        R_WC0 = self._kinematics.Eval(context).X_WC0.rotation()
-        value.set_value(self._F_input.Eval(context).Rotate(R_WC0))
+        value.set_value(self._F_input.Eval(context).Rotate(self._kinematics.Eval(context).R_WC0))

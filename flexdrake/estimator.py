@@ -26,7 +26,6 @@ from flexdrake.curvature_fit import CurvatureFit
 from flexdrake.params import FlexibleLinkParams
 from flexdrake.pose_exact import ExactPose
 from flexdrake.pose_series import SeriesPose
-from flexdrake.spatial import rotate_wrench
 from flexdrake.wrench import EndpointWrenchSolver
 
 __all__ = ["ORDERS", "SELFWEIGHT_MODES", "LinkEstimate", "LinkEstimator"]
@@ -168,10 +167,12 @@ class LinkEstimator:
             )
         return strains, single
 
-    def _poses(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _poses(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """(p, R) at the evaluation points and, for a series pose with selfweight="model", the position integrals
+        ∫_{s_i}^L p (from the same evaluation of the forms)."""
         if self.order == "exact":
-            return self._exact.poses(a)
-        return self._series.poses(a)
+            return (*self._exact.poses(a), None)
+        return self._series.evaluate(a)
 
     def estimate(
         self,
@@ -234,19 +235,21 @@ class LinkEstimator:
             valid &= use.sum(axis=1) >= self._min_stations
             a = np.where(valid[:, None], a, 0.0)  # evaluate on zeros, blank out afterwards
 
-        p, R = self._poses(a)
+        p, R, int_p = self._poses(a)
         n = self._n_st
         p_i, R_i, p_n, R_n = p[:, :n], R[:, :n], p[:, n], R[:, n]
 
-        delta, use_w = self._strain_change(eps, use, all_used, a, p, R, gravity_C0, tare_strains, valid)
-        C = self.wrench_solver.strain_matrix(p_i, R_i, p_n)
-        F_0 = self.wrench_solver.solve(C, delta, use_w, axial=R_n[:, :, 0], axial_weight=self._axial_weight)
-        F_n = rotate_wrench(np.swapaxes(R_n, -1, -2), F_0)
+        delta, use_w = self._strain_change(eps, use, all_used, a, p, R, int_p, gravity_C0, tare_strains, valid)
+        F_0 = self.wrench_solver.wrench(
+            p_i, R_i, p_n, delta, use_w, axial=R_n[:, :, 0], axial_weight=self._axial_weight
+        )
+        # F_Cn = blockdiag(R_nᵀ, R_nᵀ) F_C0, i.e. each 3-vector (row) times R_n.
+        F_n = (F_0.reshape(-1, 2, 3) @ R_n).reshape(-1, 6)
 
         if use_w is not None:
             valid &= use_w.sum(axis=1) >= self._min_stations
         # NaN and ±inf survive the sum, so one test covers every output entry.
-        valid &= np.isfinite(F_0.sum(axis=1) + p_n.sum(axis=1))
+        valid &= np.isfinite(np.add.reduce(F_0, axis=1) + np.add.reduce(p_n, axis=1))
         shape = slice(n + 1, n + 1 + self._n_shape)
         out = LinkEstimate(
             p_C0Cno=p_n,
@@ -259,7 +262,7 @@ class LinkEstimator:
             shape_p=p[:, shape] if self._n_shape else None,
             shape_R=R[:, shape] if self._n_shape else None,
         )
-        if not valid.all():
+        if not np.logical_and.reduce(valid):
             bad = ~valid
             for name in ("p_C0Cno", "R_C0Cn", "F_Cno_Cn", "F_Cno_C0", "coefficients", "shape_p", "shape_R"):
                 value = getattr(out, name)
@@ -275,6 +278,7 @@ class LinkEstimator:
         a: np.ndarray,
         p: np.ndarray,
         R: np.ndarray,
+        int_p: np.ndarray | None,
         gravity_C0: np.ndarray | None,
         tare_strains: np.ndarray | None,
         valid: np.ndarray,
@@ -293,13 +297,12 @@ class LinkEstimator:
         if gravity_C0 is None:
             raise ValueError("LinkEstimator: selfweight='model' needs gravity_C0 (m/s², expressed in {C0})")
         g = np.broadcast_to(np.asarray(gravity_C0, dtype=float), (eps.shape[0], 3))
-        g_ok = np.all(np.isfinite(g), axis=1)
-        valid &= g_ok
-        g = np.where(g_ok[:, None], g, 0.0)
+        g_ok = np.logical_and.reduce(np.isfinite(g), axis=1)
+        if not np.logical_and.reduce(g_ok):
+            valid &= g_ok
+            g = np.where(g_ok[:, None], g, 0.0)
         n = self._n_st
-        if self._quad is None:
-            int_p = self._series.position_integrals(a)
-        else:
+        if self._quad is not None:
             start, W = self._quad
             int_p = np.einsum("iq,tqj->tij", W, p[:, start:])
         eps_sw = self.wrench_solver.self_weight_strains(p[:, :n], R[:, :n], int_p, g)

@@ -57,15 +57,17 @@ _STRAINS = 25  # the strains of that estimate follow (3·N_e), for the shape
 
 @dc.dataclass
 class _Estimate:
-    """The cached estimate: what every output reads."""
+    """The cached estimate: what every output reads (the outputs build their Drake values from it, so a sample
+    pays only for the ports that are evaluated)."""
 
     values: np.ndarray
     """Packed estimate (layout above) of the current sample, or the last valid one if this one is invalid."""
     valid: bool
     """Whether the current sample gave a valid estimate."""
-    X_C0Cn: RigidTransform
-    F_Cno_Cn: SpatialForce
-    F_Cno_C0: SpatialForce
+    p_C0Cno: np.ndarray
+    R_C0Cn: np.ndarray
+    F_Cno_Cn: np.ndarray
+    F_Cno_C0: np.ndarray
 
 
 class FlexibleLinkEstimator(LeafSystem):
@@ -190,19 +192,19 @@ class FlexibleLinkEstimator(LeafSystem):
         self.DeclareAbstractOutputPort(
             "X_C0Cn",
             lambda: Value(RigidTransform()),
-            lambda context, out: out.set_value(self._estimate.Eval(context).X_C0Cn),
+            self._calc_X_C0Cn,
             prerequisites_of_calc=estimate,
         )
         self.DeclareAbstractOutputPort(
             "F_Cno_Cn",
             lambda: Value(SpatialForce.Zero()),
-            lambda context, out: out.set_value(self._estimate.Eval(context).F_Cno_Cn),
+            lambda context, out: out.set_value(SpatialForce(self._estimate.Eval(context).F_Cno_Cn)),
             prerequisites_of_calc=estimate,
         )
         self.DeclareAbstractOutputPort(
             "F_Cno_C0",
             lambda: Value(SpatialForce.Zero()),
-            lambda context, out: out.set_value(self._estimate.Eval(context).F_Cno_C0),
+            lambda context, out: out.set_value(SpatialForce(self._estimate.Eval(context).F_Cno_C0)),
             prerequisites_of_calc=estimate,
         )
         self._shape = self.DeclareCacheEntry(
@@ -347,10 +349,16 @@ class FlexibleLinkEstimator(LeafSystem):
         return _Estimate(
             values=values,
             valid=valid,
-            X_C0Cn=RigidTransform(RotationMatrix(values[_R].reshape(3, 3)), values[_P]),
-            F_Cno_Cn=SpatialForce(values[_F_CN]),
-            F_Cno_C0=SpatialForce(values[_F_C0]),
+            p_C0Cno=values[_P],
+            R_C0Cn=values[_R].reshape(3, 3),
+            F_Cno_Cn=values[_F_CN],
+            F_Cno_C0=values[_F_C0],
         )
+
+    def _calc_X_C0Cn(self, context: Context, out: AbstractValue) -> None:
+        estimate: _Estimate = self._estimate.Eval(context)
+        # R_C0Cn is a rotation to round-off by construction (the exponential map): no validity check needed.
+        out.set_value(RigidTransform(RotationMatrix.MakeUnchecked(estimate.R_C0Cn), estimate.p_C0Cno))
 
     def _calc_estimate(self, context: Context, value: AbstractValue) -> None:
         estimate = self._core_estimate(*self._inputs(context))

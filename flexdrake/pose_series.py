@@ -2,8 +2,8 @@
 
 Every series quantity at a fixed arc length s is a constant plus a linear plus a quadratic form in the stacked
 coefficient vector a = [a_x; a_y; a_z] (M entries). `SeriesPose` assembles those forms once, at construction, for
-a fixed set of arc lengths, from the integration tables of `integration_tables`; evaluating a batch is then two
-matrix products (one with a, one with the M(M+1)/2 distinct products a_i a_j) followed by the exponential map.
+a fixed set of arc lengths, from the integration tables of `integration_tables`; evaluating a batch is then one
+matrix product with [a, a ⊗ a] followed by the exponential map.
 
 Quantities per arc length (R1, R2, P1, P2 as printed in math.md):
 - `P1`, `P1 + P2`: position p_C0oCo in {C0}.
@@ -19,7 +19,7 @@ import numpy as np
 
 from flexdrake import integration_tables as tab
 from flexdrake.curvature_fit import CurvatureFit
-from flexdrake.spatial import so3_exp
+from flexdrake.spatial import so3_exp_half
 
 __all__ = ["QuadraticForms", "SeriesPose"]
 
@@ -46,21 +46,27 @@ class QuadraticForms:
         self.quad[row, self._block(k1), self._block(k2)] += coef * mat
 
     def compile(self) -> None:
-        """Flattens Q for the batched product with a ⊗ a."""
+        """Stacks L and the flattened Q into one matrix, for one batched product with [a, a ⊗ a]."""
         M = self.lin.shape[1]
-        self._linT = np.ascontiguousarray(self.lin.T)
-        self._quadT = np.ascontiguousarray(self.quad.reshape(-1, M * M).T)
+        self._W = np.ascontiguousarray(np.concatenate([self.lin.T, self.quad.reshape(-1, M * M).T]))
 
     @staticmethod
     def products(a: np.ndarray) -> np.ndarray:
         """a ⊗ a flattened, (T, M) -> (T, M²); shareable between forms of the same fit."""
         return (a[:, :, None] * a[:, None, :]).reshape(a.shape[0], -1)
 
+    @staticmethod
+    def features(a: np.ndarray, products: np.ndarray | None = None) -> np.ndarray:
+        """[a, a ⊗ a], (T, M) -> (T, M + M²); shareable between forms of the same fit (see `apply`)."""
+        return np.concatenate([a, QuadraticForms.products(a) if products is None else products], axis=1)
+
+    def apply(self, features: np.ndarray) -> np.ndarray:
+        """y for a batch from its `features`: (T, M + M²) -> (T, K)."""
+        return features @ self._W + self.const
+
     def __call__(self, a: np.ndarray, products: np.ndarray | None = None) -> np.ndarray:
         """y for a batch: (T, M) -> (T, K)."""
-        if products is None:
-            products = self.products(a)
-        return self.const + a @ self._linT + products @ self._quadT
+        return self.apply(self.features(a, products))
 
 
 def _position_rows(forms: QuadraticForms, base: int, n: tuple[int, int, int], s: float, second: bool) -> None:
@@ -128,11 +134,14 @@ class SeriesPose:
         self.s_eval = np.asarray(s_eval, dtype=float).reshape(-1)
         n = fit.orders
         second = order == "second"
-        # Rows per arc length: [p (3), rotation vector (3)].
+        # Rows per arc length: [p (3), half the rotation vector (3)] (halved exactly, for `so3_exp_half`).
         self._forms = QuadraticForms(6 * self.s_eval.size, fit)
         for q, s in enumerate(self.s_eval):
             _position_rows(self._forms, 6 * q, n, s, second)
             _rotation_vector_rows(self._forms, 6 * q + 3, n, s, second)
+            rows = slice(6 * q + 3, 6 * q + 6)
+            self._forms.lin[rows] *= 0.5
+            self._forms.quad[rows] *= 0.5
         self._forms.compile()
         self._paper: QuadraticForms | None = None
         self._integrals = None
@@ -153,7 +162,15 @@ class SeriesPose:
     def poses(self, a: np.ndarray, products: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(p (T, S, 3), R (T, S, 3, 3)) at `s_eval` for coefficients a (T, M)."""
         y = self._forms(a, products).reshape(a.shape[0], self.s_eval.size, 2, 3)
-        return y[:, :, 0], so3_exp(y[:, :, 1])
+        return y[:, :, 0], so3_exp_half(y[:, :, 1])
+
+    def evaluate(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """`poses` and (if constructed with `integrals`) `position_integrals`, sharing the products of a:
+        (p (T, S, 3), R (T, S, 3, 3), ∫p (T, len(integrals), 3) or None)."""
+        features = QuadraticForms.features(a)
+        y = self._forms.apply(features).reshape(a.shape[0], self.s_eval.size, 2, 3)
+        integrals = None if self._integrals is None else self._integrals.apply(features).reshape(a.shape[0], -1, 3)
+        return y[:, :, 0], so3_exp_half(y[:, :, 1]), integrals
 
     def paper_rotation(self, a: np.ndarray) -> np.ndarray:
         """R1 + R2 exactly as printed (corrected), not projected onto SO(3); (T, S, 3, 3)."""

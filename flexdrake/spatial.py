@@ -16,6 +16,7 @@ __all__ = [
     "se3_exp",
     "skew",
     "so3_exp",
+    "so3_exp_half",
     "so3_log",
     "wrench_from_paper_order",
     "wrench_to_paper_order",
@@ -62,29 +63,41 @@ def _exp_coefficients(theta2: np.ndarray, third: bool = False) -> tuple[np.ndarr
     return a, b, d
 
 
-# R.reshape(9) = [1 − b θ², a φ, b φ ⊗ φ] @ _RODRIGUES_BASIS
-_RODRIGUES_BASIS = np.concatenate([_EYE9[None], _SKEW_BASIS, np.eye(9)])
+def _quaternion_basis() -> np.ndarray:
+    """B (16, 9) with R.reshape(9) = (q ⊗ q).reshape(16) @ B for a unit quaternion q = [w, v]:
+    R = (w² − |v|²) I + 2 v vᵀ + 2 w [v]×."""
+    B = np.zeros((4, 4, 9))
+    B[0, 0] = _EYE9
+    for j in range(3):
+        B[1 + j, 1 + j] -= _EYE9
+        B[0, 1 + j] += 2.0 * _SKEW_BASIS[j]
+        for c in range(3):
+            B[1 + j, 1 + c, 3 * j + c] += 2.0
+    return B.reshape(16, 9)
+
+
+_QUATERNION_BASIS = _quaternion_basis()
 
 
 def so3_exp(phi: np.ndarray) -> np.ndarray:
     """Rotation matrix exp([φ]×) of rotation vectors φ (rad); shape (..., 3) -> (..., 3, 3).
 
-    Rodrigues in the form R = (1 − b θ²) I + a [φ]× + b φ φᵀ, assembled by one product with a constant basis
-    (no batched 3 × 3 products; few numpy calls, which is what a single sample pays for).
+    Through the unit quaternion q = [cos(θ/2), sin(θ/2)/(θ/2) · φ/2], whose products give R with one product by a
+    constant basis (no batched 3 × 3 products, and few numpy calls, which is what a single sample pays for).
     """
-    phi = np.asarray(phi, dtype=float)
-    theta2 = (phi * phi).sum(axis=-1)
-    a, b = _exp_coefficients(theta2)
-    bphi = b[..., None] * phi
-    features = np.concatenate(
-        [
-            (1.0 - b * theta2)[..., None],
-            a[..., None] * phi,
-            (bphi[..., :, None] * phi[..., None, :]).reshape(*phi.shape[:-1], 9),
-        ],
-        axis=-1,
-    )
-    return (features @ _RODRIGUES_BASIS).reshape(*phi.shape[:-1], 3, 3)
+    return so3_exp_half(0.5 * np.asarray(phi, dtype=float))
+
+
+def so3_exp_half(half_phi: np.ndarray) -> np.ndarray:
+    """`so3_exp(2 · half_phi)` for callers that have φ/2 at hand (float arrays only); shape (..., 3) -> (..., 3, 3).
+
+    The squared half angle h² is offset by 1e-300: that changes h by less than round-off above θ = 1e-142, leaves
+    cos h and sin(h)/h exactly 1 below, and makes the ratio at θ = 0 an exact 1 instead of 0/0.
+    """
+    lead = half_phi.shape[:-1]
+    half = np.sqrt(np.add.reduce(half_phi * half_phi, axis=-1) + 1e-300)
+    q = np.concatenate([np.cos(half)[..., None], (np.sin(half) / half)[..., None] * half_phi], axis=-1)
+    return ((q[..., :, None] * q[..., None, :]).reshape(*lead, 16) @ _QUATERNION_BASIS).reshape(*lead, 3, 3)
 
 
 def so3_log(R: np.ndarray) -> np.ndarray:

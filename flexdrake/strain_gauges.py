@@ -11,6 +11,12 @@ repeats its last reading). Channel index c ∈ [0, 3·N_e) is station c // 3, co
 
 The noise of sample k (taken at t = k·sample_period) is a pure function of (seed, k), so the same seed gives the
 same readings, and re-evaluating a context gives the same result.
+
+Cost. `StrainGaugeArray` is a small diagram. The noise-free read-out ε = K_ε x is a C++ `MatrixGain`. With ideal
+gauges (the default) it is sampled by a C++ `ZeroOrderHold`, and a Python system only supplies the initialisation
+sample (once, at initialisation: a `ZeroOrderHold` takes its first sample at the first step), so no Python code
+runs per step and `strains` is `strains_true`. With any non-ideality configured, a Python system samples the
+read-out and applies the non-idealities at every sample, as before.
 """
 
 # No `from __future__ import annotations`: yaml_load_typed reads the dataclass field types at run time.
@@ -21,7 +27,8 @@ import typing
 
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.systems.framework import Context, DiagramBuilder, DiscreteValues, LeafSystem
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder, DiscreteValues, LeafSystem
+from pydrake.systems.primitives import Adder, MatrixGain, ZeroOrderHold
 
 if typing.TYPE_CHECKING:
     from flexdrake.simulated_link import FlexibleLinkModel
@@ -94,7 +101,161 @@ def _optional_positive(key: str, value: float | None) -> float:
     return float(value)
 
 
-class StrainGaugeArray(LeafSystem):
+class _InitialSample(LeafSystem):
+    """The initialisation sample of ideal gauges, with no per-step work (see `StrainGaugeArray`).
+
+    The held strains are (a + c) + h, summed in that order, where h is the `ZeroOrderHold` of the read-out, c the
+    `ZeroOrderHold` of −a, and a this system's state, set once, at initialisation, to (ε − h) − c from the current
+    read-out ε and holds: before the holds' first sample (h = c = 0 in a new context) the sum is ε, and from
+    then on a + c = a − a = 0 exactly, so the sum is h exactly.
+    """
+
+    def __init__(self, num_channels: int) -> None:
+        super().__init__()
+        self._strains_now = self.DeclareVectorInputPort("strains_now", num_channels)
+        self._held = self.DeclareVectorInputPort("held", num_channels)
+        self._offset_held = self.DeclareVectorInputPort("offset_held", num_channels)
+        self._offset = self.DeclareDiscreteState(num_channels)
+        self._negated = self.DeclareDiscreteState(num_channels)
+        self.DeclareStateOutputPort("offset", self._offset)
+        self.DeclareStateOutputPort("negated_offset", self._negated)
+        self.DeclareInitializationDiscreteUpdateEvent(self._latch)
+
+    def _latch(self, context: Context, discrete_state: DiscreteValues) -> None:
+        offset = (self._strains_now.Eval(context) - self._held.Eval(context)) - self._offset_held.Eval(context)
+        discrete_state.set_value(self._offset, offset)
+        discrete_state.set_value(self._negated, -offset)
+
+
+@dc.dataclass(frozen=True, eq=False)
+class _BridgeConfig:
+    """A validated `GaugeNoiseConfig`, expanded per channel."""
+
+    seed: int
+    sigma: np.ndarray
+    noisy: bool
+    bias: np.ndarray
+    bridge: np.ndarray
+    quantum: float
+    limit: float
+    dead: list[ChannelFault]
+    stuck: list[ChannelFault]
+
+    @property
+    def ideal(self) -> bool:
+        """No non-ideality at all: the reading is the true strain, exactly."""
+        return (
+            not self.noisy
+            and not np.any(self.bias)
+            and np.array_equal(self.bridge, np.eye(self.bridge.shape[0]))
+            and not self.quantum
+            and not self.limit
+            and not self.dead
+            and not self.stuck
+        )
+
+
+def _bridge_config(noise: GaugeNoiseConfig, num_channels: int) -> _BridgeConfig:
+    """Validates `noise` (ValueError naming the field) and expands it per channel."""
+    num_stations = num_channels // 3
+    if isinstance(noise.seed, bool) or not isinstance(noise.seed, int) or noise.seed < 0:
+        raise ValueError(f"GaugeNoiseConfig: seed={noise.seed!r} must be an integer >= 0")
+    sigma = _per_channel("white_noise_stddev", noise.white_noise_stddev, num_stations)
+    if np.any(sigma < 0):
+        raise ValueError(f"GaugeNoiseConfig: white_noise_stddev={noise.white_noise_stddev!r} must be >= 0")
+    bias = _per_channel("bias", noise.bias, num_stations)
+    gain = 1.0 + _per_channel("gain_error", noise.gain_error, num_stations)
+    phi = np.atleast_1d(np.asarray(noise.bending_misalignment, dtype=float))
+    if phi.size not in (1, num_stations) or not np.all(np.isfinite(phi)):
+        raise ValueError(
+            f"GaugeNoiseConfig: bending_misalignment={noise.bending_misalignment!r} must be finite, one "
+            f"angle or N_e = {num_stations} angles (rad)"
+        )
+    # The bridges' linear response: gain × (misalignment rotation of each station's (ε_y, ε_z)).
+    bridge = np.eye(num_channels)
+    for i, angle in enumerate(np.broadcast_to(phi, (num_stations,))):
+        c, s = math.cos(angle), math.sin(angle)
+        bridge[3 * i + 1 : 3 * i + 3, 3 * i + 1 : 3 * i + 3] = [[c, s], [-s, c]]
+    quantum = _optional_positive("quantization_step", noise.quantization_step)
+    limit = _optional_positive("saturation_limit", noise.saturation_limit)
+    for key in ("dead_channels", "stuck_channels"):
+        for fault in getattr(noise, key):
+            if not (0 <= fault.channel < num_channels) or not math.isfinite(fault.start_time):
+                raise ValueError(
+                    f"GaugeNoiseConfig: {key} entry {fault!r} needs 0 <= channel < {num_channels} and a "
+                    "finite start_time"
+                )
+    return _BridgeConfig(
+        seed=noise.seed,
+        sigma=sigma,
+        noisy=bool(np.any(sigma)),
+        bias=bias,
+        bridge=gain[:, None] * bridge,
+        quantum=quantum,
+        limit=limit,
+        dead=noise.dead_channels,
+        stuck=noise.stuck_channels,
+    )
+
+
+class _GaugeBridges(LeafSystem):
+    """The bridges' and acquisition's non-idealities, applied at every sample of the noise-free strains (its input,
+    the read-out ε = K_ε x of the plant state at the sampling instant); holds `strains` and `strains_true`."""
+
+    def __init__(self, config: _BridgeConfig, num_channels: int, sample_period: float) -> None:
+        super().__init__()
+        self._config = config
+        self._period = sample_period
+        self._num_channels = num_channels
+        self._noise_block_index: int | None = None
+        self._noise_block = np.zeros((0, num_channels))
+        self._true_input = self.DeclareVectorInputPort("strains_now", num_channels)
+        self._measured_index = self.DeclareDiscreteState(num_channels)
+        self._true_index = self.DeclareDiscreteState(num_channels)
+        self.DeclareStateOutputPort("strains", self._measured_index)
+        self.DeclareStateOutputPort("strains_true", self._true_index)
+        self.DeclareInitializationDiscreteUpdateEvent(self._sample)
+        self.DeclarePeriodicDiscreteUpdateEvent(sample_period, 0.0, self._sample)
+
+    def _white_noise(self, k: int) -> np.ndarray:
+        """Standard-normal draws of sample k, shape (3·N_e,), a pure function of (seed, k)."""
+        block, row = divmod(k, _NOISE_BLOCK)
+        if block != self._noise_block_index:
+            rng = np.random.default_rng([self._config.seed, block])
+            self._noise_block = rng.standard_normal((_NOISE_BLOCK, self._num_channels))
+            self._noise_block_index = block
+        return self._noise_block[row]
+
+    def _measure(self, true: np.ndarray, k: int) -> np.ndarray:
+        """The bridges' and acquisition's reading of the true strains `true` (3·N_e,) at sample k."""
+        c = self._config
+        eps = c.bridge @ true + c.bias
+        if c.noisy:
+            eps += c.sigma * self._white_noise(k)
+        if c.limit:
+            np.clip(eps, -c.limit, c.limit, out=eps)
+        if c.quantum:
+            eps = c.quantum * np.round(eps / c.quantum)
+        return eps
+
+    def _sample(self, context: Context, discrete_state: DiscreteValues) -> None:
+        t = context.get_time()
+        k = max(0, round(t / self._period))
+        true = np.array(self._true_input.Eval(context))
+        measured = self._measure(true, k)
+        if self._config.stuck and k > 0:
+            previous = context.get_discrete_state(self._measured_index).get_value()
+            for fault in self._config.stuck:
+                if t >= fault.start_time:
+                    measured[fault.channel] = previous[fault.channel]
+        for fault in self._config.dead:
+            if t >= fault.start_time:
+                measured[fault.channel] = np.nan
+        discrete_state.set_value(self._measured_index, measured)
+        discrete_state.set_value(self._true_index, true)
+
+
+class StrainGaugeArray(Diagram):
     """The gauge bridges of a flexible link: sampled, held, non-ideal strain readings from the plant state.
 
     .. pydrake_system::
@@ -111,6 +272,8 @@ class StrainGaugeArray(LeafSystem):
     t_k = k·sample_period (and at initialisation); as with every Drake discrete update, the sample taken at t_k
     is visible on the outputs for t_k < t ≤ t_(k+1) (zero-order hold), and the initialisation sample from the
     start. `strains_true` holds the same samples without any non-ideality, for evaluation only.
+
+    A diagram (see the module docstring): with ideal gauges it runs no Python code per step.
     """
 
     def __init__(
@@ -133,53 +296,37 @@ class StrainGaugeArray(LeafSystem):
             raise ValueError(f"StrainGaugeArray: sample_period={sample_period!r} must be positive (s)")
         noise = GaugeNoiseConfig() if noise is None else noise
         num_channels = K.shape[0]
-        num_stations = num_channels // 3
         self._K = K
         self._period = float(sample_period)
-        noise = copy.deepcopy(noise)  # a private copy: never alias (or let the caller mutate) the config
-        self._noise = noise
-        if isinstance(noise.seed, bool) or not isinstance(noise.seed, int) or noise.seed < 0:
-            raise ValueError(f"GaugeNoiseConfig: seed={noise.seed!r} must be an integer >= 0")
-        self._sigma = _per_channel("white_noise_stddev", noise.white_noise_stddev, num_stations)
-        if np.any(self._sigma < 0):
-            raise ValueError(f"GaugeNoiseConfig: white_noise_stddev={noise.white_noise_stddev!r} must be >= 0")
-        self._noisy = bool(np.any(self._sigma))
-        self._bias = _per_channel("bias", noise.bias, num_stations)
-        gain = 1.0 + _per_channel("gain_error", noise.gain_error, num_stations)
-        phi = np.atleast_1d(np.asarray(noise.bending_misalignment, dtype=float))
-        if phi.size not in (1, num_stations) or not np.all(np.isfinite(phi)):
-            raise ValueError(
-                f"GaugeNoiseConfig: bending_misalignment={noise.bending_misalignment!r} must be finite, one "
-                f"angle or N_e = {num_stations} angles (rad)"
-            )
-        # The bridges' linear response: gain × (misalignment rotation of each station's (ε_y, ε_z)).
-        bridge = np.eye(num_channels)
-        for i, angle in enumerate(np.broadcast_to(phi, (num_stations,))):
-            c, s = math.cos(angle), math.sin(angle)
-            bridge[3 * i + 1 : 3 * i + 3, 3 * i + 1 : 3 * i + 3] = [[c, s], [-s, c]]
-        self._bridge = gain[:, None] * bridge
-        self._quantum = _optional_positive("quantization_step", noise.quantization_step)
-        self._limit = _optional_positive("saturation_limit", noise.saturation_limit)
-        for key in ("dead_channels", "stuck_channels"):
-            for fault in getattr(noise, key):
-                if not (0 <= fault.channel < num_channels) or not math.isfinite(fault.start_time):
-                    raise ValueError(
-                        f"GaugeNoiseConfig: {key} entry {fault!r} needs 0 <= channel < {num_channels} and a "
-                        "finite start_time"
-                    )
-        self._dead = noise.dead_channels
-        self._stuck = noise.stuck_channels
-        self._noise_block_index: int | None = None
-        self._noise_block = np.zeros((0, num_channels))
+        self._noise = copy.deepcopy(noise)  # a private copy: never alias (or let the caller mutate) the config
+        config = _bridge_config(self._noise, num_channels)
 
-        self._state = self.DeclareVectorInputPort("plant_state", K.shape[1])
-        measured = self.DeclareDiscreteState(num_channels)
-        true = self.DeclareDiscreteState(num_channels)
-        self._measured_index, self._true_index = measured, true
-        self.DeclareStateOutputPort("strains", measured)
-        self.DeclareStateOutputPort("strains_true", true)
-        self.DeclareInitializationDiscreteUpdateEvent(self._sample)
-        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._sample)
+        builder = DiagramBuilder()
+        readout = builder.AddNamedSystem("readout", MatrixGain(K))  # ε(t) = K_ε x(t), not sampled
+        builder.ExportInput(readout.get_input_port(), "plant_state")
+        if config.ideal:
+            # strains = strains_true = the read-out held from the last sample, all in C++ but for the
+            # initialisation sample (see `_InitialSample`).
+            hold = builder.AddNamedSystem("hold", ZeroOrderHold(self._period, num_channels))
+            initial = builder.AddNamedSystem("initial_sample", _InitialSample(num_channels))
+            offset_hold = builder.AddNamedSystem("offset_hold", ZeroOrderHold(self._period, num_channels))
+            held = builder.AddNamedSystem("held_strains", Adder(3, num_channels))
+            builder.Connect(readout.get_output_port(), hold.get_input_port())
+            builder.Connect(readout.get_output_port(), initial.GetInputPort("strains_now"))
+            builder.Connect(hold.get_output_port(), initial.GetInputPort("held"))
+            builder.Connect(offset_hold.get_output_port(), initial.GetInputPort("offset_held"))
+            builder.Connect(initial.GetOutputPort("negated_offset"), offset_hold.get_input_port())
+            builder.Connect(initial.GetOutputPort("offset"), held.get_input_port(0))
+            builder.Connect(offset_hold.get_output_port(), held.get_input_port(1))
+            builder.Connect(hold.get_output_port(), held.get_input_port(2))
+            builder.ExportOutput(held.get_output_port(), "strains")
+            builder.ExportOutput(held.get_output_port(), "strains_true")
+        else:
+            bridges = builder.AddNamedSystem("bridges", _GaugeBridges(config, num_channels, self._period))
+            builder.Connect(readout.get_output_port(), bridges.get_input_port())
+            builder.ExportOutput(bridges.GetOutputPort("strains"), "strains")
+            builder.ExportOutput(bridges.GetOutputPort("strains_true"), "strains_true")
+        builder.BuildInto(self)
 
     @staticmethod
     def AddToBuilder(
@@ -214,40 +361,3 @@ class StrainGaugeArray(LeafSystem):
     def sample_period(self) -> float:
         """Time between samples (s)."""
         return self._period
-
-    # -------------------------------------------------------------------- sampling
-    def _white_noise(self, k: int) -> np.ndarray:
-        """Standard-normal draws of sample k, shape (3·N_e,), a pure function of (seed, k)."""
-        block, row = divmod(k, _NOISE_BLOCK)
-        if block != self._noise_block_index:
-            rng = np.random.default_rng([self._noise.seed, block])
-            self._noise_block = rng.standard_normal((_NOISE_BLOCK, self.num_channels))
-            self._noise_block_index = block
-        return self._noise_block[row]
-
-    def _measure(self, true: np.ndarray, k: int) -> np.ndarray:
-        """The bridges' and acquisition's reading of the true strains `true` (3·N_e,) at sample k."""
-        eps = self._bridge @ true + self._bias
-        if self._noisy:
-            eps += self._sigma * self._white_noise(k)
-        if self._limit:
-            np.clip(eps, -self._limit, self._limit, out=eps)
-        if self._quantum:
-            eps = self._quantum * np.round(eps / self._quantum)
-        return eps
-
-    def _sample(self, context: Context, discrete_state: DiscreteValues) -> None:
-        t = context.get_time()
-        k = max(0, round(t / self._period))
-        true = self._K @ self._state.Eval(context)
-        measured = self._measure(true, k)
-        if self._stuck and k > 0:
-            previous = context.get_discrete_state(self._measured_index).get_value()
-            for fault in self._stuck:
-                if t >= fault.start_time:
-                    measured[fault.channel] = previous[fault.channel]
-        for fault in self._dead:
-            if t >= fault.start_time:
-                measured[fault.channel] = np.nan
-        discrete_state.set_value(self._measured_index, measured)
-        discrete_state.set_value(self._true_index, true)

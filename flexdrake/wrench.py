@@ -19,11 +19,31 @@ from __future__ import annotations
 import numpy as np
 
 from flexdrake.params import FlexibleLinkParams
-from flexdrake.spatial import cross, skew
+from flexdrake.spatial import skew
 
 __all__ = ["EndpointWrenchSolver"]
 
 _RIDGE_EYE = 1e-14 * np.eye(6)
+
+# [I, [r]×] (3 × 6) = _E_CONST + r @ _E_LIN (reshaped): the lever-arm part of a station's strain matrix.
+_E_CONST = np.concatenate([np.eye(3), np.zeros((3, 3))], axis=1)
+_E_LIN = np.concatenate([np.zeros((3, 3, 3)), skew(np.eye(3))], axis=2).reshape(3, 18)
+
+_dgesv = None  # scipy.linalg.lapack.dgesv, imported on the first single-sample solve (scipy.linalg is slow to load)
+
+
+def _solve_one(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """x with A x = b for one 6 × 6 system: LAPACK's LU with partial pivoting, as numpy.linalg.solve does, without
+    its ~5 µs of per-call overhead."""
+    global _dgesv
+    if _dgesv is None:
+        from scipy.linalg.lapack import dgesv
+
+        _dgesv = dgesv
+    x, info = _dgesv(A, b)[2:]
+    if info != 0:  # singular (or not finite): numpy's behaviour, exactly
+        return np.linalg.solve(A, b)
+    return x
 
 
 class EndpointWrenchSolver:
@@ -32,8 +52,10 @@ class EndpointWrenchSolver:
     def __init__(self, link: FlexibleLinkParams):
         self.link = link
         self._inv_ce = 1.0 / link.strain_to_moment  # (3,) C_e⁻¹ diagonal (1/(N·m))
+        self._inv_ce_rows = self._inv_ce[:, None]
         self._s = link.station_arc_lengths
         self._q = link.mass_per_length
+        self._arm = (link.length - self._s)[:, None]  # L − s_i, (N_e, 1)
         # Constant equilibration: column norms of C⁰ on the straight link, where the axial-force column vanishes
         # (it takes the mean of the transverse-force columns instead).
         L, N = link.length, link.num_stations
@@ -42,7 +64,18 @@ class EndpointWrenchSolver:
         diag = np.einsum("tij,tij->j", C, C)
         diag[3] = 0.5 * (diag[4] + diag[5])
         self._scale = 1.0 / np.sqrt(diag)
-        self._scale2 = np.outer(self._scale, self._scale)
+        # The same lever-arm basis with the equilibration folded in: C⁰ diag(scale) in one product.
+        self._E_const_scaled = _E_CONST * self._scale
+        self._E_lin_scaled = (_E_LIN.reshape(3, 3, 6) * self._scale).reshape(3, 18)
+
+    def _strain_matrix(
+        self, p_i: np.ndarray, R_i: np.ndarray, p_n: np.ndarray, E_const: np.ndarray, E_lin: np.ndarray
+    ) -> np.ndarray:
+        """C_e⁻¹ R_iᵀ ([I, [p_n − p_i]×] D) stacked over the stations, (T, 3 N_e, 6), for D = diag(1) or the
+        equilibration (folded into E_const, E_lin)."""
+        T, N = p_i.shape[:2]
+        E = ((p_n[:, None] - p_i) @ E_lin).reshape(T, N, 3, 6) + E_const
+        return ((R_i.swapaxes(-1, -2) * self._inv_ce_rows) @ E).reshape(T, 3 * N, 6)
 
     def strain_matrix(self, p_i: np.ndarray, R_i: np.ndarray, p_n: np.ndarray) -> np.ndarray:
         """C⁰ = [C⁰_1; …; C⁰_Ne] (T, 3 N_e, 6) mapping the wrench in {C0}, [m₀; f₀], to station strains.
@@ -51,9 +84,7 @@ class EndpointWrenchSolver:
         (F_Cno_Cn = blockdiag(R_nᵀ, R_nᵀ) F_Cno_C0): the same least-squares problem, without forming R_iᵀ R_n.
         Inputs: station poses (T, N_e, 3), (T, N_e, 3, 3), endpoint (T, 3).
         """
-        R_iT = np.swapaxes(R_i, -1, -2)
-        C = np.concatenate([R_iT, R_iT @ skew(p_n[:, None] - p_i)], axis=-1) * self._inv_ce[:, None]
-        return C.reshape(C.shape[0], -1, 6)
+        return self._strain_matrix(p_i, R_i, p_n, _E_CONST, _E_LIN)
 
     def solve(
         self,
@@ -74,18 +105,48 @@ class EndpointWrenchSolver:
         minimise |C F − Δε|² + axial_weight (axial · f)². Where the axial force is observable this changes little;
         where it is not (a nearly straight link), it returns ~0 instead of amplified noise.
         """
-        T = C.shape[0]
-        d = delta_eps.reshape(T, -1)
+        return self._solve_equilibrated(C * self._scale, delta_eps, use, axial, axial_weight)
+
+    def wrench(
+        self,
+        p_i: np.ndarray,
+        R_i: np.ndarray,
+        p_n: np.ndarray,
+        delta_eps: np.ndarray,
+        use: np.ndarray | None = None,
+        *,
+        axial: np.ndarray | None = None,
+        axial_weight: float = 0.0,
+    ) -> np.ndarray:
+        """`solve(strain_matrix(p_i, R_i, p_n), delta_eps, use, ...)`, the wrench in {C0}, (T, 6), with the
+        equilibration folded into the strain matrix's construction."""
+        Cs = self._strain_matrix(p_i, R_i, p_n, self._E_const_scaled, self._E_lin_scaled)
+        return self._solve_equilibrated(Cs, delta_eps, use, axial, axial_weight)
+
+    def _solve_equilibrated(
+        self,
+        Cs: np.ndarray,
+        delta_eps: np.ndarray,
+        use: np.ndarray | None,
+        axial: np.ndarray | None,
+        axial_weight: float,
+    ) -> np.ndarray:
+        """`solve` for the equilibrated strain matrix Cs = C diag(scale): the normal equations
+        (CsᵀCs + ridge I [+ prior]) x = Csᵀ Δε, F = diag(scale) x."""
+        T = Cs.shape[0]
+        d = delta_eps.reshape(T, -1, 1)
         if use is not None and not use.all():
-            w = np.repeat(use, 3, axis=1)
+            w = np.repeat(use, 3, axis=1)[..., None]
             d = np.where(w, d, 0.0)
-            C = np.where(w[..., None], C, 0.0)
-        Ab = np.swapaxes(C, -1, -2) @ np.concatenate([C, d[..., None]], axis=-1)  # [CᵀC | Cᵀd], (T, 6, 7)
-        As = Ab[..., :6] * self._scale2 + _RIDGE_EYE
+            Cs = np.where(w, Cs, 0.0)
+        Ab = Cs.swapaxes(-1, -2) @ np.concatenate([Cs, d], axis=-1)  # [CsᵀCs | Csᵀd], (T, 6, 7)
+        As = Ab[..., :6] + _RIDGE_EYE
         if axial is not None and axial_weight > 0:
             u = axial * self._scale[3:]
             As[..., 3:, 3:] += axial_weight * (u[..., :, None] * u[..., None, :])
-        return np.linalg.solve(As, Ab[..., 6:] * self._scale[:, None])[..., 0] * self._scale
+        if T == 1:
+            return _solve_one(As[0], Ab[0, :, 6])[None] * self._scale
+        return np.linalg.solve(As, Ab[..., 6:])[..., 0] * self._scale
 
     def self_weight_strains(
         self,
@@ -101,7 +162,8 @@ class EndpointWrenchSolver:
             int_p: ∫_{s_i}^L p dξ (T, N_e, 3) in m².
             gravity_C0: gravity in {C0} (T, 3) or (3,) (m/s²).
         """
-        lever = int_p - (self.link.length - self._s)[None, :, None] * p_i
-        w = self._q * np.broadcast_to(gravity_C0, (p_i.shape[0], 3))
-        moment_C0 = cross(lever, w[:, None, :])
-        return np.einsum("tnji,tnj->tni", R_i, moment_C0) * self._inv_ce
+        lever = int_p - self._arm * p_i
+        # lever × (q g) as lever @ [q g]×: (T, N_e, 3) @ (T, 3, 3), or @ (3, 3) for one gravity vector.
+        moment_C0 = lever @ skew(self._q * np.asarray(gravity_C0, dtype=float))
+        # R_iᵀ m as the row vector mᵀ R_i.
+        return (moment_C0[..., None, :] @ R_i)[..., 0, :] * self._inv_ce

@@ -128,9 +128,7 @@ def test_selfweight_modes_require_their_inputs(link):
 
 
 def test_nan_gravity_invalidates_the_sample(link):
-    e = LinkEstimator(link, selfweight="model").estimate(
-        np.zeros((2, 4, 3)), gravity_C0=[[0, -9.8, 0], [np.nan] * 3]
-    )
+    e = LinkEstimator(link, selfweight="model").estimate(np.zeros((2, 4, 3)), gravity_C0=[[0, -9.8, 0], [np.nan] * 3])
     np.testing.assert_array_equal(e.valid, [True, False])
     assert np.all(np.isnan(e.F_Cno_C0[1]))
 
@@ -176,9 +174,7 @@ def test_dead_station_is_dropped_and_the_rest_refit(link, paper_solutions):
     np.testing.assert_allclose(got.p_C0Cno, expect.p_C0Cno, rtol=0, atol=1e-13)
     # Same least-squares problem, solved with different equilibration: equal to rounding, except the axial force
     # F_x (index 3), the nearly unobservable direction (math.md section 3), which agrees to 1e-7 N.
-    np.testing.assert_allclose(
-        np.delete(got.F_Cno_C0, 3, 1), np.delete(expect.F_Cno_C0, 3, 1), rtol=1e-9, atol=1e-10
-    )
+    np.testing.assert_allclose(np.delete(got.F_Cno_C0, 3, 1), np.delete(expect.F_Cno_C0, 3, 1), rtol=1e-9, atol=1e-10)
     assert abs(got.F_Cno_C0[0, 3] - expect.F_Cno_C0[0, 3]) <= 1e-7
     # The caller's mask does the same as a NaN reading.
     masked = LinkEstimator(link).estimate(eps, mask=[True, False, True, True])
