@@ -30,7 +30,7 @@ from flexdrake.sim_support import (
 from flexdrake.station import MakeControlPlant, MakeFlexibleArmStation, solve_flange_ik
 from flexdrake.task_schedule import TaskPhase, TaskScheduleSource
 
-LOG_PERIOD = 2e-3  # s
+LOG_PERIOD = 4e-3  # s (250 Hz: plots and metrics; the controller and gauges run at 500 Hz)
 
 
 def add_common_arguments(parser: argparse.ArgumentParser) -> None:

@@ -25,7 +25,7 @@ def test_smoke_run_writes_every_output(tmp_path, capsys):
         assert run["real_time_factor"] > 0 and run["slide_samples"] == 0  # 0.3 s: still settling, no slide yet
         assert run["slide_normal_force_rms_error_N"] is None and run["estimate_valid_fraction"] == 1.0
     log = np.load(folder / "log_flexdrake.npz")
-    assert log["t"].shape == (151,)  # 2 ms logging over 0.3 s
+    assert log["t"].shape == (76,)  # 4 ms logging over 0.3 s
     # Still in the settle phase: the tip is held where it started (well inside the approach's 3 cm).
     assert np.abs(log["X_WCn_true"][:, :3] - log["X_WCn_true"][0, :3]).max() < 0.01
     assert np.all(log["contact_force_W"] == 0.0)
