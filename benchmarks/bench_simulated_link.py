@@ -33,7 +33,7 @@ from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from flexdrake.models import UR5E_HOME_Q, AddUr5e
+from flexdrake.models import UR5E_HOME_Q, AddUr5e, inertia_scaled_pid_gains
 from flexdrake.params import FlexibleLinkParams
 from flexdrake.simulated_link import AddFlexibleLink
 from flexdrake.strain_gauges import StrainGaugeArray
@@ -96,18 +96,8 @@ def build(case: Case, link: FlexibleLinkParams) -> tuple[Diagram, MultibodyPlant
     AddUr5e(control_plant)
     control_plant.Finalize()
     # Gains scaled by the true/model joint inertia (the arm-only model misses the link's ~60x wrist inertia).
-    context = plant.CreateDefaultContext()
-    plant.SetPositions(context, arm, UR5E_HOME_Q)
-    control_context = control_plant.CreateDefaultContext()
-    control_plant.SetPositions(control_context, UR5E_HOME_Q)
-    arm_v = [
-        plant.get_joint(j).velocity_start() for j in plant.GetJointIndices(arm) if plant.get_joint(j).num_velocities()
-    ]
-    ratio = np.diag(plant.CalcMassMatrix(context))[arm_v] / np.diag(control_plant.CalcMassMatrix(control_context))
-    w = CONTROL_BANDWIDTH
-    controller = builder.AddSystem(
-        InverseDynamicsController(control_plant, 3 * w**2 * ratio, w**3 * ratio, 3 * w * ratio, False)
-    )
+    kp, ki, kd = inertia_scaled_pid_gains(plant, arm, control_plant, UR5E_HOME_Q, CONTROL_BANDWIDTH)
+    controller = builder.AddSystem(InverseDynamicsController(control_plant, kp, ki, kd, False))
     move = PiecewisePolynomial.CubicShapePreserving([0.0, MOVE_DURATION], np.column_stack([UR5E_HOME_Q, Q_END]), True)
     reference = builder.AddSystem(TrajectorySource(move, output_derivative_order=1))
     builder.Connect(plant.get_state_output_port(arm), controller.get_input_port_estimated_state())

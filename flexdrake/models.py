@@ -204,3 +204,25 @@ def ur5e_dh_forward_kinematics(q: np.ndarray) -> np.ndarray:
     for theta, d, a, alpha in zip(q, UR5E_DH.d, UR5E_DH.a, UR5E_DH.alpha, strict=True):
         X = X @ _dh_transform(theta, d, a, alpha)
     return X
+
+
+def inertia_scaled_pid_gains(
+    plant: MultibodyPlant,
+    arm: ModelInstanceIndex,
+    control_plant: MultibodyPlant,
+    q: np.ndarray,
+    bandwidth: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(kp, ki, kd) for Drake's InverseDynamicsController on an arm-only `control_plant` holding an arm that
+    carries a link the model does not know of: every joint gets a PID with a triple pole at `bandwidth` (rad/s),
+    its gains scaled by the true/model joint inertia ratio at q (the link multiplies the wrist inertias ~60×)."""
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, arm, q)
+    control_context = control_plant.CreateDefaultContext()
+    control_plant.SetPositions(control_context, q)
+    arm_v = [
+        plant.get_joint(j).velocity_start() for j in plant.GetJointIndices(arm) if plant.get_joint(j).num_velocities()
+    ]
+    ratio = np.diag(plant.CalcMassMatrix(context))[arm_v] / np.diag(control_plant.CalcMassMatrix(control_context))
+    w = float(bandwidth)
+    return 3 * w**2 * ratio, w**3 * ratio, 3 * w * ratio

@@ -24,3 +24,16 @@ def link() -> FlexibleLinkParams:
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(20261213)
+
+
+@pytest.fixture(scope="module")
+def ur5e():
+    """The arm alone (continuous, finalised): a control plant, as a user would build one."""
+    from pydrake.multibody.plant import MultibodyPlant
+
+    from flexdrake.models import AddUr5e
+
+    plant = MultibodyPlant(0.0)
+    AddUr5e(plant)
+    plant.Finalize()
+    return plant

@@ -14,20 +14,11 @@ from pydrake.multibody.plant import MultibodyPlant
 
 from flexdrake.baselines import RigidLinkBaseline, WristForceTorqueBaseline
 from flexdrake.endpoint_system import FlexibleEndpoint
-from flexdrake.models import AddUr5e
 from flexdrake.params import FlexibleLinkParams
 
 X_FC0 = RigidTransform(RotationMatrix.MakeYRotation(-math.pi / 2.0))
 GRAVITY_W = np.array([0.0, 0.0, -9.81])  # m/s²
 JOINT = 3  # index of the base weld in the synthetic reaction-force lists
-
-
-@pytest.fixture(scope="module")
-def ur5e() -> MultibodyPlant:
-    plant = MultibodyPlant(0.0)
-    AddUr5e(plant)
-    plant.Finalize()
-    return plant
 
 
 def _vector(F: SpatialForce) -> np.ndarray:

@@ -23,14 +23,6 @@ def _random_pose(rng: np.random.Generator, scale: float = 0.05) -> RigidTransfor
     return RigidTransform(RollPitchYaw(scale * rng.standard_normal(3)), [1.4, 0, 0] + scale * rng.standard_normal(3))
 
 
-@pytest.fixture(scope="module")
-def ur5e() -> MultibodyPlant:
-    plant = MultibodyPlant(0.0)
-    AddUr5e(plant)
-    plant.Finalize()
-    return plant
-
-
 @pytest.fixture
 def endpoint(ur5e: MultibodyPlant) -> FlexibleEndpoint:
     return FlexibleEndpoint(ur5e, flange_frame=ur5e.GetFrameByName("flange"), X_FC0=X_FC0)

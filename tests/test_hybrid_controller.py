@@ -31,11 +31,8 @@ PORTS_IN = [
 
 
 @pytest.fixture(scope="module")
-def plant() -> MultibodyPlant:
-    plant = MultibodyPlant(0.0)
-    AddUr5e(plant)
-    plant.Finalize()
-    return plant
+def plant(ur5e) -> MultibodyPlant:
+    return ur5e  # the shared arm-only control plant (conftest)
 
 
 def _kinematics(plant, q, L=1.4):

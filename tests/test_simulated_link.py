@@ -25,7 +25,7 @@ from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from flexdrake import paper
-from flexdrake.models import UR5E_HOME_Q, AddUr5e
+from flexdrake.models import UR5E_HOME_Q, AddUr5e, inertia_scaled_pid_gains
 from flexdrake.params import FlexibleLinkParams
 from flexdrake.rod import RodLoad, solve_rod
 from flexdrake.simulated_link import (
@@ -373,18 +373,8 @@ def test_arm_with_link_stable_through_joint_space_move() -> None:
     # The arm-only model underestimates the wrist inertia ~60x (the link is 0.32 kg·m² about wrist 2); scaling
     # the acceleration gains by the true/model inertia ratio gives every joint a PID with a triple pole at
     # ω_c = 12 rad/s, well below the link's 78 rad/s first mode.
-    context = plant.CreateDefaultContext()
-    plant.SetPositions(context, arm, UR5E_HOME_Q)
-    control_context = control_plant.CreateDefaultContext()
-    control_plant.SetPositions(control_context, UR5E_HOME_Q)
-    arm_v = [
-        plant.get_joint(j).velocity_start() for j in plant.GetJointIndices(arm) if plant.get_joint(j).num_velocities()
-    ]
-    ratio = np.diag(plant.CalcMassMatrix(context))[arm_v] / np.diag(control_plant.CalcMassMatrix(control_context))
-    w = 12.0
-    controller = builder.AddSystem(
-        InverseDynamicsController(control_plant, 3 * w**2 * ratio, w**3 * ratio, 3 * w * ratio, False)
-    )
+    kp, ki, kd = inertia_scaled_pid_gains(plant, arm, control_plant, UR5E_HOME_Q, bandwidth=12.0)
+    controller = builder.AddSystem(InverseDynamicsController(control_plant, kp, ki, kd, False))
     q_end = np.array([0.5, -math.pi / 2, math.pi / 2, -math.pi / 2, 0.0, 0.0])  # link horizontal, along −y_W
     move = PiecewisePolynomial.CubicShapePreserving([0.0, 5.0], np.column_stack([UR5E_HOME_Q, q_end]), True)
     reference = builder.AddSystem(TrajectorySource(move, output_derivative_order=1))
