@@ -34,15 +34,16 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import sim_common
 from joint_space import (
     build_joint_space_diagram,
-    effort_utilisation,
     poses_from_log,
     rest_to_rest_trajectory,
     rotation_angle_deg,
+    run_summary,
+    save_run,
     simulate_run,
 )
 
 from flexdrake.scenario import Scenario
-from flexdrake.sim_support import RunOutputs, make_meshcat, write_summary
+from flexdrake.sim_support import RunOutputs, make_meshcat
 
 DEFAULT_SCENARIO = """
 name: arm_motion
@@ -192,19 +193,9 @@ def run(scenario: Scenario, *, quiet: bool = False, record: bool = True) -> dict
         log, rtf = simulate_run(job, scenario, meshcat=meshcat, quiet=quiet)
         errors = pose_errors(log)
         summary = metrics(log, errors, motion)
-        summary.update(
-            scenario=scenario.name,
-            duration_s=scenario.duration,
-            motion_window_s=list(motion),
-            real_time_factor=rtf,
-            wall_time_s=time.perf_counter() - start,
-            effort_utilisation=effort_utilisation(job, log),
-        )
-        if meshcat is not None:
-            (folder / "recording.html").write_text(meshcat.StaticHtml())
-        np.savez_compressed(folder / "log.npz", **log, **errors)
+        summary.update(run_summary(job, scenario, log, rtf, start), motion_window_s=list(motion))
         plot(log, errors, motion, folder)
-        write_summary(folder, summary)
+        save_run(folder, meshcat, {**log, **errors}, summary)
     summary["output_folder"] = str(Path(scenario.output_dir()).resolve())
     return summary
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses as dc
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -34,7 +35,7 @@ from sim_common import LOG_PERIOD
 
 from flexdrake.scenario import Scenario
 from flexdrake.signals import PoseToVector, SpatialForceToVector
-from flexdrake.sim_support import collect_logs, log_vector_ports, simulate_with_progress
+from flexdrake.sim_support import collect_logs, log_vector_ports, simulate_with_progress, write_summary
 from flexdrake.simulated_link import SolveLinkStaticEquilibrium
 from flexdrake.station import BuildFlexibleArmStation, MakeControlPlant, MakeFlexibleArmStation
 
@@ -265,3 +266,22 @@ def rotation_angle_deg(R_a: np.ndarray, R_b: np.ndarray) -> np.ndarray:
     """Angle (deg) of the rotation R_aᵀ R_b, per sample: (T, 3, 3) × 2 -> (T,)."""
     cos = 0.5 * (np.einsum("tij,tij->t", R_a, R_b) - 1.0)
     return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
+def save_run(folder: Path, meshcat, log: dict[str, np.ndarray], summary: dict) -> None:
+    """recording.html (when recorded), log.npz (every logged and derived signal) and summary.json into `folder`."""
+    if meshcat is not None:
+        (folder / "recording.html").write_text(meshcat.StaticHtml())
+    np.savez_compressed(folder / "log.npz", **log)
+    write_summary(folder, summary)
+
+
+def run_summary(job: JointSpaceRun, scenario: Scenario, log: dict[str, np.ndarray], rtf: float, start: float) -> dict:
+    """The summary entries every joint-space run reports."""
+    return {
+        "scenario": scenario.name,
+        "duration_s": scenario.duration,
+        "real_time_factor": rtf,
+        "wall_time_s": time.perf_counter() - start,
+        "effort_utilisation": effort_utilisation(job, log),
+    }

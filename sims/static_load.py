@@ -43,17 +43,18 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import sim_common
 from joint_space import (
     build_joint_space_diagram,
-    effort_utilisation,
     gravity_W,
     hold_trajectory,
     poses_from_log,
+    run_summary,
+    save_run,
     simulate_run,
 )
 
 from flexdrake import paper
 from flexdrake.estimator import LinkEstimate, LinkEstimator
 from flexdrake.scenario import Scenario
-from flexdrake.sim_support import RunOutputs, make_meshcat, write_summary
+from flexdrake.sim_support import RunOutputs, make_meshcat
 from flexdrake.spatial import cross, rotate_wrench, so3_log, wrench_to_paper_order
 
 DEFAULT_SCENARIO = """
@@ -385,20 +386,13 @@ def run(scenario: Scenario, *, quiet: bool = False, record: bool = True) -> dict
         log, rtf = simulate_run(job, scenario, meshcat=meshcat, quiet=quiet)
         summary, derived = analyse(scenario, log, gravity_W(job))
         summary.update(
-            scenario=scenario.name,
-            duration_s=scenario.duration,
-            real_time_factor=rtf,
-            wall_time_s=time.perf_counter() - start,
+            run_summary(job, scenario, log, rtf, start),
             gauge_white_noise_stddev=scenario.gauges.white_noise_stddev,
             estimator_order=scenario.estimator.order,
-            effort_utilisation=effort_utilisation(job, log),
         )
         summary["below_paper_table3"] = below_paper(summary)
-        if meshcat is not None:
-            (folder / "recording.html").write_text(meshcat.StaticHtml())
-        np.savez_compressed(folder / "log.npz", **log, **derived)
         plot(scenario, log, derived, folder)
-        write_summary(folder, summary)
+        save_run(folder, meshcat, {**log, **derived}, summary)
     summary["output_folder"] = str(Path(scenario.output_dir()).resolve())
     return summary
 
