@@ -1,15 +1,38 @@
-"""A zero-order hold that also samples at initialisation (Drake's holds start at zero until their first sample)."""
+"""A zero-order hold that also samples at initialisation (Drake's holds start at zero until their first sample).
+
+Built from C++ primitives, so it costs no Python per step: a Python leaf runs once, at initialisation.
+"""
 
 from __future__ import annotations
 
-import numpy as np
-from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder, DiscreteValues, LeafSystem
+from pydrake.systems.primitives import Adder, PassThrough, ZeroOrderHold
 
 __all__ = ["InitializedZeroOrderHold"]
 
 
-class InitializedZeroOrderHold(LeafSystem):
-    """Holds its input, sampled every `period` s from t = 0 and once at initialisation.
+class _InitialOffset(LeafSystem):
+    """Set once, at initialisation, to a = (u − h) − c, from the input u and the holds h (of u) and c (of −a)."""
+
+    def __init__(self, size: int) -> None:
+        super().__init__()
+        self._u = self.DeclareVectorInputPort("u", size)
+        self._held = self.DeclareVectorInputPort("held", size)
+        self._offset_held = self.DeclareVectorInputPort("offset_held", size)
+        self._offset = self.DeclareDiscreteState(size)
+        self._negated = self.DeclareDiscreteState(size)
+        self.DeclareStateOutputPort("offset", self._offset)
+        self.DeclareStateOutputPort("negated_offset", self._negated)
+        self.DeclareInitializationDiscreteUpdateEvent(self._latch)
+
+    def _latch(self, context: Context, discrete_state: DiscreteValues) -> None:
+        offset = (self._u.Eval(context) - self._held.Eval(context)) - self._offset_held.Eval(context)
+        discrete_state.set_value(self._offset, offset)
+        discrete_state.set_value(self._negated, -offset)
+
+
+class InitializedZeroOrderHold(Diagram):
+    """Holds its input u, sampled every `period` s from t = 0 and once at initialisation.
 
     .. pydrake_system::
 
@@ -21,19 +44,31 @@ class InitializedZeroOrderHold(LeafSystem):
 
     `systems.primitives.ZeroOrderHold` outputs zeros until its first periodic sample, which lands inside the first
     step, after anything evaluated at initialisation (publishers, loggers, other systems' initialisation events)
-    has already read it. Gravity in {C0} that reads zero would silently turn the self-weight model off for that
-    sample; this hold has the right value from the start.
+    has already read it: gauge strains or gravity that read zero would be silently wrong for that sample.
+
+    Inside: y = (a + c) + h, summed in that order, where h is the ZeroOrderHold of u, c the ZeroOrderHold of −a,
+    and a a state set once, at initialisation, to (u − h) − c. Before the holds' first sample (h = c = 0 in a new
+    context) y = u; from then on a + c = a − a = 0 exactly, so y = h exactly, bit for bit.
     """
 
     def __init__(self, period: float, size: int) -> None:
         super().__init__()
         if not period > 0:
             raise ValueError(f"InitializedZeroOrderHold: period={period!r}; expected > 0 (s)")
-        self._u = self.DeclareVectorInputPort("u", size)
-        state = self.DeclareDiscreteState(size)
-        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._sample)
-        self.DeclareInitializationDiscreteUpdateEvent(self._sample)
-        self.DeclareStateOutputPort("y", state)
-
-    def _sample(self, context: Context, discrete_state: DiscreteValues) -> None:
-        discrete_state.set_value(np.asarray(self._u.Eval(context)))
+        builder = DiagramBuilder()
+        u = builder.AddNamedSystem("u", PassThrough(size))
+        hold = builder.AddNamedSystem("hold", ZeroOrderHold(period, size))
+        initial = builder.AddNamedSystem("initial_offset", _InitialOffset(size))
+        offset_hold = builder.AddNamedSystem("offset_hold", ZeroOrderHold(period, size))
+        y = builder.AddNamedSystem("y", Adder(3, size))
+        builder.ExportInput(u.get_input_port(), "u")
+        builder.Connect(u.get_output_port(), hold.get_input_port())
+        builder.Connect(u.get_output_port(), initial.GetInputPort("u"))
+        builder.Connect(hold.get_output_port(), initial.GetInputPort("held"))
+        builder.Connect(offset_hold.get_output_port(), initial.GetInputPort("offset_held"))
+        builder.Connect(initial.GetOutputPort("negated_offset"), offset_hold.get_input_port())
+        builder.Connect(initial.GetOutputPort("offset"), y.get_input_port(0))
+        builder.Connect(offset_hold.get_output_port(), y.get_input_port(1))
+        builder.Connect(hold.get_output_port(), y.get_input_port(2))
+        builder.ExportOutput(y.get_output_port(), "y")
+        builder.BuildInto(self)

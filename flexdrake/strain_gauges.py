@@ -28,7 +28,9 @@ import typing
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder, DiscreteValues, LeafSystem
-from pydrake.systems.primitives import Adder, MatrixGain, ZeroOrderHold
+from pydrake.systems.primitives import MatrixGain
+
+from flexdrake.sample_hold import InitializedZeroOrderHold
 
 if typing.TYPE_CHECKING:
     from flexdrake.simulated_link import FlexibleLinkModel
@@ -99,32 +101,6 @@ def _optional_positive(key: str, value: float | None) -> float:
     if not (math.isfinite(value) and value > 0.0):
         raise ValueError(f"GaugeNoiseConfig: {key}={value!r} must be None or a finite positive number")
     return float(value)
-
-
-class _InitialSample(LeafSystem):
-    """The initialisation sample of ideal gauges, with no per-step work (see `StrainGaugeArray`).
-
-    The held strains are (a + c) + h, summed in that order, where h is the `ZeroOrderHold` of the read-out, c the
-    `ZeroOrderHold` of −a, and a this system's state, set once, at initialisation, to (ε − h) − c from the current
-    read-out ε and holds: before the holds' first sample (h = c = 0 in a new context) the sum is ε, and from
-    then on a + c = a − a = 0 exactly, so the sum is h exactly.
-    """
-
-    def __init__(self, num_channels: int) -> None:
-        super().__init__()
-        self._strains_now = self.DeclareVectorInputPort("strains_now", num_channels)
-        self._held = self.DeclareVectorInputPort("held", num_channels)
-        self._offset_held = self.DeclareVectorInputPort("offset_held", num_channels)
-        self._offset = self.DeclareDiscreteState(num_channels)
-        self._negated = self.DeclareDiscreteState(num_channels)
-        self.DeclareStateOutputPort("offset", self._offset)
-        self.DeclareStateOutputPort("negated_offset", self._negated)
-        self.DeclareInitializationDiscreteUpdateEvent(self._latch)
-
-    def _latch(self, context: Context, discrete_state: DiscreteValues) -> None:
-        offset = (self._strains_now.Eval(context) - self._held.Eval(context)) - self._offset_held.Eval(context)
-        discrete_state.set_value(self._offset, offset)
-        discrete_state.set_value(self._negated, -offset)
 
 
 @dc.dataclass(frozen=True, eq=False)
@@ -306,19 +282,9 @@ class StrainGaugeArray(Diagram):
         builder.ExportInput(readout.get_input_port(), "plant_state")
         if config.ideal:
             # strains = strains_true = the read-out held from the last sample, all in C++ but for the
-            # initialisation sample (see `_InitialSample`).
-            hold = builder.AddNamedSystem("hold", ZeroOrderHold(self._period, num_channels))
-            initial = builder.AddNamedSystem("initial_sample", _InitialSample(num_channels))
-            offset_hold = builder.AddNamedSystem("offset_hold", ZeroOrderHold(self._period, num_channels))
-            held = builder.AddNamedSystem("held_strains", Adder(3, num_channels))
-            builder.Connect(readout.get_output_port(), hold.get_input_port())
-            builder.Connect(readout.get_output_port(), initial.GetInputPort("strains_now"))
-            builder.Connect(hold.get_output_port(), initial.GetInputPort("held"))
-            builder.Connect(offset_hold.get_output_port(), initial.GetInputPort("offset_held"))
-            builder.Connect(initial.GetOutputPort("negated_offset"), offset_hold.get_input_port())
-            builder.Connect(initial.GetOutputPort("offset"), held.get_input_port(0))
-            builder.Connect(offset_hold.get_output_port(), held.get_input_port(1))
-            builder.Connect(hold.get_output_port(), held.get_input_port(2))
+            # initialisation sample (see `InitializedZeroOrderHold`).
+            held = builder.AddNamedSystem("held_strains", InitializedZeroOrderHold(self._period, num_channels))
+            builder.Connect(readout.get_output_port(), held.get_input_port())
             builder.ExportOutput(held.get_output_port(), "strains")
             builder.ExportOutput(held.get_output_port(), "strains_true")
         else:
