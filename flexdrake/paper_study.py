@@ -48,9 +48,12 @@ class AccuracyRow:
     tip_deflection_mm: float
 
 
-def rotation_angle_deg(R_a: np.ndarray, R_b: np.ndarray) -> float:
-    """Angle of R_aᵀ R_b in degrees, accurate for tiny angles (‖R_a − R_b‖_F = 2√2 sin(θ/2))."""
-    return float(np.degrees(2.0 * np.arcsin(min(1.0, np.linalg.norm(R_a - R_b) / (2.0 * np.sqrt(2.0))))))
+def rotation_angle_deg(R_a: np.ndarray, R_b: np.ndarray) -> np.ndarray:
+    """Angle of R_aᵀ R_b in degrees, accurate for tiny angles (‖R_a − R_b‖_F = 2√2 sin(θ/2)).
+
+    Shapes (..., 3, 3) -> (...); a single pair gives a 0-d array (use float() for a scalar)."""
+    norm = np.linalg.norm(np.asarray(R_a) - np.asarray(R_b), axis=(-2, -1))
+    return np.degrees(2.0 * np.arcsin(np.minimum(1.0, norm / (2.0 * np.sqrt(2.0)))))
 
 
 def accuracy_rows(link: FlexibleLinkParams, cases: dict[str, RodSolution]) -> list[AccuracyRow]:
@@ -72,7 +75,7 @@ def accuracy_rows(link: FlexibleLinkParams, cases: dict[str, RodSolution]) -> li
                     case=case,
                     order=order,
                     position_error_mm=float(1e3 * np.linalg.norm(e.p_C0Cno[0] - sol.p_C0Cno)),
-                    rotation_error_deg=rotation_angle_deg(e.R_C0Cn[0], sol.R_C0Cn),
+                    rotation_error_deg=float(rotation_angle_deg(e.R_C0Cn[0], sol.R_C0Cn)),
                     force_errors_pct=errors,  # type: ignore[arg-type]
                     tip_deflection_mm=float(1e3 * np.linalg.norm(sol.p_C0Cno[1:])),
                 )

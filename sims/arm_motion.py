@@ -36,12 +36,12 @@ from joint_space import (
     build_joint_space_diagram,
     poses_from_log,
     rest_to_rest_trajectory,
-    rotation_angle_deg,
     run_summary,
     save_run,
     simulate_run,
 )
 
+from flexdrake.paper_study import rotation_angle_deg
 from flexdrake.scenario import Scenario
 from flexdrake.sim_support import RunOutputs, make_meshcat
 

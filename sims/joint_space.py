@@ -48,7 +48,6 @@ __all__ = [
     "hold_trajectory",
     "poses_from_log",
     "rest_to_rest_trajectory",
-    "rotation_angle_deg",
     "simulate_run",
 ]
 
@@ -260,12 +259,6 @@ def poses_from_log(xyz_rpy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(p (T, 3), R (T, 3, 3)) from logged [x, y, z, roll, pitch, yaw] rows."""
     R = np.array([RollPitchYaw(row[3:]).ToRotationMatrix().matrix() for row in xyz_rpy])
     return np.asarray(xyz_rpy[:, :3]), R
-
-
-def rotation_angle_deg(R_a: np.ndarray, R_b: np.ndarray) -> np.ndarray:
-    """Angle (deg) of the rotation R_aᵀ R_b, per sample: (T, 3, 3) × 2 -> (T,)."""
-    cos = 0.5 * (np.einsum("tij,tij->t", R_a, R_b) - 1.0)
-    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
 
 
 def save_run(folder: Path, meshcat, log: dict[str, np.ndarray], summary: dict) -> None:
