@@ -2,15 +2,17 @@
 
 The diagram: UR5e + 20-segment flexible link (1 ms SAP "lagged" step), the arm driven by Drake's
 InverseDynamicsController through a joint-space move (home → link horizontal). The same diagram is timed in this
-process with the sensing systems added one by one; a simulator monitor reads, after every step, what a controller
-would read (`strains`; then the estimator's `X_C0Cn`, `F_Cno_C0`, `valid`; then the endpoint's `X_WCn`,
-`F_Cno_W`, `J_WCn` and `valid`); the plain case runs an empty monitor, so the monitor's own call is in every case.
+process with the sensing systems added one by one. What a controller would read is sampled at every step by C++
+ZeroOrderHolds (`strains`; then the estimator's `X_C0Cn`, `F_Cno_C0`, `valid`; then the endpoint's `X_WCn`,
+`F_Cno_W`, `J_WCn` and `valid`), so the readers add no Python work of their own. A diagnostic row, "plumbing
+only", runs the full chain with the estimator's numerical core replaced by a constant estimate: what the three
+systems cost with no arithmetic at all (their Python callbacks, Drake's value copies and caches).
 Cases run interleaved, `--repeats` times each. Each run is timed in slices of `--slice` simulated seconds; a case's
 cost is the sum over slices of the best time of that slice over the repeats (the same part of the same motion in
 every case, each slice from its least disturbed run: robust to other load on a shared machine).
 
 Reported: wall time per simulated step of each case, the increments, and the ratio
-(full − plant) / plant. Target (issue 4): ≤ 20 % at N = 20.
+(case − plant) / plant. Target (issue 4): ≤ 20 % at N = 20 for the full chain.
 
     .venv/bin/python benchmarks/bench_sensing.py [--repeats 5] [--duration 2.0] [--slice 0.1]
 """
@@ -23,7 +25,6 @@ import importlib.metadata
 import math
 import os
 import time
-from collections.abc import Callable
 
 import numpy as np
 from _common import print_table, write_json
@@ -31,8 +32,8 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.controllers import InverseDynamicsController
-from pydrake.systems.framework import Context, Diagram, DiagramBuilder, EventStatus
-from pydrake.systems.primitives import TrajectorySource
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder, PortDataType
+from pydrake.systems.primitives import TrajectorySource, ZeroOrderHold
 from pydrake.trajectories import PiecewisePolynomial
 
 from flexdrake.estimator_system import FlexibleLinkEstimator
@@ -56,6 +57,7 @@ class Case:
     stage: int  # 0 plant only, 1 + gauges, 2 + estimator, 3 + endpoint
     selfweight: str = "none"
     sample_period: float = 1e-3  # s, gauges and estimator
+    null_core: bool = False  # the estimator's core replaced by a constant (diagnostic)
 
 
 CASES = (
@@ -65,7 +67,17 @@ CASES = (
     Case("+ gauges + estimator + endpoint", 3),
     Case("full, selfweight='model'", 3, "model"),
     Case("full, gauges at 200 Hz", 3, sample_period=5e-3),
+    Case("full, plumbing only (constant core)", 3, null_core=True),
 )
+
+
+def _replace_core_by_constant(estimator: FlexibleLinkEstimator, link: FlexibleLinkParams) -> None:
+    """Diagnostic: the estimator's numerical core returns a constant valid estimate (the undeformed link, zero
+    wrench) without computing anything, so that the chain's remaining cost is its systems' plumbing."""
+    packed = np.zeros(24)
+    packed[0] = link.length
+    packed[3:12] = np.eye(3).ravel()
+    estimator._core.estimate_packed = lambda strains, **kwargs: packed  # instance attribute: this system only
 
 
 @dc.dataclass
@@ -73,19 +85,20 @@ class Built:
     diagram: Diagram
     context: Context
     control_plant: MultibodyPlant  # kept alive: the controller and the endpoint do not own it
-    monitor: Callable[[Context], EventStatus]
 
 
-def _reader(ports: list) -> Callable[[Context], EventStatus]:
-    """A monitor that evaluates `ports` [(system, port name), ...] after every step."""
-    handles = [(system, system.GetOutputPort(name)) for system, name in ports]
-
-    def monitor(root: Context) -> EventStatus:
-        for system, port in handles:
-            port.Eval(system.GetMyContextFromRoot(root))
-        return EventStatus.Succeeded()
-
-    return monitor
+def _add_readers(builder: DiagramBuilder, ports: list) -> None:
+    """Reads `ports` [(system, port name), ...] at every step, as a sampled controller would: one C++
+    ZeroOrderHold per port samples its value every `TIME_STEP` (C++ copies of the value, so the reader adds no
+    Python work of its own to the cost measured)."""
+    for system, name in ports:
+        port = system.GetOutputPort(name)
+        if port.get_data_type() == PortDataType.kVectorValued:
+            hold = ZeroOrderHold(TIME_STEP, port.size())
+        else:
+            hold = ZeroOrderHold(TIME_STEP, port.Allocate())
+        builder.AddSystem(hold)
+        builder.Connect(port, hold.get_input_port())
 
 
 def build(case: Case, link: FlexibleLinkParams, duration: float) -> Built:
@@ -131,16 +144,18 @@ def build(case: Case, link: FlexibleLinkParams, duration: float) -> Built:
         )
         ports = [(sensing.endpoint, name) for name in ("X_WCn", "F_Cno_W", "J_WCn")]
         ports.append((sensing.estimator, "valid"))
+        if case.null_core:
+            _replace_core_by_constant(sensing.estimator, link)
+    _add_readers(builder, ports)
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     plant.SetPositions(plant.GetMyMutableContextFromRoot(context), arm, UR5E_HOME_Q)
-    return Built(diagram, context, control_plant, _reader(ports))
+    return Built(diagram, context, control_plant)
 
 
 def run(built: Built, duration: float, slice_duration: float) -> list[float]:
     """Wall time of each slice of one simulation of `duration` (s)."""
     simulator = Simulator(built.diagram, built.context.Clone())
-    simulator.set_monitor(built.monitor)
     simulator.Initialize()
     times = []
     for k in range(1, math.ceil(duration / slice_duration - 1e-9) + 1):
@@ -176,6 +191,7 @@ def main() -> None:
                 "stage": case.stage,
                 "selfweight": case.selfweight,
                 "sample_period": case.sample_period,
+                "null_core": case.null_core,
                 "us_per_step": per_step[k],
                 "us_per_step_runs": [sum(r) / steps * 1e6 for r in runs[k]],
                 "overhead_ratio": ratio,

@@ -39,6 +39,7 @@ class CurvatureFit:
         self._cache: dict[int, np.ndarray | None] = {}
         self._all = (1 << self.num_stations) - 1
         self._all_T = np.ascontiguousarray(self._pattern_matrix(self._all).T)  # type: ignore[union-attr]
+        self._all_T.flags.writeable = False
 
     def _pattern_matrix(self, code: int) -> np.ndarray | None:
         """P for the stations whose bits are set in `code`: flattened strains (3 N_e) -> a; None if too few."""
@@ -55,6 +56,11 @@ class CurvatureFit:
             P = P.reshape(self.num_coefficients, 3 * self.num_stations)
         self._cache[code] = P
         return P
+
+    @property
+    def all_stations_matrix(self) -> np.ndarray:
+        """Pᵀ for every station usable, (3 N_e, M): a = flattened strains @ this (read-only)."""
+        return self._all_T
 
     def usable_stations(self, strains: np.ndarray, mask: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
         """Stations used per sample, (T, N_e) bool: all three channels finite and not masked out; and whether

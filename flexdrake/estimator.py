@@ -145,6 +145,8 @@ class LinkEstimator:
                 integrals=intervals if self.selfweight == "model" else None,
             )
         self._min_stations = max(max(self.fit.sizes), 2)
+        self._all_usable = np.ones((1, self.num_stations), dtype=bool)  # `estimate_packed`'s stations (read-only)
+        self._all_usable.flags.writeable = False
 
     def _check_tare(self, tare: np.ndarray) -> np.ndarray:
         tare = np.asarray(tare, dtype=float)
@@ -219,6 +221,57 @@ class LinkEstimator:
                 for f in dc.fields(LinkEstimate)
             }
         )
+
+    def estimate_packed(
+        self,
+        strains: np.ndarray,
+        *,
+        gravity_C0: np.ndarray | None = None,
+        tare_strains: np.ndarray | None = None,
+    ) -> np.ndarray | None:
+        """One sample, packed: [p_C0Cno (3), R_C0Cn row-major (9), F_Cno_Cn (6), F_Cno_C0 (6)], shape (24,), or
+        None if the sample is invalid.
+
+        The same numbers as `estimate` for that sample, for callers that estimate one sample at a time (the Drake
+        system, at every gauge sample): the common case (series order, every reading finite) skips the batch
+        bookkeeping, about a third of a single sample's cost; any other case (non-finite readings, which need the
+        re-fit on the usable stations, or order="exact") goes through `estimate`.
+
+        Args:
+            strains: (N_e, 3) or (3·N_e,), channel order of `estimate`.
+            gravity_C0, tare_strains: as for `estimate`, one sample ((3,), (N_e, 3)).
+        """
+        flat = np.asarray(strains, dtype=float).reshape(1, -1)
+        if flat.shape[1] != 3 * self.num_stations:
+            raise ValueError(
+                f"LinkEstimator: strains have {flat.shape[1]} entries; expected 3·N_e = {3 * self.num_stations}"
+            )
+        eps = flat.reshape(1, self.num_stations, 3)
+        if self.order == "exact" or not np.isfinite(np.add.reduce(flat, axis=1)[0]):
+            return self._estimate_packed_general(eps, gravity_C0, tare_strains)
+        a = flat @ self.fit.all_stations_matrix
+        p, R, int_p = self._series.evaluate(a)
+        n = self._n_st
+        R_n = R[:, n]
+        g = None if gravity_C0 is None else np.asarray(gravity_C0, dtype=float).reshape(1, 3)
+        valid = np.ones(1, dtype=bool)  # cleared by a non-finite gravity input
+        delta, use_w = self._strain_change(eps, self._all_usable, True, a, p, R, int_p, g, tare_strains, valid)
+        if use_w is not None or not valid[0]:  # a non-finite tare reading or gravity input: the general path
+            return self._estimate_packed_general(eps, gravity_C0, tare_strains)
+        F_0 = self.wrench_solver.wrench(
+            p[:, :n], R[:, :n], p[:, n], delta, None, axial=R_n[:, :, 0], axial_weight=self._axial_weight
+        )
+        values = np.concatenate([p[0, n], R_n.ravel(), (F_0.reshape(2, 3) @ R_n[0]).ravel(), F_0[0]])
+        return values if np.isfinite(np.add.reduce(values)) else None
+
+    def _estimate_packed_general(
+        self, strains: np.ndarray, gravity_C0: np.ndarray | None, tare_strains: np.ndarray | None
+    ) -> np.ndarray | None:
+        """`estimate_packed` through `estimate` (any case); strains (1, N_e, 3)."""
+        est = self.estimate(strains, gravity_C0=gravity_C0, tare_strains=tare_strains)
+        if not est.valid[0]:
+            return None
+        return np.concatenate([est.p_C0Cno[0], est.R_C0Cn[0].ravel(), est.F_Cno_Cn[0], est.F_Cno_C0[0]])
 
     def _estimate_chunk(
         self,

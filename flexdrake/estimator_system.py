@@ -165,6 +165,7 @@ class FlexibleLinkEstimator(LeafSystem):
         self._selfweight = selfweight
         self._sample_period = float(sample_period)
         self._memo_key: bytes | None = None
+        self._one = np.ones(1)  # the _HAS_VALID flag of a valid estimate
         self._memo: _Estimate | None = None
 
         self._strains = self.DeclareVectorInputPort("strains", num_channels)
@@ -334,13 +335,10 @@ class FlexibleLinkEstimator(LeafSystem):
             key += tare.tobytes()
         if key == self._memo_key:
             return self._memo
-        est = self._core.estimate(strains.reshape(self._num_stations, 3), gravity_C0=gravity, tare_strains=tare)
+        packed = self._core.estimate_packed(strains, gravity_C0=gravity, tare_strains=tare)
         result = None
-        if est.valid[0]:
-            values = np.concatenate(
-                [est.p_C0Cno[0], est.R_C0Cn[0].ravel(), est.F_Cno_Cn[0], est.F_Cno_C0[0], [1.0], strains]
-            )
-            result = self._make_estimate(values, True)
+        if packed is not None:
+            result = self._make_estimate(np.concatenate([packed, self._one, strains]), True)
         self._memo_key, self._memo = key, result
         return result
 

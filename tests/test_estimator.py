@@ -205,6 +205,55 @@ def test_batch_equals_single_and_chunks(link, rng):
     assert batch.shape_R.shape == (5000, 5, 3, 3)
 
 
+def _packed(est):
+    """`estimate`'s single sample in `estimate_packed`'s layout, or None if invalid."""
+    if not est.valid[0]:
+        return None
+    return np.concatenate([est.p_C0Cno[0], est.R_C0Cn[0].ravel(), est.F_Cno_Cn[0], est.F_Cno_C0[0]])
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "call"),
+    [
+        ({"order": "second"}, {}),
+        ({"order": "second", "axial_force_prior": 5.0}, {}),
+        ({"order": "first"}, {}),
+        ({"order": "exact"}, {}),  # always through `estimate`
+        ({"selfweight": "model"}, {"gravity_C0": np.array([0.3, -9.7, 1.0])}),
+        ({"selfweight": "tare", "tare_strains": np.full((4, 3), 2e-5)}, {}),
+        ({"selfweight": "tare"}, {"tare_strains": np.full((4, 3), -1e-5)}),
+    ],
+)
+def test_packed_single_sample_equals_estimate(link, paper_solutions, kwargs, call):
+    est = LinkEstimator(link, **kwargs)
+    eps = paper_solutions[2.273].strains()
+    dead = eps.copy()
+    dead[1, 0] = np.nan  # a dead station: the re-fit of the general path
+    too_few = dead.copy()
+    too_few[2, 1] = np.nan  # two left: invalid
+    for strains in (eps, dead, too_few, np.zeros_like(eps)):
+        expect = _packed(est.estimate(strains, **call))
+        got = est.estimate_packed(strains.ravel(), **call)
+        if expect is None:
+            assert got is None
+        else:
+            # The same functions on the same arrays in the same order: identical to the last bit.
+            np.testing.assert_array_equal(got, expect)
+
+
+def test_packed_single_sample_faulty_inputs(link, paper_solutions):
+    eps = paper_solutions[1.357].strains()
+    model = LinkEstimator(link, selfweight="model")
+    assert model.estimate_packed(eps, gravity_C0=np.array([0.0, np.nan, 0.0])) is None  # as `estimate`: invalid
+    tare = LinkEstimator(link, selfweight="tare")
+    bad_tare = np.zeros((4, 3))
+    bad_tare[3, 2] = np.nan  # a non-finite tare reading drops that station, as in `estimate`
+    expect = _packed(tare.estimate(eps, tare_strains=bad_tare))
+    np.testing.assert_array_equal(tare.estimate_packed(eps, tare_strains=bad_tare), expect)
+    with pytest.raises(ValueError, match="strains have 11 entries; expected 3·N_e = 12"):
+        model.estimate_packed(np.zeros(11), gravity_C0=np.zeros(3))
+
+
 def test_bad_strain_shape_is_named(link):
     with pytest.raises(ValueError, match=r"strains have shape \(2, 3, 3\)"):
         LinkEstimator(link).estimate(np.zeros((2, 3, 3)))

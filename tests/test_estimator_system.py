@@ -96,8 +96,8 @@ def test_shape_output(link: FlexibleLinkParams, rng: np.random.Generator) -> Non
 def test_one_computation_serves_every_output(link: FlexibleLinkParams, rng: np.random.Generator) -> None:
     system = FlexibleLinkEstimator(link)
     calls = []
-    estimate = system._core.estimate
-    system._core.estimate = lambda *args, **kwargs: calls.append(1) or estimate(*args, **kwargs)
+    estimate = system._core.estimate_packed
+    system._core.estimate_packed = lambda *args, **kwargs: calls.append(1) or estimate(*args, **kwargs)
     strains = _strains(link, rng)
     context = _fixed(system, strains)
     for _ in range(3):
