@@ -1,12 +1,13 @@
 """Per-step cost of the sensing chain (gauges + estimator + endpoint) inside a running simulation (issue 4).
 
-The diagram: UR5e + 20-segment flexible link (1 ms SAP "lagged" step), the arm driven by Drake's
-InverseDynamicsController through a joint-space move (home → link horizontal). The same diagram is timed in this
-process with the sensing systems added one by one. What a controller would read is sampled at every step by C++
-ZeroOrderHolds (`strains`; then the estimator's `X_C0Cn`, `F_Cno_C0`, `valid`; then the endpoint's `X_WCn`,
-`F_Cno_W`, `J_WCn` and `valid`), so the readers add no Python work of their own. A diagnostic row, "plumbing
-only", runs the full chain with the estimator's numerical core replaced by a constant estimate: what the three
-systems cost with no arithmetic at all (their Python callbacks, Drake's value copies and caches).
+The diagram: UR5e + 20-segment flexible link (the sims' plant: 1 ms SAP "lagged" steps, unsampled output ports),
+the arm driven by Drake's InverseDynamicsController through a joint-space move (home → link horizontal). The same
+diagram is timed in this process with the sensing systems added one by one. What a controller would read is
+sampled at every step by C++ ZeroOrderHolds (`strains`; then the estimator's `X_C0Cn`, `F_Cno_C0`, `valid`; then
+the endpoint's `X_WCn`, `F_Cno_W`, `J_WCn` and `valid`), so the readers add no Python work of their own. A
+diagnostic row, "plumbing only", runs the full chain with the estimator's numerical core replaced by a constant
+estimate: what the three systems cost with no arithmetic at all (their Python callbacks, Drake's value copies and
+caches).
 Cases run interleaved, `--repeats` times each. Each run is timed in slices of `--slice` simulated seconds; a case's
 cost is the sum over slices of the best time of that slice over the repeats (the same part of the same motion in
 every case, each slice from its least disturbed run: robust to other load on a shared machine).
@@ -29,7 +30,7 @@ import time
 import numpy as np
 from _common import print_table, write_json
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder, PortDataType
@@ -39,6 +40,7 @@ from pydrake.trajectories import PiecewisePolynomial
 from flexdrake.estimator_system import FlexibleLinkEstimator
 from flexdrake.models import UR5E_HOME_Q, AddUr5e
 from flexdrake.params import FlexibleLinkParams
+from flexdrake.scenario import Scenario
 from flexdrake.sensing import AddFlexibleLinkSensing
 from flexdrake.simulated_link import AddFlexibleLink
 from flexdrake.strain_gauges import StrainGaugeArray
@@ -49,6 +51,8 @@ X_FC0 = RigidTransform(RotationMatrix.MakeYRotation(-math.pi / 2))  # link x alo
 Q_END = np.array([0.5, -math.pi / 2, math.pi / 2, 0.0, math.pi / 2, 0.0])  # rad: flange (and link) horizontal
 BANDWIDTH = 12.0  # rad/s: PID triple pole of the arm controller, well below the link's first mode
 TARGET_RATIO = 0.20
+PLANT_CONFIG = Scenario().plant_config  # the sims' plant: 1 ms SAP "lagged" steps, unsampled output ports
+assert PLANT_CONFIG.time_step == TIME_STEP
 
 
 @dc.dataclass(frozen=True)
@@ -103,9 +107,7 @@ def _add_readers(builder: DiagramBuilder, ports: list) -> None:
 
 def build(case: Case, link: FlexibleLinkParams, duration: float) -> Built:
     builder = DiagramBuilder()
-    plant, _ = AddMultibodyPlant(
-        MultibodyPlantConfig(time_step=TIME_STEP, discrete_contact_approximation="lagged"), builder
-    )
+    plant, _ = AddMultibodyPlant(PLANT_CONFIG, builder)
     arm = AddUr5e(plant)
     model = AddFlexibleLink(
         plant, link, parent_frame=plant.GetFrameByName("flange", arm), X_PC0=X_FC0, num_segments=NUM_SEGMENTS
@@ -213,7 +215,8 @@ def main() -> None:
         "sensing",
         {
             "benchmark": "sensing",
-            "description": "UR5e + flexible link, InverseDynamicsController move, 1 ms SAP (lagged) step; cost of "
+            "description": "UR5e + flexible link, InverseDynamicsController move, 1 ms SAP (lagged) step, unsampled "
+            "output ports; cost of "
             "gauges + estimator + endpoint (outputs read every step) relative to the plant + controller",
             "drake_version": importlib.metadata.version("drake"),
             "cpu_count": os.cpu_count(),

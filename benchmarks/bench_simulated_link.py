@@ -4,7 +4,8 @@ For N = 10, 20, 40 segments (1 ms step, SAP "lagged") and for the same arm carry
 all in this process: the arm is held by Drake's InverseDynamicsController on an arm-only control plant through a
 5 s joint-space move (home → link horizontal). Each case is built once and simulated `--repeats` times from the
 same initial state; the best run counts (the least disturbed by other load). Extra rows: N = 20 with the virtual
-strain gauges (a Python LeafSystem at 1 kHz), and N = 20 without sampled output ports.
+strain gauges (C++ read-out and hold at 1 kHz), and the rigid link and N = 20 without sampled output ports
+(the sims' configuration).
 
 Targets (issue 3): the 20-segment flexible arm ≥ 2× real time and ≥ 50 % of the rigid-link figure.
 
@@ -57,6 +58,7 @@ class Case:
 
 CASES = (
     Case("rigid link", None),
+    Case("rigid link, unsampled ports", None, sampled_output_ports=False),
     Case("flexible N=10", 10),
     Case("flexible N=20", 20),
     Case("flexible N=40", 40),
@@ -145,9 +147,15 @@ def main() -> None:
         rate, fraction = row["realtime_rate"], row["fraction_of_rigid"]
         print(f"{row['label']:32s} {row['num_velocities']:4d} {rate:15.2f} {fraction:9.0%}")
     n20 = next(row for row in rows if row["label"] == "flexible N=20")
+    # The same comparison with both plants on unsampled output ports (the sims' configuration).
+    rigid_unsampled = next(row for row in rows if row["label"] == "rigid link, unsampled ports")
+    n20_unsampled = next(row for row in rows if row["label"] == "flexible N=20, unsampled ports")
+    fraction_unsampled = n20_unsampled["realtime_rate"] / rigid_unsampled["realtime_rate"]
+    print(f"N=20 vs rigid, both with unsampled ports: {fraction_unsampled:.0%}")
     targets = {
         "n20_at_least_2x_realtime": n20["realtime_rate"] >= 2.0,
         "n20_at_least_half_of_rigid": n20["fraction_of_rigid"] >= 0.5,
+        "n20_at_least_half_of_rigid_unsampled": fraction_unsampled >= 0.5,
     }
     print("targets:", ", ".join(f"{k}={'met' if v else 'MISSED'}" for k, v in targets.items()))
     result = {
@@ -158,6 +166,7 @@ def main() -> None:
         "cpu_count": os.cpu_count(),
         "repeats": args.repeats,
         "cases": rows,
+        "n20_fraction_of_rigid_unsampled": fraction_unsampled,
         "targets": targets,
     }
     args.output.parent.mkdir(parents=True, exist_ok=True)

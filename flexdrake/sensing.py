@@ -8,9 +8,9 @@ control plant, and adds
     FlexibleEndpoint.gravity_C0 ──> InitializedZeroOrderHold ──> FlexibleLinkEstimator.gravity_C0   ("model" only)
 
 The zero-order hold samples gravity at the gauges' instants (and at initialisation, so that it never reads zero),
-so the estimator's two inputs change together and it computes once per gauge sample. (Without it, with the plant's
-default sampled output ports, the arm's q — and so gravity in {C0} — changes at a different point of the step than
-the gauges' strains, and the estimate would be computed twice per step.)
+so the estimator's two inputs change together and it computes once per gauge sample. (Without it the arm's q, and so
+gravity in {C0}, would change at every plant step and at another point of the step than the gauges' strains, and
+the estimate would be recomputed at each change.)
 
 plus, with `add_baselines=True`, a `RigidLinkBaseline` on the same q and a `WristForceTorqueBaseline` on the
 plant's reaction forces.

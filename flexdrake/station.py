@@ -9,6 +9,7 @@ controller, named `{instance}.{port}`:
 | `{arm}.state` | out | arm [q; v] |
 | `flexdrake.X_WCn`, `.F_Cno_W`, `.J_WCn`, `.valid` | out | flexdrake's estimates (gauges + joint kinematics) |
 | `flexdrake.X_WC0`, `.X_C0Cn`, `.F_Cno_Cn`, `.F_Cno_C0`, `.shape_C0` | out | the same estimate, other frames |
+| `flexdrake.gravity_C0` | out | gravity in {C0} as the estimator uses it (held at the gauge instants for "model") |
 | `baseline.X_WCn`, `.F_Cno_W`, `.J_WCn`, `.valid` | out | rigid-link kinematics + wrist force/torque sensor |
 | `gauges.strains`, `gauges.strains_true` | out | gauge readings, with and without non-idealities |
 | `truth.X_WCn`, `truth.contact_force_W`, `truth.in_contact` | out | simulation truth, for evaluation only |
@@ -219,6 +220,10 @@ def MakeFlexibleArmStation(scenario: Scenario, meshcat: Meshcat | None = None) -
         builder.ExportOutput(sensing.endpoint.GetOutputPort(port), f"flexdrake.{port}")
     for port in ("X_C0Cn", "F_Cno_Cn", "F_Cno_C0", "shape_C0", "valid"):
         builder.ExportOutput(sensing.estimator.GetOutputPort(port), f"flexdrake.{port}")
+    gravity = sensing.endpoint.GetOutputPort("gravity_C0")
+    builder.ExportOutput(
+        gravity if sensing.gravity_hold is None else sensing.gravity_hold.get_output_port(), "flexdrake.gravity_C0"
+    )
     builder.ExportOutput(sensing.rigid_baseline.GetOutputPort("X_WCn"), "baseline.X_WCn")
     builder.ExportOutput(sensing.rigid_baseline.GetOutputPort("J_WCn"), "baseline.J_WCn")
     builder.ExportOutput(sensing.wrist_baseline.GetOutputPort("F_Cno_W"), "baseline.F_Cno_W")

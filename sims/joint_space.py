@@ -130,7 +130,8 @@ def build_joint_space_diagram(
 
     Logged (names of `collect_logs`' dict): poses as [x, y, z, roll, pitch, yaw] (m, rad) — `X_WCn_true`,
     `X_WCn_est`, `X_WCn_baseline`, `X_WC0`, `X_C0Cn_est`; wrenches as [torque; force] (N·m, N) — `F_Cno_Cn_est`,
-    `F_Cno_C0_est`, `F_Cno_W_est`, `F_Cno_W_baseline`; `strains`, `strains_true`, `valid`, `arm_state`,
+    `F_Cno_C0_est`, `F_Cno_W_est`, `F_Cno_W_baseline`; `strains`, `gravity_C0` (the estimator's, m/s²),
+    `strains_true`, `valid`, `arm_state`,
     `q_desired` ([q_d; v_d]), `actuation` (after saturation), and `load_mass` (kg) when the scenario hangs weights.
     """
     builder = DiagramBuilder()
@@ -179,6 +180,7 @@ def build_joint_space_diagram(
         "F_Cno_W_est": converted(SpatialForceToVector(), "flexdrake.F_Cno_W"),
         "F_Cno_W_baseline": converted(SpatialForceToVector(), "baseline.F_Cno_W"),
         "strains": station.GetOutputPort("gauges.strains"),
+        "gravity_C0": station.GetOutputPort("flexdrake.gravity_C0"),
         "strains_true": station.GetOutputPort("gauges.strains_true"),
         "valid": station.GetOutputPort("flexdrake.valid"),
         "arm_state": station.GetOutputPort(f"{arm}.state"),

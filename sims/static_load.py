@@ -128,11 +128,11 @@ def estimate_offline(
     log: dict[str, np.ndarray],
     mode: str,
     *,
-    g_W: np.ndarray | None = None,
     tare: np.ndarray | None = None,
 ) -> LinkEstimate:
     """flexdrake's estimate from the logged noisy strains, with self-weight handling `mode`: "tare" (needs `tare`,
-    the unloaded strains (N_e, 3)) or "model" (needs `g_W`; gravity in {C0} from the logged X_WC0)."""
+    the unloaded strains (N_e, 3)) or "model" (gravity in {C0} as the live estimator had it, the logged
+    `gravity_C0`)."""
     link = scenario.link.load_params()
     est = LinkEstimator(
         link,
@@ -144,8 +144,7 @@ def estimate_offline(
     strains = log["strains"].reshape(-1, link.num_stations, 3)
     if mode == "tare":
         return est.estimate(strains, tare_strains=tare)
-    _, R_WC0 = poses_from_log(log["X_WC0"])
-    return est.estimate(strains, gravity_C0=np.einsum("tji,j->ti", R_WC0, g_W))
+    return est.estimate(strains, gravity_C0=log["gravity_C0"])
 
 
 def analyse(scenario: Scenario, log: dict[str, np.ndarray], g_W: np.ndarray) -> tuple[dict, dict[str, np.ndarray]]:
@@ -158,7 +157,7 @@ def analyse(scenario: Scenario, log: dict[str, np.ndarray], g_W: np.ndarray) -> 
     link = scenario.link.load_params()
     F_a_C0, F_a_Cn = applied_wrench(log, g_W)
     derived: dict[str, np.ndarray] = {"F_a_C0": F_a_C0, "F_a_Cn": F_a_Cn}
-    model = estimate_offline(scenario, log, "model", g_W=g_W)
+    model = estimate_offline(scenario, log, "model")
     derived["F_Cno_C0_model"], derived["F_Cno_Cn_model"] = model.F_Cno_C0, model.F_Cno_Cn
     derived["F_Cno_C0_tare"] = np.full_like(F_a_C0, np.nan)
     derived["F_Cno_Cn_tare"] = np.full_like(F_a_C0, np.nan)

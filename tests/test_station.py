@@ -27,6 +27,7 @@ EXPECTED_PORTS = {
     "flexdrake.F_Cno_Cn",
     "flexdrake.F_Cno_C0",
     "flexdrake.shape_C0",
+    "flexdrake.gravity_C0",
     "baseline.X_WCn",
     "baseline.F_Cno_W",
     "baseline.J_WCn",
@@ -99,6 +100,8 @@ def test_a_short_run_estimates_the_true_endpoint(scenario):
     est = station.GetOutputPort("flexdrake.X_WCn").Eval(sc)
     rigid = station.GetOutputPort("baseline.X_WCn").Eval(sc)
     assert station.GetOutputPort("flexdrake.valid").Eval(sc)[0] == 1.0
+    # The estimator's gravity input (selfweight="model"): the plant's gravity, a rotation away.
+    assert np.linalg.norm(station.GetOutputPort("flexdrake.gravity_C0").Eval(sc)) == pytest.approx(9.81, rel=1e-12)
     # The link is sagging and ringing (~2 mm): flexdrake follows it to the gauges' 1 µε noise level
     # (0.04 mm, math.md) plus one 1 ms sample of lag at ~0.1 m/s; the straight-link baseline misses the sag.
     sag = np.linalg.norm(true.translation() - rigid.translation())
