@@ -3,6 +3,7 @@
 The figure that matters is the ratio to `numpy.linalg.lstsq` on the same number of 12 × 6 least-squares systems
 (the wrench step alone, done the obvious way), measured in the same process. Targets on the 2-core machine:
 second order (pose + wrench) ≥ 300,000 samples/s in batch, exact ≥ 30,000 samples/s, one sample ≤ 50 µs.
+"packed µs" is one sample through `estimate_packed`, the path the Drake system takes.
 
     ./run python benchmarks/bench_estimator_speed.py
 """
@@ -46,25 +47,29 @@ def main() -> dict:
         n = BATCH if order != "exact" else BATCH // 5
         rate = n / best_time(lambda est=est, n=n: est.estimate(strains[:n]), repeat=3)
         single = best_time(lambda est=est: est.estimate(eps0), repeat=25, number=200)
-        rows.append([order, rate, rate / lstsq_rate, single * 1e6, targets[order] or "-"])
+        packed = best_time(lambda est=est: est.estimate_packed(eps0), repeat=25, number=200)
+        rows.append([order, rate, rate / lstsq_rate, single * 1e6, packed * 1e6, targets[order] or "-"])
         results[order] = {
             "samples_per_s": rate,
             "ratio_to_lstsq": rate / lstsq_rate,
             "single_sample_us": single * 1e6,
+            "single_sample_packed_us": packed * 1e6,
         }
     est = LinkEstimator(link, order="second", selfweight="model")
     g = np.array([0.0, -9.8, 0.0])
     rate = BATCH / best_time(lambda: est.estimate(strains, gravity_C0=g), repeat=3)
     single = best_time(lambda: est.estimate(eps0, gravity_C0=g), repeat=25, number=200)
-    rows.append(["second+model", rate, rate / lstsq_rate, single * 1e6, "-"])
+    packed = best_time(lambda: est.estimate_packed(eps0, gravity_C0=g), repeat=25, number=200)
+    rows.append(["second+model", rate, rate / lstsq_rate, single * 1e6, packed * 1e6, "-"])
     results["second_selfweight_model"] = {
         "samples_per_s": rate,
         "ratio_to_lstsq": rate / lstsq_rate,
         "single_sample_us": single * 1e6,
+        "single_sample_packed_us": packed * 1e6,
     }
     print_table(
         f"core estimator, pose + wrench (numpy.linalg.lstsq on 12x6: {lstsq_rate:,.0f} systems/s)",
-        ["order", "samples/s", "x lstsq", "single µs", "target/s"],
+        ["order", "samples/s", "x lstsq", "single µs", "packed µs", "target/s"],
         rows,
     )
     print("targets: second >= 300,000/s, exact >= 30,000/s, single sample <= 50 µs")
