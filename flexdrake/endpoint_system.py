@@ -6,10 +6,13 @@ the spatial Jacobian of the endpoint for controllers. `_ArmEndpointKinematics` h
 `flexdrake.baselines.RigidLinkBaseline` (the same outputs for a link assumed straight).
 
 The system owns a context of the control plant and sets its positions from the `arm_position` input (only when q
-differs from the last q it set, so the plant's own kinematics cache serves repeated queries). One cache entry per
-q holds X_WF and X_WC0; every output follows from it with one or two Drake operations, each computed only when
-that output is evaluated (its own output cache): `gravity_C0` rotates gravity, `J_WCn` is the plant's Jacobian of
-the point Cn fixed to the flange (so `J_WCn` costs nothing unless a controller reads it).
+differs from the last q it set, so the plant's own kinematics cache serves repeated queries). That context is
+shared by every Context of this system: contexts evaluated one after another (clones, several simulators in turn)
+are fine, but do not evaluate one system from several threads at once; give each thread its own system.
+
+One cache entry per q holds X_WF and X_WC0; every output follows from it with one or two Drake operations, each
+computed only when that output is evaluated (its own output cache): `gravity_C0` rotates gravity, `J_WCn` is the
+plant's Jacobian of the point Cn fixed to the flange (so `J_WCn` costs nothing unless a controller reads it).
 
 The outputs are direct-feedthrough functions of the current inputs (no sampling here): the arm's q changes at
 every plant step, so holding the endpoint at the gauges' rate would save no computation and would lag X_WCn by up

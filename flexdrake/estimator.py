@@ -362,9 +362,12 @@ class LinkEstimator:
         return eps - eps_sw, None if all_used else use
 
     def shape(self, strains: np.ndarray, s: np.ndarray, *, mask: np.ndarray | None = None) -> LinkEstimate:
-        """Poses at arbitrary arc lengths s (S,), for plotting and studies: `estimate` with those shape points.
+        """Poses at arbitrary arc lengths s (S,), for plotting and studies: `estimate`'s pose with those shape
+        points (`shape_p`, `shape_R`, and the endpoint pose, all as `estimate` gives them).
 
-        Builds the evaluator for these arc lengths (cached for the last `s`), so call it with a fixed s.
+        For the pose only: the returned wrench fields come from an evaluator with selfweight="none" and no
+        axial-force prior, whatever this estimator's settings; take the wrench from `estimate`. Builds the
+        evaluator for these arc lengths (cached for the last `s`), so call it with a fixed s.
         """
         key = tuple(np.asarray(s, dtype=float).ravel())
         cached = getattr(self, "_shape_cache", None)

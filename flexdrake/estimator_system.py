@@ -164,9 +164,9 @@ class FlexibleLinkEstimator(LeafSystem):
         self._order = order
         self._selfweight = selfweight
         self._sample_period = float(sample_period)
-        self._memo_key: bytes | None = None
         self._one = np.ones(1)  # the _HAS_VALID flag of a valid estimate
-        self._memo: _Estimate | None = None
+        # (key, estimate) of the last sample, one tuple so that it is replaced in one store.
+        self._memo: tuple[bytes, _Estimate | None] | None = None
 
         self._strains = self.DeclareVectorInputPort("strains", num_channels)
         self._gravity: InputPort | None = None
@@ -248,7 +248,7 @@ class FlexibleLinkEstimator(LeafSystem):
             tare_strains_port: unloaded strains (size 3·N_e) for selfweight="tare"; optional.
             name: system name; "flexible_link_estimator" if None.
             kwargs: the constructor's keyword arguments (order, selfweight, shape_arc_lengths, tare_strains,
-                sample_period).
+                sample_period, axial_force_prior, strain_noise).
         """
         estimator = FlexibleLinkEstimator(link, **kwargs)  # type: ignore[arg-type]
         if estimator.selfweight == "model" and gravity_C0_port is None:
@@ -333,13 +333,14 @@ class FlexibleLinkEstimator(LeafSystem):
             key += gravity.tobytes()
         if tare is not None:
             key += tare.tobytes()
-        if key == self._memo_key:
-            return self._memo
+        memo = self._memo
+        if memo is not None and memo[0] == key:
+            return memo[1]
         packed = self._core.estimate_packed(strains, gravity_C0=gravity, tare_strains=tare)
         result = None
         if packed is not None:
             result = self._make_estimate(np.concatenate([packed, self._one, strains]), True)
-        self._memo_key, self._memo = key, result
+        self._memo = (key, result)
         return result
 
     @staticmethod

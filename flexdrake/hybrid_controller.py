@@ -6,7 +6,8 @@ makes each axis force- or motion-controlled. With S the selection and everything
 
     motion:  W_m = K_p e_X + K_i ∫e_X + K_d (V_desired − V)             (PID on the estimated pose X_WCn)
     force:   W_f = F_desired + k_f (F_desired − F_press) + k_i ∫(F_desired − F_press) − D V
-    τ = J_WTᵀ · [S W_f + (I − S) W_m]  +  τ_gravity(q)  +  N(q) (−d_null v)          (saturated at effort limits)
+    τ = J_WTᵀ · [S W_f + (I − S) W_m]  +  τ_gravity(q)  +  N(q) (−d_null v)  −  c M_jj(q) v_j
+                                                                          (per joint j; saturated at effort limits)
 
 W is the wrench the arm applies **on the environment** through the endpoint (it drives the endpoint in free space
 and presses with it in contact). Sign convention: the estimators output F_Cno_W, the wrench the environment applies
@@ -15,11 +16,13 @@ onto the table" is F_desired_T = [0, 0, 0, 0, 0, −10] when T's z axis points u
 
 Anti-windup: both integrators are clamped, and they do not integrate during a step whose torque saturated.
 Faults: while `valid` is 0, the estimates are not used at all. The controller holds the joint positions it had
-when the estimates became invalid (joint-space PD plus gravity) and freezes both integrators. The motion targets
-held are the last command's; when `valid` returns, the task-space law resumes from the frozen integrators.
+when the estimates became invalid (joint-space PD plus gravity) and freezes both integrators; the task-space
+targets are not tracked meanwhile. When `valid` returns, the task-space law resumes from the frozen integrators.
 
 The controller is a discrete system at `control_period`: each update computes the torque from the inputs and stores
-it; the `actuation` output is that stored torque (zero-order hold, as on hardware).
+it; the `actuation` output is that stored torque (zero-order hold, as on hardware). The first torque is computed at
+initialisation; the deflection low-pass starts at the first periodic update (see `_initialize`). The last term of τ
+is joint damping scaled by each joint's inertia (`joint_damping_rate` c, M_jj the diagonal of the mass matrix).
 """
 
 import dataclasses as dc
@@ -230,7 +233,7 @@ class HybridPositionForceController(LeafSystem):
         self._state = self.DeclareDiscreteState(int(self._layout[-1]))
         self.DeclarePeriodicDiscreteUpdateEvent(control_period, 0.0, self._update)
         # The first torque is computed at initialisation, so the arm does not drop for one period.
-        self.DeclareInitializationDiscreteUpdateEvent(self._update)
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         self.DeclareVectorOutputPort(
             "actuation",
             BasicVector(n),
@@ -295,6 +298,14 @@ class HybridPositionForceController(LeafSystem):
 
     def _input_or(self, port, context: Context, default: np.ndarray) -> np.ndarray:
         return port.Eval(context) if port.HasValue(context) else default
+
+    def _initialize(self, context: Context, discrete_state: DiscreteValues) -> None:
+        """`_update` at initialisation, with the deflection filter left uninitialised: every initialisation
+        update is computed from the same, not yet initialised context, so sampled inputs (gauge strains, the held
+        gravity) may still read their zeros here. The first periodic update starts the filter from the measured
+        deflection instead."""
+        self._update(context, discrete_state)
+        discrete_state.get_mutable_value()[self._layout[7]] = 0.0
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         x = context.get_discrete_state_vector().value().copy()

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from flexdrake.checks import is_real
+
 __all__ = ["FlexibleLinkParams"]
 
 
@@ -21,13 +23,9 @@ def _fail(key: str, value: object, rule: str) -> typing.NoReturn:
 
 
 def _finite_positive(key: str, value: object) -> float:
-    try:
-        x = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
+    if not is_real(value) or not math.isfinite(value) or value <= 0.0:  # type: ignore[arg-type]
         _fail(key, value, "expected a finite positive number")
-    if not math.isfinite(x) or x <= 0.0:
-        _fail(key, value, "expected a finite positive number")
-    return x
+    return float(value)  # type: ignore[arg-type]
 
 
 @dc.dataclass
@@ -98,7 +96,7 @@ class FlexibleLinkParams:
         for key in ("length", "outer_diameter", "youngs_modulus", "shear_modulus", "density"):
             _finite_positive(key, getattr(self, key))
         d_i = self.inner_diameter
-        if not isinstance(d_i, (int, float)) or not math.isfinite(d_i) or d_i < 0:
+        if not is_real(d_i) or not math.isfinite(d_i) or d_i < 0:
             _fail("inner_diameter", d_i, "expected a finite number >= 0 (0 for a solid rod)")
         if d_i >= self.outer_diameter:
             _fail("inner_diameter", d_i, f"must be smaller than outer_diameter={self.outer_diameter!r}")
@@ -120,6 +118,12 @@ class FlexibleLinkParams:
                 positions,
                 f"{s.size} distinct stations cannot fit a curvature polynomial of order {max(orders)}; "
                 f"need at least curvature_order + 1 = {max(orders) + 1}",
+            )
+        if s.size < 2:
+            _fail(
+                "gauge_positions",
+                positions,
+                "the endpoint wrench (6 unknowns) needs at least 2 stations of 3 channels; got 1",
             )
         _ = self.active_radii  # validates gauge_radius
 

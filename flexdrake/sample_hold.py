@@ -43,8 +43,12 @@ class InitializedZeroOrderHold(Diagram):
         - y
 
     `systems.primitives.ZeroOrderHold` outputs zeros until its first periodic sample, which lands inside the first
-    step, after anything evaluated at initialisation (publishers, loggers, other systems' initialisation events)
-    has already read it: gauge strains or gravity that read zero would be silently wrong for that sample.
+    step, after anything evaluated at initialisation (publishers, loggers, initialisation publish events) has
+    already read it: gauge strains or gravity that read zero would be silently wrong for that sample. This hold
+    outputs the input from initialisation on. (Not for other systems' initialisation *update* events, though:
+    Drake computes every initialisation update from the same context, before any of them is applied, so those
+    still read zeros; a consumer's own initialisation update must not trust a sampled input, as
+    `HybridPositionForceController` does not.)
 
     Inside: y = (a + c) + h, summed in that order, where h is the ZeroOrderHold of u, c the ZeroOrderHold of −a,
     and a a state set once, at initialisation, to (u − h) − c. Before the holds' first sample (h = c = 0 in a new

@@ -120,7 +120,7 @@ class Scenario:
     name: str = "scenario"
     """Scenario name; outputs go to `{output_folder}/{name}`."""
     random_seed: int = 0
-    """Seeds every random draw (gauge noise)."""
+    """Seeds every random draw (gauge noise): the station uses it as the gauges' seed, in place of `gauges.seed`."""
     simulation_duration: float = 5.0
     """Simulated time (s); 0 means the schedule's duration."""
     output_folder: str = "out"
@@ -137,6 +137,8 @@ class Scenario:
     arm: ArmConfig = dc.field(default_factory=ArmConfig)
     link: LinkConfig = dc.field(default_factory=LinkConfig)
     gauges: GaugeNoiseConfig = dc.field(default_factory=GaugeNoiseConfig)
+    """The gauges' non-idealities; the station sets their `seed` from `random_seed` (a nonzero `gauges.seed` that
+    differs from `random_seed` is an error)."""
     estimator: EstimatorConfig = dc.field(default_factory=EstimatorConfig)
     controller: HybridControllerGains = dc.field(default_factory=HybridControllerGains)
     control_period: float = 2e-3

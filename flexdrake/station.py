@@ -154,6 +154,11 @@ def BuildFlexibleArmStation(
         )
     plant.SetDefaultPositions(arm, q0)
 
+    if scenario.gauges.seed not in (0, scenario.random_seed):
+        raise ValueError(
+            f"scenario {scenario.name!r}: gauges.seed={scenario.gauges.seed!r} differs from "
+            f"random_seed={scenario.random_seed!r}, which seeds the gauges; set random_seed instead"
+        )
     noise = dc.replace(scenario.gauges, seed=scenario.random_seed)
     sensing = AddFlexibleLinkSensing(
         builder,

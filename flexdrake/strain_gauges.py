@@ -30,6 +30,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder, DiscreteValues, LeafSystem
 from pydrake.systems.primitives import MatrixGain
 
+from flexdrake.checks import is_real
 from flexdrake.sample_hold import InitializedZeroOrderHold
 
 if typing.TYPE_CHECKING:
@@ -82,6 +83,9 @@ class GaugeNoiseConfig:
 
 def _per_channel(key: str, value: _FloatOrList, num_stations: int) -> np.ndarray:
     """Expands a per-channel setting to shape (3·N_e,)."""
+    items = value if isinstance(value, (list, tuple, np.ndarray)) else [value]
+    if not all(is_real(v) for v in np.ravel(np.asarray(items, dtype=object))):
+        raise ValueError(f"GaugeNoiseConfig: {key}={value!r} must hold numbers")
     x = np.atleast_1d(np.asarray(value, dtype=float))
     if x.size == 1:
         x = np.full(3 * num_stations, x[0])
@@ -98,7 +102,7 @@ def _optional_positive(key: str, value: float | None) -> float:
     """0 stands for 'off'."""
     if value is None:
         return 0.0
-    if not (math.isfinite(value) and value > 0.0):
+    if not (is_real(value) and math.isfinite(value) and value > 0.0):
         raise ValueError(f"GaugeNoiseConfig: {key}={value!r} must be None or a finite positive number")
     return float(value)
 
@@ -155,12 +159,20 @@ def _bridge_config(noise: GaugeNoiseConfig, num_channels: int) -> _BridgeConfig:
     quantum = _optional_positive("quantization_step", noise.quantization_step)
     limit = _optional_positive("saturation_limit", noise.saturation_limit)
     for key in ("dead_channels", "stuck_channels"):
-        for fault in getattr(noise, key):
-            if not (0 <= fault.channel < num_channels) or not math.isfinite(fault.start_time):
+        for k, fault in enumerate(getattr(noise, key)):
+            channel, start = fault.channel, fault.start_time
+            if not (is_real(channel) and isinstance(channel, (int, np.integer))):
+                raise ValueError(f"GaugeNoiseConfig: {key}[{k}].channel={channel!r}; expected an integer channel index")
+            if not 0 <= channel < num_channels:
                 raise ValueError(
-                    f"GaugeNoiseConfig: {key} entry {fault!r} needs 0 <= channel < {num_channels} and a "
-                    "finite start_time"
+                    f"GaugeNoiseConfig: {key}[{k}].channel={channel!r}; expected 0 <= channel < 3·N_e = {num_channels}"
                 )
+            if (
+                isinstance(start, (bool, np.bool_))
+                or not isinstance(start, (int, float, np.floating, np.integer))
+                or not math.isfinite(start)
+            ):
+                raise ValueError(f"GaugeNoiseConfig: {key}[{k}].start_time={start!r}; expected a finite time (s)")
     return _BridgeConfig(
         seed=noise.seed,
         sigma=sigma,

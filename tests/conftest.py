@@ -9,8 +9,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import settings
 
 from flexdrake.params import FlexibleLinkParams
+
+# Property tests draw the same examples on every run (seeded by the test), so CI cannot flake on a rare draw.
+settings.register_profile("flexdrake", derandomize=True)
+settings.load_profile("flexdrake")
 
 REPO = Path(__file__).resolve().parent.parent
 

@@ -3,7 +3,7 @@ properties."""
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from flexdrake import paper
@@ -340,11 +340,14 @@ def test_wrench_is_linear_in_the_strains_for_a_fixed_pose(seed, alpha, beta):
 
 @settings(max_examples=10, deadline=None)
 @given(direction=st.tuples(st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1)))
+@example(direction=(0.0, 0.0, 1.0, 0.0))  # pure torsion: no truncation of its own
+@example(direction=(0.0, 0.0, 0.0, -1.0))  # pure M_z bending
 def test_second_order_converges_to_exact_as_cube_of_load(direction):
     link = FlexibleLinkParams()
     d = np.asarray(direction)
-    if np.linalg.norm(d) < 0.1:
-        d = np.array([0.3, 1.0, 0.0, 0.2])
+    # The truncation is a bending effect (pure torsion has none: 0/0 below); keep a bending part (F_y, F_z, M_z).
+    if np.linalg.norm(d[[0, 1, 3]]) < 0.1:
+        d = d + np.array([0.3, 1.0, 0.0, 0.2])
     d = d / np.linalg.norm(d)
     second, exact = LinkEstimator(link, order="second"), LinkEstimator(link, order="exact")
     errors = []

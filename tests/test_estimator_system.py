@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform
+from pydrake.multibody.math import SpatialForce
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
@@ -34,7 +35,14 @@ def _fixed(system: FlexibleLinkEstimator, strains: np.ndarray, **inputs: np.ndar
 
 
 def _outputs(system: FlexibleLinkEstimator, context) -> dict:
-    return {name: system.GetOutputPort(name).Eval(context) for name in ("X_C0Cn", "F_Cno_Cn", "F_Cno_C0", "valid")}
+    """Copies of the outputs (`Eval` of an abstract port returns the cached object itself, which a later
+    evaluation overwrites in place)."""
+    return {
+        "X_C0Cn": RigidTransform(system.GetOutputPort("X_C0Cn").Eval(context)),
+        "F_Cno_Cn": SpatialForce(system.GetOutputPort("F_Cno_Cn").Eval(context).get_coeffs().copy()),
+        "F_Cno_C0": SpatialForce(system.GetOutputPort("F_Cno_C0").Eval(context).get_coeffs().copy()),
+        "valid": np.array(system.GetOutputPort("valid").Eval(context)),
+    }
 
 
 def _wrench(F) -> np.ndarray:
@@ -159,17 +167,23 @@ def test_invalid_sample_holds_last_valid_estimate(link: FlexibleLinkParams, rng:
     np.testing.assert_array_equal(out["X_C0Cn"].GetAsMatrix4(), RigidTransform([link.length, 0, 0]).GetAsMatrix4())
     np.testing.assert_array_equal(_wrench(out["F_Cno_C0"]), np.zeros(6))
 
-    # In a simulation: valid samples, then dead gauges. The outputs hold the last valid estimate.
+    # In a simulation: valid samples (two different ones), then dead gauges. The outputs hold the *last* valid
+    # estimate, not the first.
     simulator = Simulator(system)
     context = simulator.get_mutable_context()
     system.GetInputPort("strains").FixValue(context, good.ravel())
     simulator.AdvanceTo(0.0035)
+    first_F = _wrench(_outputs(system, context)["F_Cno_C0"])
+    system.GetInputPort("strains").FixValue(context, 0.7 * good.ravel())
+    simulator.AdvanceTo(0.0055)
     valid_out = _outputs(system, context)
     valid_shape = system.GetOutputPort("shape_C0").Eval(context)
     system.GetInputPort("strains").FixValue(context, bad.ravel())
-    simulator.AdvanceTo(0.0075)
+    simulator.AdvanceTo(0.0095)
     held = _outputs(system, context)
     assert held["valid"][0] == 0.0
+    last_F = _wrench(valid_out["F_Cno_C0"])
+    assert np.linalg.norm(first_F - last_F) > 0.1 * np.linalg.norm(last_F)  # two distinct estimates
     np.testing.assert_array_equal(held["X_C0Cn"].GetAsMatrix4(), valid_out["X_C0Cn"].GetAsMatrix4())
     np.testing.assert_array_equal(_wrench(held["F_Cno_Cn"]), _wrench(valid_out["F_Cno_Cn"]))
     np.testing.assert_array_equal(_wrench(held["F_Cno_C0"]), _wrench(valid_out["F_Cno_C0"]))

@@ -9,6 +9,7 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from flexdrake.hybrid_controller import HybridControllerGains, HybridPositionForceController
@@ -185,6 +186,32 @@ def test_deflection_filter_low_passes_the_endpoint_offset(plant):
     deflection = context.get_discrete_state_vector().value()[-7:-1]
     alpha = 1 - np.exp(-2 * np.pi * 2.0 * 1e-3)
     np.testing.assert_allclose(deflection[3:], [0.0, 0.0, -0.01 * alpha], atol=1e-12)
+
+
+def test_deflection_filter_starts_at_the_first_periodic_update(plant):
+    """At initialisation the sensing inputs may still read their pre-initialisation zeros (a straight, unloaded
+    link): the filter must start from the first periodic update's measurement, not from them."""
+    link = FlexibleLinkParams()
+    gains = HybridControllerGains(deflection_filter_hz=2.0)
+    c = HybridPositionForceController(plant, flange_frame="flange", X_FC0=X_FC0, link=link, gains=gains)
+    X, _, _, _ = _kinematics(plant, Q0, link.length)
+    bent = RigidTransform(X.rotation(), X.translation() + [0.0, 0.0, -0.01])
+    builder = DiagramBuilder()
+    builder.AddSystem(c)
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = c.GetMyMutableContextFromRoot(simulator.get_mutable_context())
+    _fix(c, context, plant, X_des=X)  # at initialisation: the straight link (inputs not sampled yet)
+    simulator.Initialize()
+    state = context.get_discrete_state_vector().value()
+    assert state[-1] == 0.0  # initialisation computed a torque but did not start the filter
+    assert np.any(state[:6] != 0.0)
+    _fix(c, context, plant, X_WCn=bent, X_des=X)  # from the first sample on: bent by 10 mm
+    simulator.AdvanceTo(1.5e-3)  # the periodic updates at t = 0 and 1 ms (control period 1 ms)
+    deflection = context.get_discrete_state_vector().value()[-7:-1]
+    # Started at the measured 10 mm and held there (a filter at rest on its input). Started from the straight
+    # link at initialisation it would be at −0.01·(1 − (1 − α)²) ≈ −0.5 mm after two updates.
+    np.testing.assert_allclose(deflection[3:], [0.0, 0.0, -0.01], atol=1e-12)
 
 
 @pytest.mark.parametrize(

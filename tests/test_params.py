@@ -63,6 +63,23 @@ def test_invalid_values_name_key_value_and_rule(key, value, rule):
     assert key in message and repr(value) in message and rule in message
 
 
+def test_one_station_cannot_give_the_wrench():
+    # A constant curvature fits one station, but the wrench's 6 unknowns need 2 stations of 3 channels.
+    with pytest.raises(ValueError, match=r"gauge_positions=\[0.5\] .*at least 2 stations"):
+        FlexibleLinkParams(gauge_positions=[0.5], curvature_order=0)
+    FlexibleLinkParams(gauge_positions=[0.5, 1.0], curvature_order=0)  # two are enough
+
+
+def test_numbers_are_real_numbers_not_bools():
+    with pytest.raises(ValueError, match=r"length=True is invalid: expected a finite positive number"):
+        FlexibleLinkParams(length=True)
+    with pytest.raises(ValueError, match=r"density='2700' is invalid"):
+        FlexibleLinkParams(density="2700")
+    # numpy scalars are numbers.
+    p = FlexibleLinkParams(inner_diameter=np.float32(0.01), length=np.float64(1.4))
+    assert p.inner_diameter == pytest.approx(0.01)
+
+
 def test_unknown_key_is_rejected_by_name():
     with pytest.raises(ValueError, match=r"lenght=1\.4 is invalid: unknown key"):
         FlexibleLinkParams.from_yaml_string(PAPER_YAML.replace("length:", "lenght:"))

@@ -8,6 +8,7 @@ plant's endpoint frame, and the fixture's weight (checked against the plant's re
 
 from __future__ import annotations
 
+import copy
 import dataclasses as dc
 import math
 
@@ -55,7 +56,9 @@ class Scene:
         return system.GetMyContextFromRoot(self.simulator.get_context())
 
     def output(self, system, name: str):
-        return system.GetOutputPort(name).Eval(self.context(system))
+        """A copy of the output's value (`Eval` of an abstract port returns the cached object itself, which a
+        later evaluation overwrites in place)."""
+        return copy.deepcopy(system.GetOutputPort(name).Eval(self.context(system)))
 
 
 def build_static_scene(

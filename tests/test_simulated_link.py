@@ -296,6 +296,8 @@ def test_invalid_arguments_are_rejected() -> None:
         AddFlexibleLink(MultibodyPlant(TIME_STEP), LINK, num_segments=1)
     with pytest.raises(ValueError, match=r"probe_radius=-0\.01"):
         AddFlexibleLink(MultibodyPlant(TIME_STEP), LINK, probe_radius=-0.01)
+    with pytest.raises(ValueError, match=r"damping_ratio='0\.03'"):  # a string is named, not a TypeError
+        AddFlexibleLink(MultibodyPlant(TIME_STEP), LINK, damping_ratio="0.03")
     plant = MultibodyPlant(TIME_STEP)
     plant.Finalize()
     with pytest.raises(ValueError, match="finalised"):

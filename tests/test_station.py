@@ -1,5 +1,6 @@
 """The flexible-arm station: its exported ports, its initial pose, and a user's own controller driving it."""
 
+import dataclasses as dc
 import sys
 
 import numpy as np
@@ -159,3 +160,9 @@ def test_bring_your_own_controller_makes_contact(scenario):
     # Contact is made and held: K·(gap + 2 cm) ≈ 300 N/m × 6 cm ≈ 18 N, less what the soft link takes up.
     assert normal[0] == 0.0  # not in contact at the start
     assert normal[-10:].min() > 1.0
+
+
+def test_a_conflicting_gauge_seed_is_rejected(scenario):
+    conflicting = dc.replace(scenario, gauges=dc.replace(scenario.gauges, seed=scenario.random_seed + 1))
+    with pytest.raises(ValueError, match=r"gauges\.seed=8 differs from random_seed=7"):
+        MakeFlexibleArmStation(conflicting)

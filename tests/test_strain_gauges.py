@@ -193,8 +193,19 @@ def test_config_loads_from_yaml_and_is_not_aliased() -> None:
         ({"bending_misalignment": [0.1, 0.2]}, "bending_misalignment"),
         ({"quantization_step": 0.0}, "quantization_step=0.0"),
         ({"saturation_limit": -1.0}, "saturation_limit=-1.0"),
-        ({"dead_channels": [ChannelFault(channel=12)]}, "dead_channels entry .*channel < 12"),
+        (
+            {"dead_channels": [ChannelFault(channel=12)]},
+            r"dead_channels\[0\].channel=12; expected 0 <= channel < 3·N_e = 12",
+        ),
+        (
+            {"stuck_channels": [ChannelFault(channel=1), ChannelFault(channel=4.5)]},
+            r"stuck_channels\[1\].channel=4.5; .*integer",
+        ),
+        ({"dead_channels": [ChannelFault(channel=True)]}, r"dead_channels\[0\].channel=True; .*integer"),
+        ({"dead_channels": [ChannelFault(channel=2, start_time=float("nan"))]}, r"dead_channels\[0\].start_time=nan"),
         ({"seed": -1}, "seed=-1"),
+        ({"bias": "2e-6"}, "bias='2e-6' must hold numbers"),
+        ({"saturation_limit": True}, "saturation_limit=True"),
     ],
 )
 def test_invalid_configs_are_rejected(change: dict, message: str) -> None:
