@@ -58,6 +58,10 @@ class LinkEstimate:
     """Centreline positions at the estimator's shape arc lengths, (T, S, 3), if requested."""
     shape_R: np.ndarray | None = None
     """Section orientations at the shape arc lengths, (T, S, 3, 3), if requested."""
+    F_Cno_C0_cov: np.ndarray | None = None
+    """Covariance of F_Cno_C0 for white gauge noise of the estimator's `strain_noise`, (T, 6, 6), if requested
+    (`estimate(..., with_covariance=True)`); its diagonal says how well each component is observed (the axial
+    force F_x poorly, math.md section 3)."""
 
 
 def _check_choice(name: str, value: str, choices: tuple[str, ...]) -> str:
@@ -82,7 +86,8 @@ class LinkEstimator:
             observable from bending and torsion gauges (math.md section 3); on a nearly straight link its
             least-squares estimate is noise amplified ~100-fold, which leaks into the other components once the
             wrench is re-expressed in another frame. None (default) is the paper's plain least squares.
-        strain_noise: σ_ε, the gauges' white-noise level (strain), which sets the prior's weight.
+        strain_noise: σ_ε, the gauges' white-noise level (strain), which sets the prior's weight and the scale of
+            the wrench covariance.
     """
 
     def __init__(
@@ -103,6 +108,7 @@ class LinkEstimator:
         if not (np.isfinite(strain_noise) and strain_noise > 0):
             raise ValueError(f"LinkEstimator: strain_noise={strain_noise!r}; expected > 0 (strain)")
         self._axial_weight = 0.0 if axial_force_prior is None else (strain_noise / axial_force_prior) ** 2
+        self.strain_noise = float(strain_noise)
         self.link = link
         self.order = _check_choice("order", order, ORDERS)
         self.selfweight = _check_choice("selfweight", selfweight, SELFWEIGHT_MODES)
@@ -183,6 +189,7 @@ class LinkEstimator:
         mask: np.ndarray | None = None,
         gravity_C0: np.ndarray | None = None,
         tare_strains: np.ndarray | None = None,
+        with_covariance: bool = False,
     ) -> LinkEstimate:
         """Estimates pose and wrench for every sample.
 
@@ -192,6 +199,7 @@ class LinkEstimator:
             gravity_C0: gravity in {C0} (m/s²), (3,) or (T, 3); required for selfweight="model".
             tare_strains: unloaded strains (N_e, 3) or (T, N_e, 3) for selfweight="tare" (overrides the
                 constructor's).
+            with_covariance: also return `F_Cno_C0_cov` (see `EndpointWrenchSolver.covariance`).
         """
         eps, _ = self._as_batch(strains)
         T = eps.shape[0]
@@ -202,7 +210,7 @@ class LinkEstimator:
         if tare is not None and np.ndim(tare) == 3:
             tare = np.broadcast_to(np.asarray(tare, dtype=float), eps.shape)
         if T <= _CHUNK:
-            return self._estimate_chunk(eps, mask, g, tare)
+            return self._estimate_chunk(eps, mask, g, tare, with_covariance)
         # Chunks keep the temporaries in cache (large fresh arrays cost more in page faults than in arithmetic).
         parts = [
             self._estimate_chunk(
@@ -210,6 +218,7 @@ class LinkEstimator:
                 None if mask is None else mask[i : i + _CHUNK],
                 None if g is None else g[i : i + _CHUNK],
                 tare[i : i + _CHUNK] if tare is not None and np.ndim(tare) == 3 else tare,
+                with_covariance,
             )
             for i in range(0, T, _CHUNK)
         ]
@@ -279,6 +288,7 @@ class LinkEstimator:
         mask: np.ndarray | None,
         gravity_C0: np.ndarray | None,
         tare_strains: np.ndarray | None,
+        with_covariance: bool = False,
     ) -> LinkEstimate:
         use, all_used = self.fit.usable_stations(eps, mask)
         if all_used:  # the common case, kept lean: a single-sample call is dominated by per-call overhead
@@ -296,6 +306,11 @@ class LinkEstimator:
         F_0 = self.wrench_solver.wrench(
             p_i, R_i, p_n, delta, use_w, axial=R_n[:, :, 0], axial_weight=self._axial_weight
         )
+        cov = None
+        if with_covariance:
+            cov = self.wrench_solver.covariance(
+                p_i, R_i, p_n, self.strain_noise, use_w, axial=R_n[:, :, 0], axial_weight=self._axial_weight
+            )
         # F_Cn = blockdiag(R_nᵀ, R_nᵀ) F_C0, i.e. each 3-vector (row) times R_n.
         F_n = (F_0.reshape(-1, 2, 3) @ R_n).reshape(-1, 6)
 
@@ -314,10 +329,20 @@ class LinkEstimator:
             coefficients=a,
             shape_p=p[:, shape] if self._n_shape else None,
             shape_R=R[:, shape] if self._n_shape else None,
+            F_Cno_C0_cov=cov,
         )
         if not np.logical_and.reduce(valid):
             bad = ~valid
-            for name in ("p_C0Cno", "R_C0Cn", "F_Cno_Cn", "F_Cno_C0", "coefficients", "shape_p", "shape_R"):
+            for name in (
+                "p_C0Cno",
+                "R_C0Cn",
+                "F_Cno_Cn",
+                "F_Cno_C0",
+                "coefficients",
+                "shape_p",
+                "shape_R",
+                "F_Cno_C0_cov",
+            ):
                 value = getattr(out, name)
                 if value is not None:
                     value[bad] = np.nan

@@ -30,6 +30,7 @@ from pydrake.common.value import AbstractValue, Value
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.math import SpatialForce
 from pydrake.systems.framework import (
+    BasicVector,
     Context,
     DiagramBuilder,
     DiscreteValues,
@@ -86,6 +87,7 @@ class FlexibleLinkEstimator(LeafSystem):
         - F_Cno_C0
         - shape_C0
         - valid
+        - F_Cno_C0_std
 
     Ports:
     - `strains`: [ε_α, ε_y, ε_z] per station, stations concatenated, size 3·N_e (dimensionless).
@@ -99,6 +101,11 @@ class FlexibleLinkEstimator(LeafSystem):
     - `shape_C0`: poses X_C0C(s) at `shape_arc_lengths` (AbstractValue list of RigidTransform), for display.
     - `valid`: 1.0 if the current sample gave a valid estimate, else 0.0 (size 1). While it is 0.0 the other
       outputs hold the last valid estimate (see the module docstring); they are never NaN.
+    - `F_Cno_C0_std`: standard deviation of each `F_Cno_C0` component for white gauge noise of `strain_noise`
+      (size 6, [torque; force], N·m and N), from `LinkEstimator`'s wrench covariance at the (held) estimate's
+      pose: how well each component is observed. The axial force F_x is poorly observed on a nearly straight
+      link (math.md section 3); this output says how poorly. +inf before any valid estimate. Computed only
+      when evaluated.
     """
 
     def __init__(
@@ -161,6 +168,10 @@ class FlexibleLinkEstimator(LeafSystem):
         )
         # The shape evaluator validates the arc lengths; the pose needs the full strains only, hence "none".
         self._shape_core = LinkEstimator(link, order=order, selfweight="none", shape_arc_lengths=shape)
+        # The wrench covariance depends on the pose and the stations used, not on the self-weight handling.
+        self._covariance_core = LinkEstimator(
+            link, order=order, selfweight="none", axial_force_prior=axial_force_prior, strain_noise=strain_noise
+        )
         self._order = order
         self._selfweight = selfweight
         self._sample_period = float(sample_period)
@@ -225,6 +236,7 @@ class FlexibleLinkEstimator(LeafSystem):
             lambda context, out: out.SetAtIndex(0, 1.0 if self._estimate.Eval(context).valid else 0.0),
             prerequisites_of_calc=estimate,
         )
+        self.DeclareVectorOutputPort("F_Cno_C0_std", 6, self._calc_F_Cno_C0_std, prerequisites_of_calc=estimate)
         self.DeclarePeriodicDiscreteUpdateEvent(self._sample_period, 0.0, self._store_last_valid)
 
     @staticmethod
@@ -376,6 +388,15 @@ class FlexibleLinkEstimator(LeafSystem):
                 RigidTransform(RotationMatrix(R), p) for p, R in zip(shape.shape_p[0], shape.shape_R[0], strict=True)
             ]
         value.set_value(points)
+
+    def _calc_F_Cno_C0_std(self, context: Context, out: BasicVector) -> None:
+        estimate: _Estimate = self._estimate.Eval(context)
+        if estimate.values[_HAS_VALID] == 0.0:  # nothing valid yet: nothing known
+            out.SetFromVector(np.full(6, np.inf))
+            return
+        strains = estimate.values[_STRAINS:].reshape(self._num_stations, 3)
+        covariance = self._covariance_core.estimate(strains, with_covariance=True).F_Cno_C0_cov[0]
+        out.SetFromVector(np.sqrt(np.diag(covariance)))
 
     def _store_last_valid(self, context: Context, discrete_state: DiscreteValues) -> None:
         estimate: _Estimate = self._estimate.Eval(context)

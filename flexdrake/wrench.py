@@ -123,16 +123,16 @@ class EndpointWrenchSolver:
         Cs = self._strain_matrix(p_i, R_i, p_n, self._E_const_scaled, self._E_lin_scaled)
         return self._solve_equilibrated(Cs, delta_eps, use, axial, axial_weight)
 
-    def _solve_equilibrated(
+    def _normal_equations(
         self,
         Cs: np.ndarray,
         delta_eps: np.ndarray,
         use: np.ndarray | None,
         axial: np.ndarray | None,
         axial_weight: float,
-    ) -> np.ndarray:
-        """`solve` for the equilibrated strain matrix Cs = C diag(scale): the normal equations
-        (CsᵀCs + ridge I [+ prior]) x = Csᵀ Δε, F = diag(scale) x."""
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(CsᵀCs + ridge I [+ prior], Csᵀ Δε) for the equilibrated strain matrix Cs = C diag(scale): (T, 6, 6) and
+        (T, 6); unusable stations carry zero weight."""
         T = Cs.shape[0]
         d = delta_eps.reshape(T, -1, 1)
         if use is not None and not use.all():
@@ -144,9 +144,44 @@ class EndpointWrenchSolver:
         if axial is not None and axial_weight > 0:
             u = axial * self._scale[3:]
             As[..., 3:, 3:] += axial_weight * (u[..., :, None] * u[..., None, :])
-        if T == 1:
-            return _solve_one(As[0], Ab[0, :, 6])[None] * self._scale
-        return np.linalg.solve(As, Ab[..., 6:])[..., 0] * self._scale
+        return As, Ab[..., 6]
+
+    def _solve_equilibrated(
+        self,
+        Cs: np.ndarray,
+        delta_eps: np.ndarray,
+        use: np.ndarray | None,
+        axial: np.ndarray | None,
+        axial_weight: float,
+    ) -> np.ndarray:
+        """`solve` for the equilibrated strain matrix Cs = C diag(scale): the normal equations
+        (CsᵀCs + ridge I [+ prior]) x = Csᵀ Δε, F = diag(scale) x."""
+        As, b = self._normal_equations(Cs, delta_eps, use, axial, axial_weight)
+        if As.shape[0] == 1:
+            return _solve_one(As[0], b[0])[None] * self._scale
+        return np.linalg.solve(As, b[..., None])[..., 0] * self._scale
+
+    def covariance(
+        self,
+        p_i: np.ndarray,
+        R_i: np.ndarray,
+        p_n: np.ndarray,
+        strain_noise: float,
+        use: np.ndarray | None = None,
+        *,
+        axial: np.ndarray | None = None,
+        axial_weight: float = 0.0,
+    ) -> np.ndarray:
+        """Covariance of `wrench`'s estimate (in {C0}, [torque; force] order) for independent white noise of std
+        `strain_noise` on every usable channel, at the given poses: σ² (CᵀC + prior)⁻¹, (T, 6, 6) in N·m and N
+        products. Linearised at the estimated pose (the pose's own noise, a relative 1e-4 effect, is neglected).
+        With the axial-force prior it is the posterior covariance: besides the spread of repeated readings it holds
+        the uncertainty the prior admits on the axial force (σ_axial) and on what correlates with it, so it is
+        the honest error bar of a reading, larger than the readings' spread. Arguments as for `wrench`."""
+        Cs = self._strain_matrix(p_i, R_i, p_n, self._E_const_scaled, self._E_lin_scaled)
+        As, _ = self._normal_equations(Cs, np.zeros(Cs.shape[:2]), use, axial, axial_weight)
+        inverse = np.linalg.inv(As)
+        return strain_noise**2 * inverse * (self._scale[:, None] * self._scale[None, :])
 
     def self_weight_strains(
         self,

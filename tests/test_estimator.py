@@ -158,6 +158,36 @@ def test_monte_carlo_matches_linearised_wrench_std(link, paper_solutions, rng):
     assert std_lin[MX] == pytest.approx(0.016, rel=0.3)
     assert std_lin[MZ] == pytest.approx(0.07, rel=0.3)
     assert std_lin[3] > 10 * std_lin[FY]
+    # The estimator's own covariance (the least squares at the estimated pose, its pose noise neglected: a 1e-4
+    # relative effect) gives the same stds: to 2 % of the full linearisation, to 10 % of the Monte Carlo.
+    cov = est.estimate(eps0, with_covariance=True).F_Cno_C0_cov[0]
+    std_cov = sigma * np.sqrt(np.diag(cov)) / est.strain_noise
+    np.testing.assert_allclose(std_cov, std_lin, rtol=0.02)
+    np.testing.assert_allclose(cov, cov.T, rtol=1e-12, atol=1e-12 * np.abs(cov).max())
+
+
+def test_covariance_reports_the_poorly_observed_axial_force(link, paper_solutions, rng):
+    """math.md section 3: F_x is poorly observable; the covariance says so, and the MAP prior's posterior
+    covariance matches its Monte Carlo."""
+    eps0 = paper_solutions[1.357].strains()
+    sigma = 1e-6
+    straight = LinkEstimator(link).estimate(np.zeros((4, 3)), with_covariance=True).F_Cno_C0_cov[0]
+    assert np.sqrt(straight[3, 3]) > 1e3  # N: undeformed link, F_x unobservable (rank 5; the ridge bounds it)
+    prior = LinkEstimator(link, axial_force_prior=5.0, strain_noise=sigma)
+    cov = prior.estimate(eps0, with_covariance=True).F_Cno_C0_cov[0]
+    samples = prior.estimate(eps0 + sigma * rng.standard_normal((4000, 4, 3))).F_Cno_C0
+    # The posterior covariance is the spread of repeated readings plus the uncertainty the prior admits on F_x
+    # (σ_axial = 5 N) and on what correlates with it: the moments M_x, M_z, uncorrelated with F_x, match the Monte
+    # Carlo to its ~1.1 % (+ margin) accuracy; F_y (correlated) is larger than the spread; F_x is bounded by the
+    # prior, and far above the spread (~0.1 N: the prior pins the reading near zero).
+    std_mc, std_post = samples.std(axis=0), np.sqrt(np.diag(cov))
+    np.testing.assert_allclose(std_mc[[MX, MZ]], std_post[[MX, MZ]], rtol=0.05)
+    assert std_mc[FY] < std_post[FY] < 3 * std_mc[FY]
+    assert std_mc[3] < std_post[3] < 5.0
+    # Invalid samples get NaN covariances, as every other output.
+    dead = eps0.copy()
+    dead[[0, 3], 0] = np.nan
+    assert np.all(np.isnan(prior.estimate(dead, with_covariance=True).F_Cno_C0_cov[0]))
 
 
 # ---------------------------------------------------------------- faults

@@ -61,8 +61,22 @@ def test_ports(link: FlexibleLinkParams, selfweight: str) -> None:
     if selfweight == "tare":
         assert system.GetInputPort("tare_strains").size() == 3 * link.num_stations
     names = [system.get_output_port(i).get_name() for i in range(system.num_output_ports())]
-    assert names == ["X_C0Cn", "F_Cno_Cn", "F_Cno_C0", "shape_C0", "valid"]
+    assert names == ["X_C0Cn", "F_Cno_Cn", "F_Cno_C0", "shape_C0", "valid", "F_Cno_C0_std"]
     assert system.GetOutputPort("valid").size() == 1
+    assert system.GetOutputPort("F_Cno_C0_std").size() == 6
+
+
+def test_wrench_std_is_the_core_covariance(link: FlexibleLinkParams, rng: np.random.Generator) -> None:
+    strains = _strains(link, rng)
+    system = FlexibleLinkEstimator(link, axial_force_prior=5.0, strain_noise=2e-6)
+    # Before any valid sample nothing is known: +inf, not NaN.
+    dead = strains.copy()
+    dead[[0, 3], 0] = np.nan
+    assert np.all(np.isposinf(system.GetOutputPort("F_Cno_C0_std").Eval(_fixed(system, dead))))
+    std = system.GetOutputPort("F_Cno_C0_std").Eval(_fixed(system, strains))
+    core = LinkEstimator(link, axial_force_prior=5.0, strain_noise=2e-6)
+    cov = core.estimate(strains, with_covariance=True).F_Cno_C0_cov[0]
+    np.testing.assert_allclose(std, np.sqrt(np.diag(cov)), rtol=1e-12)
 
 
 @pytest.mark.parametrize("order", ["first", "second", "exact"])

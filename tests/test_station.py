@@ -29,6 +29,7 @@ EXPECTED_PORTS = {
     "flexdrake.F_Cno_C0",
     "flexdrake.shape_C0",
     "flexdrake.gravity_C0",
+    "flexdrake.F_Cno_C0_std",
     "baseline.X_WCn",
     "baseline.F_Cno_W",
     "baseline.J_WCn",
