@@ -26,7 +26,8 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex
 
 MODELS_DIR: Path = Path(__file__).resolve().parent.parent / "models"
-"""The models folder, which holds `package.xml` (package `flexdrake`)."""
+"""The models folder, which holds `package.xml` (package `flexdrake`): the repository's top-level models/, so
+flexdrake is used from its checkout (an editable install, as `./run` makes)."""
 
 PACKAGE_NAME: str = "flexdrake"
 UR5E_URL: str = "package://flexdrake/ur5e/ur5e.urdf"
@@ -78,6 +79,11 @@ def add_flexdrake_package(package_map: PackageMap) -> None:
     Raises:
         ValueError: if `package_map` already maps `flexdrake` to some other folder.
     """
+    if not (MODELS_DIR / "package.xml").is_file():
+        raise FileNotFoundError(
+            f"flexdrake's models folder was not found at {str(MODELS_DIR)!r}: flexdrake runs from its repository "
+            "checkout (the layout keeps models/ beside the package); install it with `pip install -e .` there"
+        )
     if package_map.Contains(PACKAGE_NAME):
         existing = Path(package_map.GetPath(PACKAGE_NAME)).resolve()
         if existing != MODELS_DIR:

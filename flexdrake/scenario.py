@@ -7,14 +7,16 @@ objects. (No `from __future__ import annotations` here: the YAML loader reads th
 
 import copy
 import dataclasses as dc
+import math
 import typing
 from pathlib import Path
 
 import numpy as np
-from pydrake.common.yaml import yaml_load_typed
+from pydrake.common.yaml import yaml_load, yaml_load_typed
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.plant import MultibodyPlantConfig
 
+from flexdrake.checks import is_real
 from flexdrake.hybrid_controller import HybridControllerGains
 from flexdrake.loads import LoadStep
 from flexdrake.models import MODELS_DIR
@@ -33,6 +35,25 @@ __all__ = [
 ]
 
 
+def _check_vector(key: str, value: object, size: int | None) -> None:
+    """Raises ValueError unless `value` is a list of `size` (any, if None) finite real numbers."""
+    items = value if isinstance(value, (list, tuple)) else None
+    if (
+        items is None
+        or (size is not None and len(items) != size)
+        or not all(is_real(v) and math.isfinite(v) for v in items)
+    ):
+        expected = f"{size} finite numbers" if size is not None else "a list of finite numbers"
+        raise ValueError(f"Scenario: {key}={value!r}; expected {expected}")
+
+
+def _check_positive(key: str, value: object, *, allow_zero: bool = False) -> None:
+    if not (is_real(value) and math.isfinite(value) and (value >= 0 if allow_zero else value > 0)):
+        raise ValueError(
+            f"Scenario: {key}={value!r}; expected a finite {'non-negative' if allow_zero else 'positive'} number"
+        )
+
+
 @dc.dataclass
 class PoseConfig:
     """A rigid transform as translation (m) and roll-pitch-yaw (rad)."""
@@ -42,6 +63,11 @@ class PoseConfig:
 
     def to_rigid_transform(self) -> RigidTransform:
         return RigidTransform(RollPitchYaw(self.rpy), np.asarray(self.xyz, dtype=float))
+
+    def validate(self, where: str) -> None:
+        """Raises ValueError (naming `where`, e.g. "arm.X_WB") unless xyz and rpy are three finite numbers each."""
+        for key in ("xyz", "rpy"):
+            _check_vector(f"{where}.{key}", getattr(self, key), 3)
 
 
 @dc.dataclass
@@ -95,7 +121,8 @@ class EstimatorConfig:
     order: str = "second"
     """Pose order: first, second, exact."""
     selfweight: str = "model"
-    """Self-weight handling: none, tare, model (model uses gravity from the arm's kinematics)."""
+    """Self-weight handling: none or model (model uses gravity from the arm's kinematics); the station has no tare
+    strains to give a "tare" estimator (see `LinkEstimator` for tare)."""
     sample_period: float = 1e-3
     """Gauge sample period (s); the estimator runs at the same rate."""
     axial_force_prior: float | None = None
@@ -156,6 +183,31 @@ class Scenario:
     def duration(self) -> float:
         return self.simulation_duration if self.simulation_duration > 0 else self.schedule.duration
 
+    def validate(self) -> None:
+        """Raises ValueError naming the first invalid field, its value and what was expected. (The link file, the
+        gauges' and the estimator's settings are checked in full by the constructors they feed.)"""
+        _check_positive("simulation_duration", self.simulation_duration, allow_zero=True)
+        _check_positive("control_period", self.control_period)
+        _check_positive("visualization_fps", self.visualization_fps)
+        _check_vector("arm.q0", self.arm.q0, None)
+        self.arm.X_WB.validate("arm.X_WB")
+        if self.arm.initial_flange_pose is not None:
+            self.arm.initial_flange_pose.validate("arm.initial_flange_pose")
+        self.link.X_FC0.validate("link.X_FC0")
+        self.table.X_WT.validate("table.X_WT")
+        if self.link.probe_radius is not None:
+            _check_positive("link.probe_radius", self.link.probe_radius)
+        _check_positive("link.damping_ratio", self.link.damping_ratio)
+        _check_positive("estimator.sample_period", self.estimator.sample_period)
+        _check_positive("estimator.strain_noise", self.estimator.strain_noise)
+        if self.estimator.axial_force_prior is not None:
+            _check_positive("estimator.axial_force_prior", self.estimator.axial_force_prior)
+        for key, value in self.extra.items():
+            if not (is_real(value) and math.isfinite(value)):
+                raise ValueError(f"Scenario: extra.{key}={value!r}; expected a finite number")
+        self.schedule.validate()
+        self.controller.validate()
+
     def output_dir(self) -> Path:
         return Path(self.output_folder) / self.name
 
@@ -183,8 +235,12 @@ def load_scenario(
     else:
         kwargs["data"] = data
     scenario = yaml_load_typed(**kwargs)
-    if scenario_name is not None and scenario.name == "scenario":
-        scenario.name = scenario_name
-    scenario.schedule.validate()
-    scenario.controller.validate()
+    if scenario_name is not None:
+        # A named entry without its own `name` is called by its key, not by the defaults' name (whose outputs it
+        # would otherwise overwrite).
+        raw = yaml_load(filename=str(filename)) if filename is not None else yaml_load(data=data)
+        entry = raw.get(scenario_name) if isinstance(raw, dict) else None
+        if isinstance(entry, dict) and "name" not in entry:
+            scenario.name = scenario_name
+    scenario.validate()
     return scenario

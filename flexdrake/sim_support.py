@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import shutil
 import sys
@@ -43,7 +44,9 @@ class SimulationDiverged(RuntimeError):
 
 @contextlib.contextmanager
 def RunOutputs(target: str | Path) -> Iterator[Path]:
-    """Yields a fresh temporary folder; on success it replaces `target` atomically (rename), else it is deleted."""
+    """Yields a fresh temporary folder; on success it replaces `target` (two renames: the old result aside, the
+    new one in; if the second fails the old one is put back), else it is deleted. A process killed between the two
+    renames leaves the previous result as `.{name}.old.{pid}` next to the target."""
     target = Path(target)
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
@@ -56,7 +59,13 @@ def RunOutputs(target: str | Path) -> Iterator[Path]:
     if target.exists():
         old = target.with_name(f".{target.name}.old.{os.getpid()}")
         target.rename(old)
-    tmp.rename(target)
+    try:
+        tmp.rename(target)
+    except BaseException:
+        if old is not None:
+            old.rename(target)
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
     if old is not None:
         shutil.rmtree(old, ignore_errors=True)
 
@@ -144,17 +153,20 @@ def collect_logs(loggers: dict[str, VectorLogSink], root_context) -> dict[str, n
 
 
 def write_summary(folder: Path, summary: dict) -> None:
-    """summary.json with sorted keys and plain floats."""
+    """summary.json with sorted keys and plain floats; NaN and ±inf (no value) are written as null, so that the
+    file is strict JSON (jq, JSON.parse)."""
 
     def plain(x):
         if isinstance(x, dict):
             return {k: plain(v) for k, v in x.items()}
         if isinstance(x, (list, tuple)):
             return [plain(v) for v in x]
-        if isinstance(x, np.generic):
-            return x.item()
         if isinstance(x, np.ndarray):
-            return x.tolist()
+            return plain(x.tolist())
+        if isinstance(x, np.generic):
+            x = x.item()
+        if isinstance(x, float) and not math.isfinite(x):
+            return None
         return x
 
-    (folder / "summary.json").write_text(json.dumps(plain(summary), indent=2, sort_keys=True))
+    (folder / "summary.json").write_text(json.dumps(plain(summary), indent=2, sort_keys=True, allow_nan=False))

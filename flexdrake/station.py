@@ -155,6 +155,12 @@ def BuildFlexibleArmStation(
         )
     plant.SetDefaultPositions(arm, q0)
 
+    if scenario.estimator.selfweight == "tare":
+        raise ValueError(
+            f"scenario {scenario.name!r}: estimator.selfweight='tare' needs unloaded strains, which the station does "
+            "not take; use 'model' (self-weight from the arm's kinematics) or 'none', or build the sensing yourself "
+            "with AddFlexibleLinkSensing and feed the estimator's tare_strains input"
+        )
     if scenario.gauges.seed not in (0, scenario.random_seed):
         raise ValueError(
             f"scenario {scenario.name!r}: gauges.seed={scenario.gauges.seed!r} differs from "

@@ -33,6 +33,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import sim_common
 from joint_space import (
+    DEFAULT_GAIN_KEYS,
     build_joint_space_diagram,
     poses_from_log,
     rest_to_rest_trajectory,
@@ -207,6 +208,7 @@ def main(argv: list[str] | None = None) -> int:
         default_yaml=DEFAULT_SCENARIO,
         run=lambda scenario, args: run(scenario, quiet=args.quiet, record=not args.no_recording),
         report=format_summary,
+        extra_keys=DEFAULT_GAIN_KEYS,
     )
 
 

@@ -52,6 +52,7 @@ __all__ = [
 ]
 
 _DEFAULT_GAINS = {"kp": 2500.0, "kd": 100.0, "ki": 20000.0}
+DEFAULT_GAIN_KEYS = tuple(_DEFAULT_GAINS)  # the `extra` keys read by `build_joint_space_diagram`
 
 
 @dc.dataclass(eq=False)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses as dc
+import math
 import time
 import typing
 from pathlib import Path
@@ -42,14 +43,27 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-recording", action="store_true", help="skip the Meshcat recording")
 
 
-def load(args: argparse.Namespace, default_yaml: str) -> Scenario:
-    """The scenario from --scenario (layered over the embedded default) or the embedded default alone."""
-    scenario = load_scenario(data=default_yaml)
+def load(args: argparse.Namespace, default_yaml: str, extra_keys: typing.Iterable[str] = ()) -> Scenario:
+    """The scenario from --scenario (layered over the embedded default) or the embedded default alone.
+
+    `extra` may hold the keys of the embedded default's `extra` and `extra_keys`; any other key (a typo that would
+    silently leave the default in force) is an error.
+    """
+    default = load_scenario(data=default_yaml)
+    scenario = default
     if args.scenario:
-        scenario = load_scenario(filename=args.scenario, scenario_name=args.scenario_name, defaults=scenario)
+        scenario = load_scenario(filename=args.scenario, scenario_name=args.scenario_name, defaults=default)
+    allowed = set(default.extra) | set(extra_keys)
+    unknown = sorted(set(scenario.extra) - allowed)
+    if unknown:
+        raise ValueError(
+            f"scenario {scenario.name!r}: extra has unknown key(s) {unknown}; this simulation reads {sorted(allowed)}"
+        )
     if args.output_folder:
         scenario.output_folder = args.output_folder
     if args.duration is not None:
+        if not (math.isfinite(args.duration) and args.duration > 0):
+            raise ValueError(f"--duration={args.duration!r}; expected a positive time (s)")
         scenario.simulation_duration = args.duration
     return scenario
 
@@ -62,14 +76,16 @@ def script_main(
     run: typing.Callable[[Scenario, argparse.Namespace], dict],
     report: typing.Callable[[dict], str],
     configure: typing.Callable[[argparse.ArgumentParser], None] | None = None,
+    extra_keys: typing.Iterable[str] = (),
 ) -> int:
-    """The command line of every sim: parse, load the scenario, `run`, print `report(summary)`."""
+    """The command line of every sim: parse, load the scenario, `run`, print `report(summary)`. `extra_keys`: the
+    `extra` keys the script reads beyond those of its embedded default scenario."""
     parser = argparse.ArgumentParser(description=description)
     add_common_arguments(parser)
     if configure is not None:
         configure(parser)
     args = parser.parse_args(argv)
-    print(report(run(load(args, default_yaml), args)))
+    print(report(run(load(args, default_yaml, extra_keys), args)))
     return 0
 
 
@@ -88,7 +104,20 @@ def initial_pose(scenario: Scenario) -> tuple[np.ndarray, RigidTransform]:
 
 
 def with_contact_schedule(scenario: Scenario) -> Scenario:
-    """Fills an empty schedule with settle, approach, press, slide, hold, lift (numbers from `scenario.extra`)."""
+    """Fills an empty schedule with settle, approach, press, slide, hold, lift (numbers from `scenario.extra`).
+
+    The contact task needs the probe (`link.probe_radius`) and a level table (`table.enabled`, `table.X_WT.rpy`
+    zero: the schedule presses along world z); anything else is rejected here, before any simulation."""
+    where = f"scenario {scenario.name!r}"
+    if scenario.link.probe_radius is None:
+        raise ValueError(f"{where}: link.probe_radius=None; the contact task needs the probe sphere (m)")
+    if not scenario.table.enabled:
+        raise ValueError(f"{where}: table.enabled=False; the contact task needs the table")
+    if np.any(np.asarray(scenario.table.X_WT.rpy, dtype=float) != 0.0):
+        raise ValueError(
+            f"{where}: table.X_WT.rpy={scenario.table.X_WT.rpy!r}; the contact task presses along world z and "
+            "needs a level table (rpy [0, 0, 0])"
+        )
     if scenario.schedule.phases:
         return scenario
     link = scenario.link.load_params()
@@ -163,6 +192,7 @@ def build_controlled_diagram(scenario: Scenario, sensing: str, meshcat=None):
         "F_Cno_W_est": wrench(station.GetOutputPort(f"{sensing}.F_Cno_W")),
         "X_WT_desired": pose(schedule.GetOutputPort("X_WT_desired")),
         "F_desired_T": schedule.GetOutputPort("F_desired_T"),
+        "strains": station.GetOutputPort("gauges.strains"),
         "phase": schedule.GetOutputPort("phase"),
         "valid": station.GetOutputPort(f"{sensing}.valid"),
         "arm_state": station.GetOutputPort(f"{arm}.state"),
@@ -194,28 +224,39 @@ def simulate(scenario: Scenario, sensing: str, *, meshcat=None, quiet: bool = Fa
 
 
 def hybrid_force_metrics(scenario: Scenario, log: dict) -> dict:
-    """Metrics of one hybrid_force run (see the issue): force errors while sliding, tangential error, contact."""
+    """Metrics of one hybrid_force run (see the issue): force errors while sliding, tangential error, contact.
+
+    The normal force is the table's push on the probe along world z (the task frame T is world-aligned, and
+    `with_contact_schedule` requires a level table); its error is against the schedule's commanded press force
+    (the logged F_desired_T, which ramps up during "press"). Force settling (the issue's "settling time of the force
+    after first contact"): from first contact until the force last leaves a band of ±5 % of the final setpoint
+    around the command, before the slide ends: the impact transient, not the schedule's ramp.
+    """
     sched = scenario.schedule
     t = log["t"]
-    force = scenario.extra.get("force_setpoint", 10.0)
     k_slide = sched.phase_index("slide")
+    k_press = sched.phase_index("press")
     t_slide0, t_slide1 = sched.phase_start(k_slide), sched.phase_start(k_slide + 1)
-    t_press0, t_lift = sched.phase_start(sched.phase_index("press")), sched.phase_start(sched.phase_index("lift"))
+    t_press0, t_lift = sched.phase_start(k_press), sched.phase_start(sched.phase_index("lift"))
+    t_ramp_end = t_press0 + sched.phases[k_press].force_ramp
     slide = (t >= t_slide0) & (t <= t_slide1)
     normal = log["contact_force_W"][:, 2]  # the table pushes the probe up (+z)
-    err = normal - force
+    commanded = -log["F_desired_T"][:, 5]  # F_desired_T is what the arm applies on the table: −z presses
+    err = normal - commanded
     est_normal = log["F_Cno_W_est"][:, 5]  # F_Cno_W is on the link: its +z force is the table's push
     tangential = np.linalg.norm(log["X_WCn_true"][:, :2] - log["X_WT_desired"][:, :2], axis=1)
     contact = log["in_contact"][:, 0] > 0.5
     window = (t >= t_press0) & (t < t_lift)
     first = int(np.argmax(contact & window)) if np.any(contact & window) else None
     losses = 0
-    settling = float("nan")
+    settling = None
     if first is not None:
         during = contact[first:][(t[first:] < t_lift)]
         losses = int(np.sum(during[:-1] & ~during[1:]))
-        outside = np.nonzero((np.abs(err) > 0.05 * force) & (t >= t[first]) & (t < t_slide1))[0]
-        settling = float(t[outside[-1]] - t[first]) if outside.size else 0.0
+        if t_ramp_end < float(t[-1]):  # a run that ends before the command is constant (a smoke run): no value
+            band = 0.05 * np.abs(commanded[np.searchsorted(t, t_ramp_end)])
+            outside = np.nonzero((np.abs(err) > band) & (t >= t[first]) & (t < t_slide1))[0]
+            settling = float(t[outside[-1]] - t[first]) if outside.size else 0.0
 
     def over_slide(values: np.ndarray, reduce) -> float | None:
         # A run shorter than the schedule (a smoke run) has no slide to measure.
@@ -230,6 +271,7 @@ def hybrid_force_metrics(scenario: Scenario, log: dict) -> dict:
         "slide_normal_force_max_error_N": over_slide(np.abs(err), np.max),
         "slide_normal_force_mean_N": over_slide(normal, np.mean),
         "slide_estimated_vs_true_force_rms_N": over_slide(est_normal - normal, rms),
+        "slide_estimated_vs_true_force_max_N": over_slide(np.abs(est_normal - normal), np.max),
         "slide_tangential_rms_error_mm": over_slide(1e3 * tangential, rms),
         "slide_tangential_max_error_mm": over_slide(1e3 * tangential, np.max),
         "estimate_valid_fraction": float(np.mean(log["valid"][:, 0] > 0.5)),
@@ -271,15 +313,17 @@ def format_hybrid_summary(summary: dict) -> str:
     rows = [
         ("RMS normal-force error while sliding (N)", "slide_normal_force_rms_error_N", "{:.3f}"),
         ("max normal-force error while sliding (N)", "slide_normal_force_max_error_N", "{:.3f}"),
+        ("RMS error of the force estimate itself (N)", "slide_estimated_vs_true_force_rms_N", "{:.3f}"),
         ("RMS tangential error of the true tip (mm)", "slide_tangential_rms_error_mm", "{:.2f}"),
         ("contact losses", "contact_losses", "{}"),
-        ("force settling time after first contact (s)", "force_settling_time_s", "{:.2f}"),
+        ("force settling time after first contact (s)", "force_settling_time_s", "{:.3f}"),
         ("real-time factor", "real_time_factor", "{:.2f}"),
     ]
     runs = list(summary["runs"])
-    lines = [f"{'':46s}" + "".join(f"{r:>14s}" for r in runs)]
+    width = max(len(label) for label, _, _ in rows) + 2
+    lines = [" " * width + "".join(f"{r:>14s}" for r in runs)]
     for label, key, fmt in rows:
         values = [summary["runs"][r][key] for r in runs]
-        lines.append(f"{label:46s}" + "".join(f"{'-' if v is None else fmt.format(v):>14s}" for v in values))
+        lines.append(f"{label:{width}s}" + "".join(f"{'-' if v is None else fmt.format(v):>14s}" for v in values))
     lines.append(f"outputs: {summary['output_folder']}")
     return "\n".join(lines)

@@ -42,6 +42,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import sim_common
 from joint_space import (
+    DEFAULT_GAIN_KEYS,
     build_joint_space_diagram,
     gravity_W,
     hold_trajectory,
@@ -403,6 +404,7 @@ def main(argv: list[str] | None = None) -> int:
         default_yaml=DEFAULT_SCENARIO,
         run=lambda scenario, args: run(scenario, quiet=args.quiet, record=not args.no_recording),
         report=format_tables,
+        extra_keys=DEFAULT_GAIN_KEYS,
     )
 
 

@@ -58,6 +58,11 @@ def test_shipped_scenarios_smoke(tmp_path, name):
     assert summary["scenario"] == name and summary["duration_s"] == 0.1
     log = np.load(tmp_path / name / "log_flexdrake.npz")
     assert np.all(np.isfinite(log["X_WCn_est"])) and np.all(log["valid"] == 1.0)
+    if name == "hybrid_force_noisy":
+        # The scenario's 3 µε white noise is on the logged readings: sample-to-sample differences of a slowly
+        # varying strain have std √2·σ (the 0.1 s of settling moves the link by far less per 4 ms sample).
+        # 25 samples × 12 channels estimate a std to ~4 %; ±15 % separates 3 µε from the default's 1 µε.
+        assert np.diff(log["strains"], axis=0).std() / np.sqrt(2) == pytest.approx(3e-6, rel=0.15)
 
 
 def test_dead_gauge_is_survived(tmp_path):
@@ -68,7 +73,48 @@ def test_dead_gauge_is_survived(tmp_path):
     assert hybrid_force.main([*argv, "--duration", "8.0", "--quiet", "--no-recording", "--no-baseline"]) == 0
     log = np.load(tmp_path / "hybrid_force_dead_gauge" / "log_flexdrake.npz")
     t, normal = log["t"], log["contact_force_W"][:, 2]
+    # The fault reached the estimator as hardware would deliver it: channel 4 reads NaN from 7.0 s, not before.
+    assert np.all(np.isnan(log["strains"][t > 7.01, 4])) and np.all(np.isfinite(log["strains"][t < 6.99]))
     after = t > 7.1
     assert np.all(log["valid"][after] == 1.0)
     # With three stations the force estimate is noisier but unbiased: within 0.5 N of the 10 N setpoint.
     assert np.abs(normal[after] - 10.0).max() < 0.5
+    # The run includes 4 s of slide: the headline metrics are computed, and meet the targets (0.3 N, 2 mm).
+    summary = json.loads((tmp_path / "hybrid_force_dead_gauge" / "summary.json").read_text())
+    run = summary["runs"]["flexdrake"]
+    assert run["slide_samples"] > 900  # 4 s of slide at 4 ms
+    assert run["slide_normal_force_rms_error_N"] < 0.3 and run["slide_tangential_rms_error_mm"] < 2.0
+    assert run["contact_losses"] == 0
+    # The force settles on the commanded (ramped) setpoint within a few control periods of reaching it.
+    assert 0.0 <= run["force_settling_time_s"] < 0.2
+    assert run["slide_estimated_vs_true_force_rms_N"] < 0.3
+
+
+@pytest.mark.parametrize(
+    ("entry", "message"),
+    [
+        ("extra: {force_setpiont: 12.0}", r"extra has unknown key\(s\) \['force_setpiont'\]"),
+        ("link: {probe_radius: null}", r"link.probe_radius=None; the contact task needs the probe"),
+        ("table: {enabled: true, X_WT: {xyz: [-1.8, 0, 0.41], rpy: [0.1, 0, 0]}}", r"table.X_WT.rpy=\[0.1, 0.0, 0.0\]"),
+        ("table: {X_WT: {xyz: [-1.8, 0.41]}}", r"table.X_WT.xyz=\[-1.8, 0.41\]; expected 3 finite numbers"),
+        ("visualization_fps: 0", r"visualization_fps=0.0; expected a finite positive number"),
+        ("simulation_duration: -3", r"simulation_duration=-3.0; expected a finite non-negative number"),
+        ("estimator: {selfweight: tare}", r"estimator.selfweight='tare' needs unloaded strains"),
+    ],
+)
+def test_bad_scenarios_are_rejected_before_simulating(tmp_path, entry, message):
+    path = tmp_path / "bad.yaml"
+    path.write_text(f"bad:\n  {entry}\n")
+    argv = ["--scenario", str(path), "--scenario-name", "bad", "--output-folder", str(tmp_path), "--quiet"]
+    with pytest.raises(ValueError, match=message):
+        hybrid_force.main([*argv, "--no-recording", "--duration", "0.01"])
+    assert not (tmp_path / "bad").exists() and not (tmp_path / "hybrid_force").exists()
+
+
+def test_a_named_entry_without_a_name_is_called_by_its_key(tmp_path):
+    path = tmp_path / "mine.yaml"
+    path.write_text("mine:\n  gauges: {white_noise_stddev: [2.0e-6]}\n")
+    argv = ["--scenario", str(path), "--scenario-name", "mine", "--output-folder", str(tmp_path), "--quiet"]
+    assert hybrid_force.main([*argv, "--no-recording", "--no-baseline", "--duration", "0.02"]) == 0
+    assert json.loads((tmp_path / "mine" / "summary.json").read_text())["scenario"] == "mine"
+    assert not (tmp_path / "hybrid_force").exists()  # the default's outputs are not overwritten
