@@ -2,10 +2,14 @@
 
     flexdrake estimate LINK.yaml STRAINS.csv [-o OUT.csv] [--order first|second|exact]
                        [--selfweight none|tare|model] [--tare-rows K]
+                       [--axial-force-prior SIGMA_N] [--strain-noise SIGMA_EPS] [--with-std]
     flexdrake demo
 
 `estimate` streams a recorded gauge log (any size, bounded memory) through the core estimator; `demo` estimates the
-paper's two load cases against the exact rod and prints the accuracy table.
+paper's two load cases against the exact rod and prints the accuracy table. The output file is written to a
+temporary file next to it and renamed into place when complete, so a failed run leaves a previous result intact.
+The axial force F_x is poorly observable from bending and torsion gauges (math.md section 3): `--with-std` adds
+each {C0} wrench component's σ for the gauges' noise, and `--axial-force-prior` stops F_x from being amplified noise.
 """
 
 from __future__ import annotations
@@ -13,13 +17,24 @@ from __future__ import annotations
 import argparse
 import contextlib
 import csv
+import os
 import sys
+import tempfile
+import typing
 from collections.abc import Iterator
+from pathlib import Path
 
 import numpy as np
 
 from flexdrake.estimator import ORDERS, SELFWEIGHT_MODES, LinkEstimator
-from flexdrake.gauge_log import OUTPUT_COLUMNS, GaugeLogChunk, GaugeLogError, read_gauge_log, write_estimates
+from flexdrake.gauge_log import (
+    OUTPUT_COLUMNS,
+    STD_COLUMNS,
+    GaugeLogChunk,
+    GaugeLogError,
+    read_gauge_log,
+    write_estimates,
+)
 from flexdrake.params import FlexibleLinkParams
 
 __all__ = ["main"]
@@ -37,6 +52,21 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument(
         "--tare-rows", type=int, default=None, metavar="K", help="tare: the mean of the first K rows is unloaded"
     )
+    e.add_argument(
+        "--axial-force-prior",
+        type=float,
+        default=None,
+        metavar="SIGMA_N",
+        help="σ (N) of a zero-mean prior on the poorly observable axial force (default: plain least squares)",
+    )
+    e.add_argument(
+        "--strain-noise",
+        type=float,
+        default=1e-6,
+        metavar="SIGMA_EPS",
+        help="the gauges' white-noise σ (strain) for the prior and --with-std (default: 1e-6)",
+    )
+    e.add_argument("--with-std", action="store_true", help="add σ columns " + ", ".join(STD_COLUMNS) + " after valid")
     sub.add_parser("demo", help="the paper's two load cases against the exact rod: accuracy table")
     return p
 
@@ -63,22 +93,52 @@ def _with_tare(chunks: Iterator[GaugeLogChunk], k: int, path: str) -> tuple[np.n
     return tare, stream()
 
 
+@contextlib.contextmanager
+def _output(path: str | None) -> Iterator[typing.TextIO]:
+    """Standard output, or a temporary file next to `path` renamed onto it when the block completes (deleted, and
+    `path` left as it was, if the block raises)."""
+    if path is None:
+        yield sys.stdout
+        return
+    target = Path(path)
+    fd, tmp = tempfile.mkstemp(
+        prefix=f".{target.name}.", suffix=".tmp", dir=target.parent if str(target.parent) else "."
+    )
+    try:
+        with os.fdopen(fd, "w", newline="") as f:
+            yield f
+        os.replace(tmp, target)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
 def _estimate(args: argparse.Namespace) -> int:
     link = FlexibleLinkParams.from_yaml(args.link)
     if args.selfweight == "tare" and (args.tare_rows is None or args.tare_rows < 1):
         raise GaugeLogError(f"--selfweight tare needs --tare-rows K with K >= 1, got {args.tare_rows!r}")
-    estimator = LinkEstimator(link, order=args.order, selfweight=args.selfweight)
+    if args.selfweight != "tare" and args.tare_rows is not None:
+        raise GaugeLogError(f"--tare-rows {args.tare_rows} is only used with --selfweight tare, not {args.selfweight}")
+    estimator = LinkEstimator(
+        link,
+        order=args.order,
+        selfweight=args.selfweight,
+        axial_force_prior=args.axial_force_prior,
+        strain_noise=args.strain_noise,
+    )
     chunks = read_gauge_log(args.strains, link.num_stations, need_gravity=args.selfweight == "model")
     tare = None
     if args.selfweight == "tare":
         tare, chunks = _with_tare(chunks, args.tare_rows, args.strains)
-    with contextlib.ExitStack() as stack:
-        out = sys.stdout if args.output is None else stack.enter_context(open(args.output, "w", newline=""))
+    with _output(args.output) as out:
         writer = csv.writer(out, lineterminator="\n")
-        writer.writerow(OUTPUT_COLUMNS)
+        writer.writerow(OUTPUT_COLUMNS + (STD_COLUMNS if args.with_std else ()))
         for chunk in chunks:
-            est = estimator.estimate(chunk.strains, gravity_C0=chunk.gravity_C0, tare_strains=tare)
-            write_estimates(writer, chunk.t, est)
+            est = estimator.estimate(
+                chunk.strains, gravity_C0=chunk.gravity_C0, tare_strains=tare, with_covariance=args.with_std
+            )
+            write_estimates(writer, chunk.t, est, with_std=args.with_std)
     return 0
 
 
@@ -100,7 +160,10 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "estimate":
             return _estimate(args)
         return _demo()
-    except (GaugeLogError, ValueError, FileNotFoundError) as e:
+    except BrokenPipeError:  # e.g. `flexdrake estimate ... | head`: the reader has all it wants
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error when Python flushes
+        return 1
+    except (GaugeLogError, ValueError, OSError) as e:  # OSError: missing file, a directory, no permission, ...
         print(f"flexdrake: error: {e}", file=sys.stderr)
         return 2
 

@@ -21,7 +21,7 @@ import numpy as np
 from flexdrake.estimator import LinkEstimate
 from flexdrake.spatial import quaternion_from_rotation, wrench_to_paper_order
 
-__all__ = ["OUTPUT_COLUMNS", "GaugeLogChunk", "GaugeLogError", "read_gauge_log", "write_estimates"]
+__all__ = ["OUTPUT_COLUMNS", "STD_COLUMNS", "GaugeLogChunk", "GaugeLogError", "read_gauge_log", "write_estimates"]
 
 OUTPUT_COLUMNS = (
     "t",
@@ -46,6 +46,8 @@ OUTPUT_COLUMNS = (
     "mz_0",
     "valid",
 )
+STD_COLUMNS = ("sfx_0", "sfy_0", "sfz_0", "smx_0", "smy_0", "smz_0")
+"""σ of each {C0} wrench component for the gauges' noise (`flexdrake estimate --with-std`), after `valid`."""
 _CHANNELS = ("alpha", "y", "z")
 _STRAIN_COLUMN = re.compile(r"^eps_(alpha|y|z)_(\d+)$")
 
@@ -87,10 +89,11 @@ def read_gauge_log(
         GaugeLogError: missing or extra strain columns, a station count that differs from the link's, a row of the
             wrong length, or a cell that is not a number.
     """
-    with open(path, newline="") as f:
-        reader = csv.reader(f)
+    # utf-8-sig: a byte-order mark (spreadsheets' "CSV UTF-8") is not part of the first column's name.
+    with open(path, newline="", encoding="utf-8-sig") as f:
+        reader = _rows(csv.reader(f), path)
         try:
-            header = [h.strip() for h in next(reader)]
+            header = [h.strip() for h in next(reader)[1]]
         except StopIteration:
             raise GaugeLogError(f"{path}: row 1: the file is empty; expected a header row") from None
         index = {name: j for j, name in enumerate(header)}
@@ -119,7 +122,7 @@ def read_gauge_log(
         buffer = np.empty((chunk_rows, len(cols)))
         count = 0
         first_row = 2
-        for row_number, row in enumerate(reader, start=2):
+        for row_number, row in reader:
             if not row:
                 continue
             if len(row) != width:
@@ -135,6 +138,21 @@ def read_gauge_log(
             yield _chunk(buffer[:count], num_stations, has_gravity, has_t, first_row)
 
 
+def _rows(reader: typing.Any, path: str) -> Iterator[tuple[int, list[str]]]:
+    """(row number, cells) of a csv.reader, rows numbered from 1 (the header); undecodable bytes and malformed
+    CSV (e.g. a field over the csv module's size limit) are GaugeLogErrors that name the file and the row."""
+    row_number = 0
+    while True:
+        row_number += 1
+        try:
+            row = next(reader)
+        except StopIteration:
+            return
+        except (UnicodeDecodeError, csv.Error) as e:
+            raise GaugeLogError(f"{path}: row {row_number}: cannot read the row ({e})") from None
+        yield row_number, row
+
+
 def _chunk(data: np.ndarray, n: int, has_gravity: bool, has_t: bool, first_row: int) -> GaugeLogChunk:
     strains = data[:, : 3 * n].reshape(-1, n, 3)
     g = data[:, 3 * n : 3 * n + 3] if has_gravity else None
@@ -142,8 +160,9 @@ def _chunk(data: np.ndarray, n: int, has_gravity: bool, has_t: bool, first_row: 
     return GaugeLogChunk(t=t, strains=strains, gravity_C0=g)
 
 
-def write_estimates(writer: typing.Any, t: np.ndarray, estimate: LinkEstimate) -> None:
-    """Writes one CSV row per sample (columns `OUTPUT_COLUMNS`) with a `csv.writer`-like `writer`."""
+def write_estimates(writer: typing.Any, t: np.ndarray, estimate: LinkEstimate, *, with_std: bool = False) -> None:
+    """Writes one CSV row per sample (columns `OUTPUT_COLUMNS`, then `STD_COLUMNS` if `with_std`, from the
+    estimate's `F_Cno_C0_cov`) with a `csv.writer`-like `writer`."""
     q = np.full((t.shape[0], 4), np.nan)
     q[estimate.valid] = quaternion_from_rotation(estimate.R_C0Cn[estimate.valid])
     table = np.column_stack(
@@ -155,5 +174,14 @@ def write_estimates(writer: typing.Any, t: np.ndarray, estimate: LinkEstimate) -
             wrench_to_paper_order(estimate.F_Cno_C0),
         ]
     )
-    for values, ok in zip(table, estimate.valid, strict=True):
-        writer.writerow([f"{v:.12g}" for v in values] + [1 if ok else 0])
+    std = None
+    if with_std:
+        if estimate.F_Cno_C0_cov is None:
+            raise ValueError("write_estimates: with_std needs an estimate made with with_covariance=True")
+        std = wrench_to_paper_order(np.sqrt(np.diagonal(estimate.F_Cno_C0_cov, axis1=1, axis2=2)))
+    # t to full precision (it is copied from the input: epoch time stamps need 17 digits); the estimates to 12.
+    for k, (values, ok) in enumerate(zip(table, estimate.valid, strict=True)):
+        cells = [repr(float(values[0]))] + [f"{v:.12g}" for v in values[1:]] + [1 if ok else 0]
+        if std is not None:
+            cells += [f"{v:.6g}" for v in std[k]]
+        writer.writerow(cells)

@@ -74,8 +74,13 @@ class FlexibleLinkParams:
         """Loads and validates link parameters from YAML text; unknown keys are an error."""
         from pydrake.common.yaml import yaml_load, yaml_load_typed
 
-        raw = yaml_load(data=data)
+        try:
+            raw = yaml_load(data=data)
+        except Exception as e:  # the YAML parser's own errors (yaml.YAMLError and friends)
+            raise ValueError(f"FlexibleLinkParams: {source} is not valid YAML: {e}") from e
         if child_name is not None:
+            if not isinstance(raw, dict) or child_name not in raw:
+                raise ValueError(f"FlexibleLinkParams: {source} has no entry {child_name!r}")
             raw = raw[child_name]
         if not isinstance(raw, dict):
             raise ValueError(f"FlexibleLinkParams: {source} must hold a mapping of keys, got {raw!r}")
@@ -85,8 +90,14 @@ class FlexibleLinkParams:
                 _fail(key, raw[key], f"unknown key in {source}; expected one of {sorted(known)}")
         try:
             loaded = yaml_load_typed(schema=cls, data=data, child_name=child_name)
-        except RuntimeError as e:
-            raise ValueError(f"FlexibleLinkParams: cannot load {source}: {e}") from e
+        except (RuntimeError, ValueError, TypeError) as e:  # e.g. `length: abc` (could not convert to float)
+            bad = {
+                key: value
+                for key, value in raw.items()
+                if isinstance(value, str) or (isinstance(value, list) and any(isinstance(v, str) for v in value))
+            }
+            which = f" ({', '.join(f'{k}={v!r}' for k, v in bad.items())}: expected numbers)" if bad else ""
+            raise ValueError(f"FlexibleLinkParams: cannot load {source}{which}: {e}") from e
         # yaml_load_typed fills a default instance field by field; re-validate the result.
         return dc.replace(loaded)
 

@@ -5,8 +5,8 @@ fourth-order Magnus expansion with two Gauss-Legendre points,
 
     Ω = h/2 (ξ₁ + ξ₂) + (√3 h² / 12) [ξ₁, ξ₂],     X ← X exp(Ω̂),
 
-so the only error left is that of the curvature fit itself (with the default step, < 1e-9 m on a 1.4 m link at
-20 % tip deflection). The step grid is fixed at construction and contains every requested arc length, so every
+so the only error left is that of the curvature fit itself (with the default step the integration adds < 1e-8 m on
+a 1.4 m link at 20 % tip deflection, against ~1e-5 m of fit error). The step grid is fixed at construction and contains every requested arc length, so every
 constant (the polynomial bases at the Gauss points) is precomputed.
 """
 
@@ -30,7 +30,7 @@ class ExactPose:
     Args:
         fit: the curvature fit (coefficient layout).
         s_eval: arc lengths (m), any order, each in [0, L].
-        max_step: largest integration step (m); the default, L/24, is converged to < 1e-9 m for curvatures up to
+        max_step: largest integration step (m); the default, L/24, is converged to < 1e-8 m for curvatures up to
             the elastic limit of the paper's link.
     """
 

@@ -8,7 +8,7 @@ import pytest
 
 from flexdrake import paper
 from flexdrake.cli import main
-from flexdrake.gauge_log import OUTPUT_COLUMNS, read_gauge_log
+from flexdrake.gauge_log import OUTPUT_COLUMNS, STD_COLUMNS, read_gauge_log
 from flexdrake.paper_study import paper_load_solution
 from flexdrake.rod import RodLoad, solve_rod
 from tests.conftest import REPO
@@ -104,6 +104,81 @@ def test_bad_files_exit_nonzero_naming_file_row_and_column(tmp_path, capsys, hea
     assert main(["estimate", LINK, src]) == 2
     err = capsys.readouterr().err.strip()
     assert "bad.csv" in err and message in err and "\n" not in err
+
+
+def test_a_failed_run_leaves_the_previous_output_intact(tmp_path, capsys, loaded_strains):
+    eps = loaded_strains.strains().ravel()
+    out = tmp_path / "out.csv"
+    assert main(["estimate", LINK, _write(tmp_path / "good.csv", [[0.5, *eps]]), "-o", str(out)]) == 0
+    before = out.read_text()
+    bad = _write(tmp_path / "bad.csv", [[0.6, *eps], [0.7, *eps[:-1], "x"]])  # fails on its second data row
+    assert main(["estimate", LINK, bad, "-o", str(out)]) == 2
+    assert out.read_text() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.csv", "good.csv", "out.csv"]  # no temporary left
+
+
+def test_time_stamps_are_copied_to_full_precision_and_a_bom_is_ignored(tmp_path, loaded_strains):
+    eps = loaded_strains.strains().ravel()
+    t = [1702473600.000001, 1702473600.002004]  # epoch seconds at µs resolution: 16-17 significant digits
+    src = tmp_path / "bom.csv"
+    with open(src, "w", newline="", encoding="utf-8-sig") as f:  # a spreadsheet's "CSV UTF-8"
+        w = csv.writer(f)
+        w.writerow(HEADER)
+        w.writerows([[repr(v), *eps] for v in t])
+    out = tmp_path / "out.csv"
+    assert main(["estimate", LINK, str(src), "-o", str(out)]) == 0
+    with open(out, newline="") as f:
+        rows = list(csv.reader(f))
+    assert [float(r[0]) for r in rows[1:]] == t  # exactly, not rounded to 12 digits nor replaced by row indices
+
+
+def test_axial_prior_and_std_columns(tmp_path, loaded_strains, rng):
+    eps = loaded_strains.strains()
+    noisy = eps + 1e-6 * rng.standard_normal((400, 4, 3))
+    src = _write(tmp_path / "in.csv", [[k, *e.ravel()] for k, e in enumerate(noisy)])
+    plain, prior = tmp_path / "plain.csv", tmp_path / "prior.csv"
+    assert main(["estimate", LINK, src, "-o", str(plain), "--with-std"]) == 0
+    assert main(["estimate", LINK, src, "-o", str(prior), "--with-std", "--axial-force-prior", "5"]) == 0
+    header, data = _read(plain)
+    assert tuple(header) == OUTPUT_COLUMNS + STD_COLUMNS
+    _, data_prior = _read(prior)
+    fx0 = OUTPUT_COLUMNS.index("fx_0")
+    sfx0 = len(OUTPUT_COLUMNS) + STD_COLUMNS.index("sfx_0")
+    # The σ column reports F_x as poorly observed (math.md: ≈17 N per µε here), and matches the spread of the
+    # readings to the ~3.5 % at which 400 samples estimate a std (±15 %).
+    assert data[0, sfx0] == pytest.approx(17.0, rel=0.2)
+    assert data[:, fx0].std() == pytest.approx(data[0, sfx0], rel=0.15)
+    # With a 5 N prior, F_x no longer carries that noise (its posterior σ is bounded by the prior's).
+    assert data_prior[:, fx0].std() < 0.2 * data[:, fx0].std() and data_prior[0, sfx0] < 5.0
+
+
+@pytest.mark.parametrize(
+    ("link_text", "message"),
+    [
+        ("length: 1.4\n  bad: [\n", "is not valid YAML"),
+        ("length: abc\n", "length='abc': expected numbers"),
+    ],
+)
+def test_bad_link_files_are_named(tmp_path, capsys, link_text, message):
+    link = tmp_path / "link.yaml"
+    link.write_text(link_text)
+    src = _write(tmp_path / "in.csv", [[0] * 13])
+    assert main(["estimate", str(link), src]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "link.yaml" in err and message in err
+
+
+def test_unreadable_inputs_and_misused_options_are_errors(tmp_path, capsys):
+    assert main(["estimate", LINK, str(tmp_path)]) == 2  # a directory
+    assert "flexdrake: error:" in capsys.readouterr().err
+    binary = tmp_path / "binary.csv"
+    binary.write_bytes(",".join(HEADER).encode() + b"\n\xff\xfe,1,2\n")
+    assert main(["estimate", LINK, str(binary)]) == 2
+    err = capsys.readouterr().err
+    assert "binary.csv: row" in err and "cannot read the row" in err
+    src = _write(tmp_path / "in.csv", [[0] * 13])
+    assert main(["estimate", LINK, src, "--tare-rows", "5"]) == 2
+    assert "--tare-rows 5 is only used with --selfweight tare" in capsys.readouterr().err
 
 
 def test_model_without_gravity_columns_is_an_error(tmp_path, capsys):

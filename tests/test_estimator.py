@@ -11,7 +11,7 @@ from flexdrake.estimator import LinkEstimator
 from flexdrake.paper_study import paper_load_solution, rotation_angle_deg
 from flexdrake.params import FlexibleLinkParams
 from flexdrake.rod import RodLoad, solve_rod
-from flexdrake.spatial import so3_exp
+from flexdrake.spatial import quaternion_from_rotation, so3_exp
 
 E_Y = np.array([0.0, 1.0, 0.0])
 FY, MX, MZ = 4, 0, 2  # indices in [torque; force]
@@ -398,3 +398,36 @@ def test_so3_exp_against_series():
             term = term @ W / k
             expect = expect + term
         np.testing.assert_allclose(so3_exp(phi), expect, atol=1e-14)
+
+
+def test_quaternions_round_trip_every_rotation():
+    """Shepperd's method against scipy's independent conversion, including the near-π rotations where a naive
+    trace formula fails (each of its four cases is hit)."""
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(11)
+    rotations = Rotation.random(2000, random_state=rng)
+    near_pi = Rotation.from_rotvec((np.pi - 1e-9) * np.eye(3))  # 180° about x, y, z: the w ≈ 0 cases
+    R = np.concatenate([rotations.as_matrix(), near_pi.as_matrix(), np.eye(3)[None]])
+    q = quaternion_from_rotation(R)
+    scipy_q = Rotation.from_matrix(R).as_quat(scalar_first=True)
+    scipy_q *= np.where(scipy_q[:, :1] < 0, -1.0, 1.0)  # the same hemisphere (w ≥ 0)
+    # ~1e-15 except where w ≈ 0, where q and −q are both valid: compare the rotations there.
+    ok = scipy_q[:, 0] > 1e-6
+    np.testing.assert_allclose(q[ok], scipy_q[ok], atol=1e-13)
+    np.testing.assert_allclose(Rotation.from_quat(q, scalar_first=True).as_matrix(), R, atol=1e-13)
+    assert np.all(q[:, 0] >= 0) and np.allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-14)
+
+
+def test_mixed_curvature_orders_against_the_rod(link):
+    """Orders [n_x, n_y, n_z] = [1, 2, 3] (distinct block sizes in the coefficient vector, where an offset slip would
+    show) on a 3-D tip load, against the exact rod: six stations to fit the cubic."""
+    mixed = FlexibleLinkParams(gauge_positions=[0.1, 0.3, 0.5, 0.75, 1.0, 1.25], curvature_order=[1, 2, 3])
+    sol = solve_rod(mixed, RodLoad(force=np.array([0.0, 6.0, -4.0]), moment=np.array([0.8, 0.0, 1.5])))
+    exact = LinkEstimator(mixed, order="exact").estimate(sol.strains())
+    # A tip load makes the bending curvature linear and the twist constant, which orders 1-3 fit exactly (the
+    # rod's own small geometric nonlinearity aside): position to 1e-6 m, wrench to 1e-5 relative.
+    assert exact.valid[0]
+    np.testing.assert_allclose(exact.p_C0Cno[0], sol.p_C0Cno, atol=1e-6)
+    np.testing.assert_allclose(exact.F_Cno_C0[0], sol.F_Cno_C0, rtol=1e-5, atol=1e-4)
+    assert rotation_angle_deg(exact.R_C0Cn[0], sol.R_C0Cn) <= 1e-4
