@@ -3,9 +3,9 @@
 For N = 10, 20, 40 segments (1 ms step, SAP "lagged") and for the same arm carrying a rigid link of the same mass,
 all in this process: the arm is held by Drake's InverseDynamicsController on an arm-only control plant through a
 5 s joint-space move (home → link horizontal). Each case is built once and simulated `--repeats` times from the
-same initial state; the best run counts (the least disturbed by other load). Extra rows: N = 20 with the virtual
-strain gauges (C++ read-out and hold at 1 kHz), and the rigid link and N = 20 without sampled output ports
-(the sims' configuration).
+same initial state, the cases interleaved; the best run counts (the least disturbed by other load). Extra rows:
+N = 20 with the virtual strain gauges (C++ read-out and hold at 1 kHz), and the rigid link and N = 20 without
+sampled output ports (the sims' configuration).
 
 Targets (issue 3): the 20-segment flexible arm ≥ 2× real time and ≥ 50 % of the rigid-link figure.
 
@@ -111,26 +111,31 @@ def build(case: Case, link: FlexibleLinkParams) -> tuple[Diagram, MultibodyPlant
     return diagram, plant, control_plant, default
 
 
-def time_case(case: Case, link: FlexibleLinkParams, repeats: int) -> dict:
-    """Best simulated-seconds-per-wall-second of `repeats` runs of the 5 s move."""
-    diagram, plant, _control_plant, initial = build(case, link)  # the control plant must outlive the runs
-    rates = []
+def time_cases(cases: tuple[Case, ...], link: FlexibleLinkParams, repeats: int) -> list[dict]:
+    """Best simulated-seconds-per-wall-second of `repeats` runs of the 5 s move, per case; the cases run
+    interleaved (every case once, `repeats` times over), so that a change in the machine's load affects all alike."""
+    built = [build(case, link) for case in cases]  # each control plant must outlive its diagram's runs
+    rates: list[list[float]] = [[] for _ in cases]
     for _ in range(repeats):
-        simulator = Simulator(diagram, initial.Clone())
-        simulator.Initialize()
-        start = time.perf_counter()
-        simulator.AdvanceTo(MOVE_DURATION)
-        rates.append(MOVE_DURATION / (time.perf_counter() - start))
-        assert np.all(np.isfinite(plant.GetPositions(plant.GetMyContextFromRoot(simulator.get_context()))))
-    return {
-        "label": case.label,
-        "num_segments": case.num_segments,
-        "gauges": case.gauges,
-        "sampled_output_ports": case.sampled_output_ports,
-        "num_velocities": plant.num_velocities(),
-        "realtime_rate": max(rates),
-        "realtime_rate_runs": rates,
-    }
+        for k, (diagram, plant, _control_plant, initial) in enumerate(built):
+            simulator = Simulator(diagram, initial.Clone())
+            simulator.Initialize()
+            start = time.perf_counter()
+            simulator.AdvanceTo(MOVE_DURATION)
+            rates[k].append(MOVE_DURATION / (time.perf_counter() - start))
+            assert np.all(np.isfinite(plant.GetPositions(plant.GetMyContextFromRoot(simulator.get_context()))))
+    return [
+        {
+            "label": case.label,
+            "num_segments": case.num_segments,
+            "gauges": case.gauges,
+            "sampled_output_ports": case.sampled_output_ports,
+            "num_velocities": plant.num_velocities(),
+            "realtime_rate": max(case_rates),
+            "realtime_rate_runs": case_rates,
+        }
+        for case, (_, plant, _, _), case_rates in zip(cases, built, rates, strict=True)
+    ]
 
 
 def main() -> None:
@@ -139,7 +144,7 @@ def main() -> None:
     parser.add_argument("--output", type=Path, default=DEFAULT_OUTPUT, help="JSON results file")
     args = parser.parse_args()
     link = FlexibleLinkParams()
-    rows = [time_case(case, link, args.repeats) for case in CASES]
+    rows = time_cases(CASES, link, args.repeats)
     rigid = rows[0]["realtime_rate"]
     print(f"{'case':32s} {'DoF':>4s} {'sim s / wall s':>15s} {'vs rigid':>9s}")
     for row in rows:
