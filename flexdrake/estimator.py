@@ -19,9 +19,11 @@ from __future__ import annotations
 
 import dataclasses as dc
 import itertools
+import math
 
 import numpy as np
 
+from flexdrake.checks import is_real
 from flexdrake.curvature_fit import CurvatureFit
 from flexdrake.params import FlexibleLinkParams
 from flexdrake.pose_exact import ExactPose
@@ -88,6 +90,9 @@ class LinkEstimator:
             wrench is re-expressed in another frame. None (default) is the paper's plain least squares.
         strain_noise: σ_ε, the gauges' white-noise level (strain), which sets the prior's weight and the scale of
             the wrench covariance.
+        saturation_limit: the gauges' full scale (strain), if known: a reading at or beyond ±saturation_limit is
+            over range (the acquisition clipped it) and is dropped with its station, as a dead reading is. None
+            (default): every finite reading is used.
     """
 
     def __init__(
@@ -101,8 +106,14 @@ class LinkEstimator:
         max_step: float | None = None,
         axial_force_prior: float | None = None,
         strain_noise: float = 1e-6,
+        saturation_limit: float | None = None,
     ):
         link.validate()
+        if saturation_limit is not None and not (
+            is_real(saturation_limit) and math.isfinite(saturation_limit) and saturation_limit > 0
+        ):
+            raise ValueError(f"LinkEstimator: saturation_limit={saturation_limit!r}; expected None or > 0 (strain)")
+        self.saturation_limit = None if saturation_limit is None else float(saturation_limit)
         if axial_force_prior is not None and not (np.isfinite(axial_force_prior) and axial_force_prior > 0):
             raise ValueError(f"LinkEstimator: axial_force_prior={axial_force_prior!r}; expected None or > 0 (N)")
         if not (np.isfinite(strain_noise) and strain_noise > 0):
@@ -175,6 +186,14 @@ class LinkEstimator:
             )
         return strains, single
 
+    def _drop_over_range(self, strains: np.ndarray) -> np.ndarray:
+        """The strains with over-range readings (|ε| ≥ saturation_limit) replaced by NaN (a new array); unchanged
+        without a limit."""
+        if self.saturation_limit is None:
+            return strains
+        with np.errstate(invalid="ignore"):
+            return np.where(np.abs(strains) >= self.saturation_limit, np.nan, strains)
+
     def _poses(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """(p, R) at the evaluation points and, for a series pose with selfweight="model", the position integrals
         ∫_{s_i}^L p (from the same evaluation of the forms)."""
@@ -202,6 +221,7 @@ class LinkEstimator:
             with_covariance: also return `F_Cno_C0_cov` (see `EndpointWrenchSolver.covariance`).
         """
         eps, _ = self._as_batch(strains)
+        eps = self._drop_over_range(eps)
         T = eps.shape[0]
         if mask is not None:
             mask = np.broadcast_to(np.asarray(mask, dtype=bool), (T, self.num_stations))
@@ -255,6 +275,7 @@ class LinkEstimator:
             raise ValueError(
                 f"LinkEstimator: strains have {flat.shape[1]} entries; expected 3·N_e = {3 * self.num_stations}"
             )
+        flat = self._drop_over_range(flat)
         eps = flat.reshape(1, self.num_stations, 3)
         if self.order == "exact" or not np.isfinite(np.add.reduce(flat, axis=1)[0]):
             return self._estimate_packed_general(eps, gravity_C0, tare_strains)

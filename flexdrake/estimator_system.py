@@ -119,6 +119,7 @@ class FlexibleLinkEstimator(LeafSystem):
         sample_period: float = 1e-3,
         axial_force_prior: float | None = None,
         strain_noise: float = 1e-6,
+        saturation_limit: float | None = None,
     ) -> None:
         """Args:
         link: the link and its gauge stations.
@@ -130,6 +131,8 @@ class FlexibleLinkEstimator(LeafSystem):
             `tare_strains` input is not connected.
         sample_period: period (s) of the event that stores the last valid estimate; the gauges' sample period.
         axial_force_prior, strain_noise: the MAP prior on the poorly observable axial force (see `LinkEstimator`).
+        saturation_limit: the gauges' full scale (strain): over-range readings are dropped like dead ones (see
+            `LinkEstimator`); None to use every finite reading.
         """
         super().__init__()
         if order not in ORDERS:
@@ -165,12 +168,20 @@ class FlexibleLinkEstimator(LeafSystem):
             tare_strains=tare_strains,
             axial_force_prior=axial_force_prior,
             strain_noise=strain_noise,
+            saturation_limit=saturation_limit,
         )
         # The shape evaluator validates the arc lengths; the pose needs the full strains only, hence "none".
-        self._shape_core = LinkEstimator(link, order=order, selfweight="none", shape_arc_lengths=shape)
+        self._shape_core = LinkEstimator(
+            link, order=order, selfweight="none", shape_arc_lengths=shape, saturation_limit=saturation_limit
+        )
         # The wrench covariance depends on the pose and the stations used, not on the self-weight handling.
         self._covariance_core = LinkEstimator(
-            link, order=order, selfweight="none", axial_force_prior=axial_force_prior, strain_noise=strain_noise
+            link,
+            order=order,
+            selfweight="none",
+            axial_force_prior=axial_force_prior,
+            strain_noise=strain_noise,
+            saturation_limit=saturation_limit,
         )
         self._order = order
         self._selfweight = selfweight
@@ -260,7 +271,7 @@ class FlexibleLinkEstimator(LeafSystem):
             tare_strains_port: unloaded strains (size 3·N_e) for selfweight="tare"; optional.
             name: system name; "flexible_link_estimator" if None.
             kwargs: the constructor's keyword arguments (order, selfweight, shape_arc_lengths, tare_strains,
-                sample_period, axial_force_prior, strain_noise).
+                sample_period, axial_force_prior, strain_noise, saturation_limit).
         """
         estimator = FlexibleLinkEstimator(link, **kwargs)  # type: ignore[arg-type]
         if estimator.selfweight == "model" and gravity_C0_port is None:

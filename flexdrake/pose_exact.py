@@ -6,8 +6,8 @@ fourth-order Magnus expansion with two Gauss-Legendre points,
     Ω = h/2 (ξ₁ + ξ₂) + (√3 h² / 12) [ξ₁, ξ₂],     X ← X exp(Ω̂),
 
 so the only error left is that of the curvature fit itself (with the default step the integration adds < 1e-8 m on
-a 1.4 m link at 20 % tip deflection, against ~1e-5 m of fit error). The step grid is fixed at construction and contains every requested arc length, so every
-constant (the polynomial bases at the Gauss points) is precomputed.
+a 1.4 m link at 20 % tip deflection, against ~1e-5 m of fit error). The step grid is fixed at construction and
+contains every requested arc length, so every constant (the polynomial bases at the Gauss points) is precomputed.
 """
 
 from __future__ import annotations

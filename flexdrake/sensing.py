@@ -132,6 +132,9 @@ def AddFlexibleLinkSensing(
         subtract_link_weight: the wrist baseline removes the straight link's static weight.
         axial_force_prior, strain_noise: the estimator's MAP prior on the axial force (see `LinkEstimator`).
 
+    The estimator is told the gauges' full scale (`noise.saturation_limit`), as a laboratory knows its
+    amplifier's range, so that over-range readings are dropped rather than taken at face value.
+
     Raises:
         ValueError: if the plants, instances or frames do not fit together (the message names which).
     """
@@ -187,6 +190,7 @@ def AddFlexibleLinkSensing(
         sample_period=sample_period,
         axial_force_prior=axial_force_prior,
         strain_noise=strain_noise,
+        saturation_limit=None if noise is None else noise.saturation_limit,
     )
     builder.Connect(estimator.GetOutputPort("X_C0Cn"), endpoint.GetInputPort("X_C0Cn"))
     builder.Connect(estimator.GetOutputPort("F_Cno_C0"), endpoint.GetInputPort("F_Cno_C0"))

@@ -6,8 +6,12 @@ as the hardware would deliver them (`strains`) and once noise-free (`strains_tru
 
 The signal chain of one sample, in the order the hardware applies it (`GaugeNoiseConfig`, every stage off by
 default): misalignment of the bending bridges (rotates each station's (ε_y, ε_z) pair) → gain (gauge-factor)
-error → constant bias → white noise → saturation → quantisation → faults (a dead channel reads NaN, a stuck channel
-repeats its last reading). Channel index c ∈ [0, 3·N_e) is station c // 3, component c % 3 of [ε_α, ε_y, ε_z].
+error → constant bias → white noise → quantisation → saturation at full scale (an over-range reading is exactly
+±saturation_limit, as an ADC's end code) → faults (a dead channel reads NaN, a stuck channel repeats its last
+reading). An estimator told the full scale (`saturation_limit` of `LinkEstimator`, which `AddFlexibleLinkSensing`
+passes on) drops over-range readings like dead ones; a stuck channel cannot be told from a steady reading by any
+estimator and gives wrong numbers while `valid` stays 1, as it would on hardware. Channel index c ∈ [0, 3·N_e) is
+station c // 3, component c % 3 of [ε_α, ε_y, ε_z].
 
 The noise of sample k (taken at t = k·sample_period) is a pure function of (seed, k), so the same seed gives the
 same readings, and re-evaluating a context gives the same result.
@@ -74,11 +78,12 @@ class GaugeNoiseConfig:
     quantization_step: float | None = None
     """Resolution of the acquisition (strain per count); None for none."""
     saturation_limit: float | None = None
-    """Readings are clipped to ±saturation_limit (strain); None for no limit."""
+    """Full scale (strain): readings are clipped to ±saturation_limit (after quantisation); None for no limit."""
     dead_channels: list[ChannelFault] = dc.field(default_factory=list)
     """Channels that read NaN from their start_time on (a broken wire)."""
     stuck_channels: list[ChannelFault] = dc.field(default_factory=list)
-    """Channels that repeat their last reading before start_time from then on (a frozen acquisition)."""
+    """Channels that repeat their last reading before start_time from then on (a frozen acquisition). No estimator
+    can tell a frozen reading from a steady one: the estimates are wrong with `valid` = 1, as on hardware."""
 
 
 def _per_channel(key: str, value: _FloatOrList, num_stations: int) -> np.ndarray:
@@ -220,10 +225,10 @@ class _GaugeBridges(LeafSystem):
         eps = c.bridge @ true + c.bias
         if c.noisy:
             eps += c.sigma * self._white_noise(k)
-        if c.limit:
-            np.clip(eps, -c.limit, c.limit, out=eps)
         if c.quantum:
             eps = c.quantum * np.round(eps / c.quantum)
+        if c.limit:  # full scale: an over-range reading is exactly ±limit, which the estimator recognises
+            np.clip(eps, -c.limit, c.limit, out=eps)
         return eps
 
     def _sample(self, context: Context, discrete_state: DiscreteValues) -> None:

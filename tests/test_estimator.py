@@ -431,3 +431,23 @@ def test_mixed_curvature_orders_against_the_rod(link):
     np.testing.assert_allclose(exact.p_C0Cno[0], sol.p_C0Cno, atol=1e-6)
     np.testing.assert_allclose(exact.F_Cno_C0[0], sol.F_Cno_C0, rtol=1e-5, atol=1e-4)
     assert rotation_angle_deg(exact.R_C0Cn[0], sol.R_C0Cn) <= 1e-4
+
+
+def test_over_range_readings_are_dropped_like_dead_ones(link, paper_solutions):
+    eps = paper_solutions[1.357].strains()
+    limit = 0.9 * np.abs(eps).max()  # below the largest reading only (the root ε_z, 40 % above the next)
+    clipped = np.clip(eps, -limit, limit)  # what a saturating acquisition delivers
+    assert np.sum(np.abs(clipped) >= limit) == 1
+    dead = clipped.copy()
+    dead[np.abs(clipped) >= limit] = np.nan
+    with_limit = LinkEstimator(link, saturation_limit=limit)
+    expect = LinkEstimator(link).estimate(dead)
+    got = with_limit.estimate(clipped)
+    assert got.valid[0] and not got.stations_used[0].all()
+    np.testing.assert_array_equal(got.F_Cno_C0, expect.F_Cno_C0)
+    np.testing.assert_array_equal(with_limit.estimate_packed(clipped), _packed(expect))
+    # Without the limit the clipped reading is believed, and F_y is off by more than its noise floor.
+    believed = LinkEstimator(link).estimate(clipped)
+    assert np.abs(believed.F_Cno_C0[0, FY] - expect.F_Cno_C0[0, FY]) > 0.3  # N: the 1 µε noise floor of F_y
+    with pytest.raises(ValueError, match=r"saturation_limit=-1\.0; expected None or > 0"):
+        LinkEstimator(link, saturation_limit=-1.0)

@@ -80,6 +80,24 @@ def test_flange_forward_kinematics_matches_dh():
         np.testing.assert_allclose(X_WF.GetAsMatrix4(), X_WB.GetAsMatrix4() @ X_BF_dh, rtol=0, atol=1e-9)
 
 
+def test_dh_table_is_universal_robots_published_one():
+    """The library's table against UR's published UR5e DH parameters, typed in here from Universal Robots' "DH
+    parameters for calculations of kinematics and dynamics" page (a swapped a2/a3 or d5/d6 would pass the
+    zero-pose test below)."""
+    published = {  # joint: (a [m], d [m], alpha [rad])
+        1: (0.0, 0.1625, np.pi / 2),
+        2: (-0.425, 0.0, 0.0),
+        3: (-0.3922, 0.0, 0.0),
+        4: (0.0, 0.1333, np.pi / 2),
+        5: (0.0, 0.0997, -np.pi / 2),
+        6: (0.0, 0.0996, 0.0),
+    }
+    table = np.array([published[j] for j in range(1, 7)])
+    np.testing.assert_array_equal(UR5E_DH.a, table[:, 0])
+    np.testing.assert_array_equal(UR5E_DH.d, table[:, 1])
+    np.testing.assert_array_equal(UR5E_DH.alpha, table[:, 2])
+
+
 def test_dh_forward_kinematics_at_zero_is_urs_published_zero_pose():
     """At q = 0 the UR5e is stretched out along -x: flange at (a2 + a3, -(d4 + d6), d1 - d5), z along -y."""
     X = ur5e_dh_forward_kinematics(np.zeros(6))

@@ -120,7 +120,8 @@ def _true_F_Cno_W(scene: Scene) -> np.ndarray:
 
 
 def _in_C0(scene: Scene, F_W: np.ndarray) -> np.ndarray:
-    R_C0W = scene.output(scene.sensing.endpoint, "X_WC0").rotation().inverse().matrix()
+    """F_W re-expressed in {C0}, with the plant's own base frame (truth, not the endpoint system's X_WC0)."""
+    R_C0W = scene.link_model.base_frame.CalcRotationMatrixInWorld(_plant_context(scene)).inverse().matrix()
     return np.concatenate([R_C0W @ F_W[:3], R_C0W @ F_W[3:]])
 
 
@@ -170,6 +171,13 @@ def test_estimated_endpoint_wrench_matches_applied_load(scene: Scene) -> None:
     for index, label in ((4, "F_y"), (0, "M_x"), (2, "M_z")):  # [M_x, M_y, M_z, F_x, F_y, F_z] in {C0}
         relative = abs(F_est[index] - F_true[index]) / abs(F_true[index])
         assert relative < 0.005, f"{label}: {F_est[index]:.5f} vs {F_true[index]:.5f}"  # issue 4: 0.5 %
+    # In world components directly (no frame change on either side): the weight's force and its moment about Cn,
+    # to 0.5 % of their magnitudes (the gauges are noise-free here, so the poorly observed axial force carries no
+    # amplified noise into the world components).
+    F_est_W = _vector(scene.output(scene.sensing.endpoint, "F_Cno_W"))
+    F_true_W = _true_F_Cno_W(scene)
+    np.testing.assert_allclose(F_est_W[3:], F_true_W[3:], rtol=0, atol=0.005 * np.linalg.norm(F_true_W[3:]))
+    np.testing.assert_allclose(F_est_W[:3], F_true_W[:3], rtol=0, atol=0.005 * np.linalg.norm(F_true_W[:3]))
 
 
 def test_rigid_baseline_misses_the_whole_deflection(scene: Scene) -> None:
@@ -228,6 +236,7 @@ def test_dead_gauges_refit_then_invalidate_and_hold() -> None:
     scene = build_static_scene(noise=two_dead, sim_time=0.002)
     X_before = scene.output(scene.sensing.endpoint, "X_WCn")
     F_before = _vector(scene.output(scene.sensing.endpoint, "F_Cno_W"))
+    J_before = scene.output(scene.sensing.endpoint, "J_WCn")
     assert scene.output(scene.sensing.estimator, "valid")[0] == 1.0
     scene.simulator.AdvanceTo(0.006)
     assert np.isnan(scene.output(scene.sensing.gauges, "strains")[[1, 7]]).all()
@@ -238,6 +247,25 @@ def test_dead_gauges_refit_then_invalidate_and_hold() -> None:
     assert np.all(np.isfinite(X_held.GetAsMatrix4())) and np.all(np.isfinite(F_held)) and np.all(np.isfinite(J_held))
     np.testing.assert_allclose(X_held.GetAsMatrix4(), X_before.GetAsMatrix4(), atol=1e-15)  # held, unchanged
     np.testing.assert_allclose(F_held, F_before, atol=1e-12)
+    np.testing.assert_allclose(J_held, J_before, atol=1e-12)  # the held deflection's Jacobian (the arm is locked)
+
+
+def test_over_range_readings_are_dropped_not_believed() -> None:
+    """A saturated bridge reads exactly full scale: the estimator, told the gauges' full scale, drops that station
+    like a dead one. (Taken at face value, a 200 µε full scale gave a 12.7 mm position error with valid = 1.)"""
+    # Station 0's ε_z is −477 µε and every station's torsion −258 µε (printed by the scene's strains_true).
+    one_over = build_static_scene(noise=GaugeNoiseConfig(saturation_limit=4e-4), sim_time=0.002)
+    strains = one_over.output(one_over.sensing.gauges, "strains")
+    assert np.sum(np.abs(strains) >= 4e-4) == 1 and strains[2] == -4e-4  # clipped at full scale, exactly
+    assert one_over.output(one_over.sensing.estimator, "valid")[0] == 1.0  # re-fit on the other three stations
+    error = np.linalg.norm(
+        one_over.output(one_over.sensing.endpoint, "X_WCn").translation() - _true_X_WCn(one_over).translation()
+    )
+    assert error < 0.1e-3  # m: as with one dead station (test_dead_gauges_refit_then_invalidate_and_hold)
+    all_over = build_static_scene(noise=GaugeNoiseConfig(saturation_limit=2e-4), sim_time=0.002)
+    assert all_over.output(all_over.sensing.estimator, "valid")[0] == 0.0  # every torsion channel clipped
+    X = all_over.output(all_over.sensing.endpoint, "X_WCn")
+    assert np.all(np.isfinite(X.GetAsMatrix4()))  # held (here: the undeformed link), flagged, never NaN
 
 
 def test_sensing_systems_ports(scene: Scene) -> None:

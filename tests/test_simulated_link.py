@@ -163,10 +163,14 @@ def test_paper_loading_vs_exact_rod() -> None:
         # The torsion–bending coupling p_z (0.22 mm / 0.59 mm) within 10 % (measured 0.5 %).
         assert rod.p_C0Cno[2] > 1e-4
         assert p[2] == pytest.approx(rod.p_C0Cno[2], rel=0.10)
-        # Gauge strains vs the rod's within 0.1 % of the largest strain (measured 0.03 %; ε_y, 1 % of the others,
-        # carries the second-order coupling and is matched to 5e-8 absolute).
+        # Gauge strains vs the rod's within 0.1 % of the largest strain (measured 0.03 %). The small coupling
+        # channel ε_y (~0.3 µε, under 0.1 % of the others) is off by up to 0.4 µε, i.e. by up to ~90 % of itself:
+        # the read-out divides each joint angle by ds, which is first order in the relative rotation (the
+        # rotation vector of Rx·Ry·Rz differs from (a, b, c) by ½ of the angle products). That is under the gauges'
+        # own 1 µε noise; the estimator tests against the plant truth (0.024 mm, 0.13 % on M_z) include it.
         strains = model.station_strains(context).reshape(-1, 3)
         assert np.abs(strains - rod.strains()).max() <= 1e-3 * np.abs(rod.strains()).max()
+        assert np.abs(strains[:, 1] - rod.strains()[:, 1]).max() <= 0.5e-6
 
         # The base weld reports the wrist wrench: the parent holds the weight of link + fixture at C0.
         # (The port is sampled: it holds the wrench of the last step, so take one step from the equilibrium.)
@@ -276,6 +280,36 @@ def test_guard_accepts_sap_family_and_the_default(approximation: str) -> None:
     model = AddFlexibleLink(plant, LINK)  # default damping_ratio 0.03 at the default 1 ms step
     assert model.damping_ratio == 0.03
     assert np.all(model.joint_damping >= model.joint_stiffness * config.time_step / 2)
+    # And it is stable: the same kick that TAMSI turns into NaN within 10 ms rings down.
+    plant.Finalize()
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    model.joints[2].set_angle(plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), 1e-4)
+    simulator.AdvanceTo(0.1)
+    q = plant.GetPositions(plant.GetMyContextFromRoot(simulator.get_context()))
+    assert np.all(np.isfinite(q)) and np.abs(q).max() < 1e-3
+
+
+def _ring_down(damping_scale: float) -> np.ndarray:
+    """N = 20 at 1 ms, its joint damping scaled from the guard's threshold stiffness × h / 2 (set after the guard,
+    before Finalize), kicked and simulated for 3 s: the final positions."""
+    plant = MultibodyPlant(TIME_STEP)
+    model = AddFlexibleLink(plant, LINK)
+    for joint, k in zip(model.joints, model.joint_stiffness, strict=True):
+        joint.set_default_damping(damping_scale * k * TIME_STEP / 2)
+    plant.Finalize()
+    simulator = Simulator(plant)
+    model.joints[2].set_angle(simulator.get_mutable_context(), 1e-4)
+    simulator.AdvanceTo(3.0)
+    return plant.GetPositions(simulator.get_context())
+
+
+def test_the_guards_damping_threshold_is_where_the_simulation_becomes_unstable() -> None:
+    """The rule d ≥ k h / 2 is not only a formula: just above it the kicked link rings down, just below it the
+    simulation diverges (measured: NaN within 3 s at 0.99×)."""
+    above = _ring_down(1.02)
+    assert np.all(np.isfinite(above)) and np.abs(above).max() < 1e-3
+    assert not np.all(np.isfinite(_ring_down(0.98)))
 
 
 def test_low_damping_accepted_and_stable_with_a_short_time_step() -> None:
@@ -397,7 +431,7 @@ def test_arm_with_link_stable_through_joint_space_move() -> None:
         plant.get_joint(j).position_start() for j in plant.GetJointIndices(arm) if plant.get_joint(j).num_positions()
     ]
     desired = np.column_stack([move.value(t).ravel() for t in log.sample_times()])
-    assert np.abs(x[arm_q] - desired).max() < 0.1  # rad (measured 0.044, wrist 3)
+    assert np.abs(x[arm_q] - desired).max() < 0.02  # rad: stable tracking (measured 0.0017 rad; 10x margin)
     bend_per_node = np.abs(model.curvature_readout(plant) @ x) * model.ds  # station curvature × ds (rad)
     assert bend_per_node.max() < 0.003  # the link never flails: 10x its static sag (measured peak 2.9e-4)
     # At rest, the sag relative to {C0} is the self-weight sag for gravity's component across the link: issue 3
@@ -408,4 +442,31 @@ def test_arm_with_link_stable_through_joint_space_move() -> None:
     sag_exact = LINK.mass_per_length * g_C0[1:] * L**4 / (8 * EI)
     sag = model.calc_X_C0Cn(plant_context).translation()[1:]
     assert np.linalg.norm(g_C0[1:]) > 9.7  # the move ends with the link horizontal
-    np.testing.assert_allclose(sag, sag_exact * (1 - 1 / (2 * N**2)), rtol=0, atol=0.01 * np.linalg.norm(sag_exact))
+    np.testing.assert_allclose(sag, sag_exact, rtol=0, atol=0.01 * np.linalg.norm(sag_exact))  # the issue's 1 %
+    # and the lumped model's own bias explains the rest (to 0.1 % of the sag).
+    np.testing.assert_allclose(sag, sag_exact * (1 - 1 / (2 * N**2)), rtol=0, atol=1e-3 * np.linalg.norm(sag_exact))
+
+
+def test_probe_contact_properties_are_the_callers() -> None:
+    from pydrake.geometry import AddContactMaterial, ProximityProperties
+    from pydrake.multibody.plant import CoulombFriction
+
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(), builder)
+    custom = ProximityProperties()
+    AddContactMaterial(dissipation=2.0, point_stiffness=3e5, friction=CoulombFriction(0.8, 0.7), properties=custom)
+    model = AddFlexibleLink(plant, LINK, num_segments=5, probe_radius=0.015, probe_contact=custom)
+    plant.Finalize()
+    inspector = scene_graph.model_inspector()
+    properties = inspector.GetProximityProperties(model.probe_geometry)
+    friction = properties.GetProperty("material", "coulomb_friction")
+    assert (friction.static_friction(), friction.dynamic_friction()) == (0.8, 0.7)
+    assert properties.GetProperty("material", "point_contact_stiffness") == 3e5
+    assert inspector.GetShape(model.probe_geometry).radius() == 0.015
+    # The default (None): Coulomb friction 0.5.
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(), builder)
+    model = AddFlexibleLink(plant, LINK, num_segments=5, probe_radius=0.01)
+    plant.Finalize()
+    default = scene_graph.model_inspector().GetProximityProperties(model.probe_geometry)
+    assert default.GetProperty("material", "coulomb_friction").static_friction() == 0.5

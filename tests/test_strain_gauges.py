@@ -121,7 +121,8 @@ def test_each_deterministic_non_ideality_changes_strains_not_strains_true(option
 def test_options_compose_in_hardware_order() -> None:
     noise = GaugeNoiseConfig(gain_error=0.05, bias=2e-6, saturation_limit=6e-5, quantization_step=1e-6)
     _, measured, true = _record(noise)
-    np.testing.assert_allclose(measured, 1e-6 * np.round(np.clip(1.05 * true + 2e-6, -6e-5, 6e-5) / 1e-6))
+    np.testing.assert_allclose(measured, np.clip(1e-6 * np.round((1.05 * true + 2e-6) / 1e-6), -6e-5, 6e-5))
+    assert np.any(np.abs(measured) == 6e-5)  # clipped readings sit exactly at full scale
 
 
 def test_white_noise_statistics_and_seeding() -> None:
