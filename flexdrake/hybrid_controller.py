@@ -16,8 +16,11 @@ onto the table" is F_desired_T = [0, 0, 0, 0, 0, −10] when T's z axis points u
 
 Anti-windup: both integrators are clamped, and they do not integrate during a step whose torque saturated.
 Faults: while `valid` is 0, the estimates are not used at all. The controller holds the joint positions it had
-when the estimates became invalid (joint-space PD plus gravity) and freezes both integrators; the task-space
-targets are not tracked meanwhile. When `valid` returns, the task-space law resumes from the frozen integrators.
+when the estimates became invalid (joint-space PD plus gravity), freezes both integrators, and keeps pressing: on
+the last valid update's force axes it applies F_desired plus the frozen force integral (and the force damping)
+through the Jacobian of T at T's last valid place on the flange, from the joint kinematics alone, so that a
+dropout in contact does not let go of the surface. The motion targets are not tracked meanwhile. When `valid`
+returns, the task-space law resumes from the frozen integrators.
 
 The controller is a discrete system at `control_period`: each update computes the torque from the inputs and stores
 it; the `actuation` output is that stored torque (zero-order hold, as on hardware). The first torque is computed at
@@ -224,9 +227,10 @@ class HybridPositionForceController(LeafSystem):
         self._V_WT_desired = self.DeclareVectorInputPort("V_WT_desired", 6)
         self._F_desired_T = self.DeclareVectorInputPort("F_desired_T", 6)
         self._selection = self.DeclareVectorInputPort("force_selection", 6)
-        # State: [τ (n), motion integral (6), force integral (6), q_hold (n), hold_active (1), last selection (6)]
-        # ..., filtered deflection [rotation vector (3), position (3)] in world, filter initialised (1)]
-        self._layout = np.cumsum([0, n, 6, 6, n, 1, 6, 6, 1])
+        # State: [τ (n), motion integral (6), force integral (6), q_hold (n), hold_active (1), last selection (6),
+        # p_FT of the last valid update (3), filtered deflection [rotation vector (3), position (3)] in world,
+        # filter initialised (1)]
+        self._layout = np.cumsum([0, n, 6, 6, n, 1, 6, 3, 6, 1])
         fc = self._gains.deflection_filter_hz
         self._filter_alpha = 1.0 if (fc == 0 or link is None) else 1.0 - np.exp(-2.0 * np.pi * fc * control_period)
         self._p_C0Cn_straight = np.array([0.0 if link is None else link.length, 0.0, 0.0])
@@ -299,13 +303,30 @@ class HybridPositionForceController(LeafSystem):
     def _input_or(self, port, context: Context, default: np.ndarray) -> np.ndarray:
         return port.Eval(context) if port.HasValue(context) else default
 
+    def _hold_press(
+        self, context: Context, S: np.ndarray, p_FT: np.ndarray, I_f: np.ndarray, v: np.ndarray
+    ) -> np.ndarray:
+        """While the estimates are invalid: the force axes' wrench of the last valid update's selection S, made of
+        the schedule's F_desired plus the frozen force integral and the force damping, applied through the
+        Jacobian of T at its last valid place on the flange (p_FT; joint kinematics only, no estimate). Without it
+        the hold would stop pressing and lose contact. Zero where no axis is force-controlled. (plant context at q.)"""
+        if not np.any(S > 0.5):
+            return np.zeros(self._n)
+        world = self._plant.world_frame()
+        J_WT = self._plant.CalcJacobianSpatialVelocity(
+            self._plant_context, JacobianWrtVariable.kV, self._flange, p_FT, world, world
+        )
+        R_TdW = self._X_WT_desired.Eval(context).rotation().matrix().T
+        W_f = self._F_desired_T.Eval(context) + I_f - self._df * _rotate_pair(R_TdW, J_WT @ v)
+        return J_WT.T @ _rotate_pair(R_TdW.T, S * W_f)
+
     def _initialize(self, context: Context, discrete_state: DiscreteValues) -> None:
         """`_update` at initialisation, with the deflection filter left uninitialised: every initialisation
         update is computed from the same, not yet initialised context, so sampled inputs (gauge strains, the held
         gravity) may still read their zeros here. The first periodic update starts the filter from the measured
         deflection instead."""
         self._update(context, discrete_state)
-        discrete_state.get_mutable_value()[self._layout[7]] = 0.0
+        discrete_state.get_mutable_value()[self._layout[8]] = 0.0
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         x = context.get_discrete_state_vector().value().copy()
@@ -324,6 +345,7 @@ class HybridPositionForceController(LeafSystem):
             if not hold_active:
                 q_hold = q.copy()
             tau = tau_g + self._gains.hold_kp * (q_hold - q) - self._gains.hold_kd * v
+            tau += self._hold_press(context, self._slice(x, 5), self._slice(x, 6), I_f, v)
             hold_active = True
         else:
             hold_active = False
@@ -334,10 +356,13 @@ class HybridPositionForceController(LeafSystem):
             switched = S != prev_S
             I_m[switched] = 0.0
             I_f[switched] = 0.0
-            X_WCn_fb, x[self._layout[6] : self._layout[8]] = self._filtered_endpoint(
-                self._X_WCn.Eval(context), self._slice(x, 6), self._slice(x, 7)[0] > 0.5
+            X_WCn_fb, x[self._layout[7] : self._layout[9]] = self._filtered_endpoint(
+                self._X_WCn.Eval(context), self._slice(x, 7), self._slice(x, 8)[0] > 0.5
             )
             X_WT = X_WCn_fb @ self._X_CnT
+            # Where T is on the flange body, for pressing on through a hold (`_hold_press`).
+            X_WF = self._plant.CalcRelativeTransform(self._plant_context, self._plant.world_frame(), self._flange)
+            x[self._layout[6] : self._layout[7]] = X_WF.inverse() @ X_WT.translation()
             X_WTd = self._X_WT_desired.Eval(context)
             R_TdW = X_WTd.rotation().matrix().T
             J_WCn = (

@@ -56,7 +56,8 @@ class ContactForceSensor(LeafSystem):
         - in_contact
 
     `f_W` (3, N) is the force that the other bodies apply on the geometry's body through contacts of that geometry
-    (point contact); `in_contact` is 1 while any such contact exists.
+    (point contact); `in_contact` is 1 while any such contact exists. A hydroelastic contact of the geometry is an
+    error (RuntimeError when evaluated), not a silent zero: this truth signal sums point contacts only.
     """
 
     def __init__(self, plant: MultibodyPlant, geometry: GeometryId) -> None:
@@ -80,6 +81,13 @@ class ContactForceSensor(LeafSystem):
 
     def _calc(self, context: Context, value: AbstractValue) -> None:
         results: ContactResults = self._results.Eval(context)
+        for k in range(results.num_hydroelastic_contacts()):
+            surface = results.hydroelastic_contact_info(k).contact_surface()
+            if self._geometry in (surface.id_M(), surface.id_N()):
+                raise RuntimeError(
+                    "ContactForceSensor: the geometry is in hydroelastic contact, which this sensor does not sum; "
+                    "give the probe point-contact properties (no hydroelastic type) or extend the sensor"
+                )
         total = np.zeros(4)
         for k in range(results.num_point_pair_contacts()):
             info = results.point_pair_contact_info(k)

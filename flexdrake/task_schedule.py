@@ -61,8 +61,11 @@ class TaskSchedule:
                 raise ValueError(f"{where}: wrench_T and force_axes need 6 entries [rx, ry, rz, x, y, z]")
             if phase.profile not in ("min_jerk", "linear"):
                 raise ValueError(f"{where}: profile={phase.profile!r}; expected 'min_jerk' or 'linear'")
-            if phase.force_ramp < 0:
-                raise ValueError(f"{where}: force_ramp={phase.force_ramp!r}; expected >= 0 (s)")
+            if not 0 <= phase.force_ramp <= phase.duration:
+                raise ValueError(
+                    f"{where}: force_ramp={phase.force_ramp!r}; expected 0 <= force_ramp <= duration="
+                    f"{phase.duration!r} (s): a ramp that outlasts its phase would step at the phase's end"
+                )
 
     @property
     def duration(self) -> float:
@@ -95,7 +98,7 @@ class TaskSchedule:
             last = k == len(self.phases) - 1
             if t < t0 + phase.duration or last:
                 tau = float(np.clip((t - t0) / phase.duration, 0.0, 1.0))
-                inside = 0.0 < tau < 1.0
+                inside = 0.0 <= tau < 1.0  # the phase starting at t has its velocity at t (no zero sample there)
                 if phase.profile == "linear":
                     s, ds = tau, (1.0 / phase.duration if inside else 0.0)
                 else:  # minimum jerk: s(τ) = 10τ³ − 15τ⁴ + 6τ⁵

@@ -5,7 +5,7 @@ import dataclasses as dc
 
 import numpy as np
 import pytest
-from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
@@ -172,6 +172,46 @@ def test_invalid_estimates_hold_the_joints_and_freeze_the_integrator(plant):
     np.testing.assert_array_equal(context.get_discrete_state_vector().value()[6:18], integral)
 
 
+def test_a_hold_in_contact_keeps_pressing_then_resumes(plant):
+    """valid = 0 while pressing: the joints are held and the force axis keeps its command through the Jacobian of
+    T at its last valid place (joint kinematics only); valid = 1 again: the task-space law resumes."""
+    X_CnT = RigidTransform(RollPitchYaw(0.2, -0.1, 0.3), [0.01, -0.02, 0.03])  # T offset and turned from Cn
+    c = _controller(plant, X_CnT=X_CnT)
+    X, _, _, _ = _kinematics(plant, Q0)
+    X_WT = X @ X_CnT
+    S = np.array([0, 0, 0, 0, 0, 1.0])  # force along T_desired's z
+    press = np.array([0, 0, 0, 0, 0, -2.0])  # N: small enough that no joint saturates (checked below)
+
+    def hold_torque(F_des: np.ndarray) -> np.ndarray:
+        context = c.CreateDefaultContext()
+        _fix(c, context, plant, X_des=X_WT, F_des=press, S=S)
+        _step(c, context)  # one valid, pressing update
+        _fix(
+            c, context, plant, valid=0.0, X_WCn=RigidTransform(X.rotation(), [np.nan] * 3), X_des=X_WT, F_des=F_des, S=S
+        )
+        return _step(c, context), context
+
+    tau_a, _ = hold_torque(press)
+    tau_b, context = hold_torque(2 * press)
+    # Linear in F_desired, everything else equal: the difference is J_WTᵀ applied to the extra press, with Drake's
+    # Jacobian of the point T (independent truth; T_desired = T here, so no frame change of the axis).
+    context_q = plant.CreateDefaultContext()
+    plant.SetPositions(context_q, Q0)
+    flange, w = plant.GetFrameByName("flange"), plant.world_frame()
+    p_FT = plant.CalcRelativeTransform(context_q, flange, w) @ X_WT.translation()
+    J_WT = plant.CalcJacobianSpatialVelocity(context_q, JacobianWrtVariable.kV, flange, p_FT, w, w)
+    R_WTd = X_WT.rotation().matrix()
+    extra_W = np.concatenate([np.zeros(3), R_WTd @ press[3:]])  # the wrench on the table, world components
+    assert np.all(np.abs(tau_b) < 0.9 * c._effort)  # linear regime: no clipping
+    np.testing.assert_allclose(tau_b - tau_a, J_WT.T @ extra_W, rtol=1e-9, atol=1e-9)
+    assert np.linalg.norm(J_WT.T @ extra_W) > 0.5  # N·m: a real press, not a vanishing difference
+    # Back to valid: the hold clears and the task-space law runs again (torque no longer the hold's).
+    _fix(c, context, plant, X_des=X_WT, F_des=press, S=S)
+    tau_resumed = _step(c, context)
+    assert context.get_discrete_state_vector().value()[2 * 6 + 12] == 0.0  # hold_active cleared (n = 6)
+    assert np.all(np.isfinite(tau_resumed)) and np.linalg.norm(tau_resumed - tau_a) > 1e-6
+
+
 def test_deflection_filter_low_passes_the_endpoint_offset(plant):
     link = FlexibleLinkParams()
     gains = HybridControllerGains(deflection_filter_hz=2.0)
@@ -267,3 +307,69 @@ def test_in_a_diagram_without_jacobian_input(plant):
     c3.GetInputPort("F_desired_T").FixValue(cc3, np.zeros(6))
     c3.GetInputPort("force_selection").FixValue(cc3, np.zeros(6))
     np.testing.assert_allclose(_step(c3, cc3), with_J, rtol=1e-9, atol=1e-9)
+
+
+def test_general_geometry_matches_an_independent_computation(plant):
+    """T offset and turned from Cn, T_desired turned and displaced from T, a mixed selection, a wrench with a
+    moment, desired and actual velocities: the torque equals the Raibert–Craig law computed here from Drake's
+    Jacobian of the point T, scipy's rotation vector and the wrench shifted by hand (to round-off)."""
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(1)
+    q = np.array([0.0, -1.666, 1.757, -0.092, 1.570, 0.0]) + 0.1 * rng.standard_normal(6)
+    v = 0.05 * rng.standard_normal(6)
+    context_q = plant.CreateDefaultContext()
+    plant.SetPositions(context_q, q)
+    flange, w = plant.GetFrameByName("flange"), plant.world_frame()
+    X_WF = plant.CalcRelativeTransform(context_q, w, flange)
+    X_WCn = X_WF @ X_FC0 @ RigidTransform([1.4, 0, 0])
+    X_CnT = RigidTransform(RollPitchYaw(0.3, -0.2, 0.5), [0.05, -0.03, 0.08])
+    X_WT = X_WCn @ X_CnT
+    X_WTd = RigidTransform(
+        RotationMatrix(RollPitchYaw(0.02, 0.01, -0.03)) @ X_WT.rotation(), X_WT.translation() + [0.003, -0.002, 0.004]
+    )
+    p_FCn = (X_FC0 @ RigidTransform([1.4, 0, 0])).translation()
+    J_Cn = plant.CalcJacobianSpatialVelocity(context_q, JacobianWrtVariable.kV, flange, p_FCn, w, w)
+    J_T = plant.CalcJacobianSpatialVelocity(
+        context_q, JacobianWrtVariable.kV, flange, X_WF.inverse() @ X_WT.translation(), w, w
+    )
+    S = np.array([0, 1, 0, 0, 1, 1.0])
+    F = SpatialForce([0.3, -0.2, 0.1], [1.0, 2.0, 7.0])
+    F_des = np.array([0.1, 0.2, -0.1, 0.5, -1.0, -10.0])
+    V_des = np.array([0.01, 0, 0.02, 0.01, 0.03, 0])
+    g = HybridControllerGains(deflection_filter_hz=0.0, joint_damping_rate=0.0)
+    c = HybridPositionForceController(plant, flange_frame="flange", X_FC0=X_FC0, X_CnT=X_CnT, gains=g)
+    context = c.CreateDefaultContext()
+    c.GetInputPort("arm_state").FixValue(context, np.concatenate([q, v]))
+    c.GetInputPort("X_WCn").FixValue(context, X_WCn)
+    c.GetInputPort("F_Cno_W").FixValue(context, F)
+    c.GetInputPort("J_WCn").FixValue(context, J_Cn)
+    c.GetInputPort("valid").FixValue(context, [1.0])
+    c.GetInputPort("X_WT_desired").FixValue(context, X_WTd)
+    c.GetInputPort("V_WT_desired").FixValue(context, V_des)
+    c.GetInputPort("F_desired_T").FixValue(context, F_des)
+    c.GetInputPort("force_selection").FixValue(context, S)
+    tau = c.EvalUniquePeriodicDiscreteUpdate(context).get_vector().value()[:6]
+
+    R = X_WTd.rotation().matrix()  # R_WTd: everything below in T_desired axes
+
+    def in_Td(x: np.ndarray) -> np.ndarray:
+        return np.concatenate([R.T @ x[:3], R.T @ x[3:]])
+
+    e_rot_W = Rotation.from_matrix((X_WTd.rotation() @ X_WT.rotation().inverse()).matrix()).as_rotvec()
+    e = in_Td(np.concatenate([e_rot_W, X_WTd.translation() - X_WT.translation()]))
+    V_T, V_d = in_Td(J_T @ v), in_Td(V_des)
+    f = F.translational()
+    m_T = F.rotational() + np.cross(X_WCn.translation() - X_WT.translation(), f)  # the moment about T
+    e_F = F_des - (-in_Td(np.concatenate([m_T, f])))  # pressed = minus the wrench on the link
+    kp = np.r_[[g.kp_rotation] * 3, [g.kp_translation] * 3]
+    ki = np.r_[[g.ki_rotation] * 3, [g.ki_translation] * 3]
+    kd = np.r_[[g.kd_rotation] * 3, [g.kd_translation] * 3]
+    df = np.r_[[g.force_damping_rotation] * 3, [g.force_damping_translation] * 3]
+    dt = 1e-3  # the default control period: one integration step from zero
+    W_m = kp * e + ki * e * dt + kd * (V_d - V_T)
+    W_f = F_des + g.kf * e_F + g.ki_force * e_F * dt - df * V_T
+    W_T = S * W_f + (1 - S) * W_m
+    tau_expected = J_T.T @ np.concatenate([R @ W_T[:3], R @ W_T[3:]]) - plant.CalcGravityGeneralizedForces(context_q)
+    assert np.all(np.abs(tau_expected) < 0.9 * c._effort)  # unsaturated, so the law itself is compared
+    np.testing.assert_allclose(tau, tau_expected, rtol=1e-10, atol=1e-10)

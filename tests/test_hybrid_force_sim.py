@@ -8,6 +8,7 @@ import pytest
 
 from flexdrake.sim_support import SimulationDiverged
 from tests.conftest import REPO
+from tests.meshcat_recording import animation_tracks
 
 sys.path.insert(0, str(REPO / "sims"))
 import hybrid_force
@@ -29,8 +30,17 @@ def test_smoke_run_writes_every_output(tmp_path, capsys):
     # Still in the settle phase: the tip is held where it started (well inside the approach's 3 cm).
     assert np.abs(log["X_WCn_true"][:, :3] - log["X_WCn_true"][0, :3]).max() < 0.01
     assert np.all(log["contact_force_W"] == 0.0)
-    html = (folder / "recording.html").read_text()
-    assert "meshcat" in html.lower() and "animation" in html.lower()
+    # The recording animates the arm, the simulated link, the estimated-shape ghost and the force arrow: every
+    # one has a track with a key per published frame (0.3 s at 32 fps: 9 or 10 frames). An empty Meshcat's page
+    # would have none of these tracks.
+    tracks = animation_tracks((folder / "recording.html").read_text())
+    for path, track in (
+        ("/drake/visualizer/ur5e/forearm_link", ".quaternion"),
+        ("/drake/visualizer/flexible_link/segment_19", ".position"),
+        ("/drake/flexdrake_estimate/shape/segment_10", ".position"),
+        ("/drake/flexdrake_estimate/force/shaft", ".scale"),
+    ):
+        assert len(tracks[path][track]) >= 9, path
     assert "outputs:" in capsys.readouterr().out
 
 

@@ -36,8 +36,13 @@ def test_positions_velocities_and_ramps():
     # Press: the wrench ramps linearly over 0.5 s, the z axis is force-controlled.
     np.testing.assert_allclose(s.evaluate(2.25)[2], [0, 0, 0, 0, 0, -5.0])
     np.testing.assert_array_equal(s.evaluate(2.25)[3], [0, 0, 0, 0, 0, 1])
-    # Linear slide: constant 0.1 m/s along y.
+    # Linear slide: constant 0.1 m/s along y, from its very first instant (a controller sampling at the phase's
+    # start gets the feed-forward too).
     np.testing.assert_allclose(s.evaluate(4.0)[1], [0, 0.1, 0])
+    np.testing.assert_allclose(s.evaluate(3.0)[1], [0, 0.1, 0])
+    # The commanded wrench is continuous across every phase boundary.
+    for t_boundary in (2.0, 3.0):
+        np.testing.assert_allclose(s.evaluate(t_boundary - 1e-9)[2], s.evaluate(t_boundary)[2], atol=1e-7)
     np.testing.assert_allclose(s.evaluate(5.0)[0], [0.2, 0.2, 1.0], atol=1e-12)
     # After the end: the last target, at rest.
     p, v, w, _ = s.evaluate(100.0)
@@ -66,6 +71,7 @@ def test_source_ports():
         (TaskPhase(position=[1.0, 2.0]), "position="),
         (TaskPhase(profile="cubic"), "profile='cubic'"),
         (TaskPhase(force_ramp=-1.0), "force_ramp=-1.0"),
+        (TaskPhase(duration=1.0, force_ramp=2.0), r"force_ramp=2.0; expected 0 <= force_ramp <= duration=1.0"),
     ],
 )
 def test_validation_names_the_phase_and_value(phase, message):

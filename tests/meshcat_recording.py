@@ -1,0 +1,68 @@
+"""Reading a Meshcat recording (`Meshcat.StaticHtml()`) back: its animation tracks, for tests that check what a
+recording animates (a minimal MessagePack decoder of Meshcat's wire format; no extra dependency)."""
+
+from __future__ import annotations
+
+import base64
+import re
+import struct
+
+
+def _unpack(data: bytes, i: int = 0):
+    """Decodes one MessagePack object at data[i:]; returns (object, next index). Covers what Meshcat emits."""
+    b = data[i]
+    i += 1
+    if b <= 0x7F:
+        return b, i
+    if 0x80 <= b <= 0x8F or b in (0xDE, 0xDF):
+        n, i = (b & 0x0F, i) if b <= 0x8F else _length(data, i, 2 if b == 0xDE else 4)
+        out = {}
+        for _ in range(n):
+            key, i = _unpack(data, i)
+            out[key], i = _unpack(data, i)
+        return out, i
+    if 0x90 <= b <= 0x9F or b in (0xDC, 0xDD):
+        n, i = (b & 0x0F, i) if b <= 0x9F else _length(data, i, 2 if b == 0xDC else 4)
+        items = []
+        for _ in range(n):
+            item, i = _unpack(data, i)
+            items.append(item)
+        return items, i
+    if 0xA0 <= b <= 0xBF or b in (0xD9, 0xDA, 0xDB):
+        n, i = (b & 0x1F, i) if b <= 0xBF else _length(data, i, {0xD9: 1, 0xDA: 2, 0xDB: 4}[b])
+        return data[i : i + n].decode(), i + n
+    if b in (0xC4, 0xC5, 0xC6, 0xC7, 0xC8, 0xC9):  # bin / ext: kept as bytes
+        n, i = _length(data, i, {0xC4: 1, 0xC5: 2, 0xC6: 4, 0xC7: 1, 0xC8: 2, 0xC9: 4}[b])
+        if b >= 0xC7:
+            i += 1  # ext type byte
+        return data[i : i + n], i + n
+    if 0xD4 <= b <= 0xD8:  # fixext
+        n = 1 << (b - 0xD4)
+        return data[i + 1 : i + 1 + n], i + 1 + n
+    fixed = {0xC0: None, 0xC2: False, 0xC3: True}
+    if b in fixed:
+        return fixed[b], i
+    formats = {0xCA: ">f", 0xCB: ">d", 0xCC: ">B", 0xCD: ">H", 0xCE: ">I", 0xCF: ">Q", 0xD0: ">b", 0xD1: ">h"}
+    formats.update({0xD2: ">i", 0xD3: ">q"})
+    if b in formats:
+        size = struct.calcsize(formats[b])
+        return struct.unpack(formats[b], data[i : i + size])[0], i + size
+    if b >= 0xE0:
+        return b - 0x100, i
+    raise ValueError(f"unsupported MessagePack byte 0x{b:02x}")
+
+
+def _length(data: bytes, i: int, size: int) -> tuple[int, int]:
+    return int.from_bytes(data[i : i + size], "big"), i + size
+
+
+def animation_tracks(html: str) -> dict[str, dict[str, list]]:
+    """{path: {track name: keys}} of the `set_animation` command embedded in a StaticHtml page."""
+    for payload in re.findall(r"data:application/octet-binary;base64,([A-Za-z0-9+/=]+)", html):
+        message, _ = _unpack(base64.b64decode(payload))
+        if isinstance(message, dict) and message.get("type") == "set_animation":
+            return {
+                animation["path"]: {track["name"]: track["keys"] for track in animation["clip"]["tracks"]}
+                for animation in message["animations"]
+            }
+    raise AssertionError("StaticHtml holds no set_animation command")
