@@ -19,11 +19,10 @@ from __future__ import annotations
 
 import dataclasses as dc
 import itertools
-import math
 
 import numpy as np
 
-from flexdrake.checks import is_real
+from flexdrake.checks import is_finite_real
 from flexdrake.curvature_fit import CurvatureFit
 from flexdrake.params import FlexibleLinkParams
 from flexdrake.pose_exact import ExactPose
@@ -109,9 +108,7 @@ class LinkEstimator:
         saturation_limit: float | None = None,
     ):
         link.validate()
-        if saturation_limit is not None and not (
-            is_real(saturation_limit) and math.isfinite(saturation_limit) and saturation_limit > 0
-        ):
+        if saturation_limit is not None and not (is_finite_real(saturation_limit) and saturation_limit > 0):
             raise ValueError(f"LinkEstimator: saturation_limit={saturation_limit!r}; expected None or > 0 (strain)")
         self.saturation_limit = None if saturation_limit is None else float(saturation_limit)
         if axial_force_prior is not None and not (np.isfinite(axial_force_prior) and axial_force_prior > 0):

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flexdrake.checks import is_real
+from flexdrake.checks import is_finite_real
 
 __all__ = ["FlexibleLinkParams"]
 
@@ -23,7 +23,7 @@ def _fail(key: str, value: object, rule: str) -> typing.NoReturn:
 
 
 def _finite_positive(key: str, value: object) -> float:
-    if not is_real(value) or not math.isfinite(value) or value <= 0.0:  # type: ignore[arg-type]
+    if not is_finite_real(value) or value <= 0.0:  # type: ignore[operator]
         _fail(key, value, "expected a finite positive number")
     return float(value)  # type: ignore[arg-type]
 
@@ -107,7 +107,7 @@ class FlexibleLinkParams:
         for key in ("length", "outer_diameter", "youngs_modulus", "shear_modulus", "density"):
             _finite_positive(key, getattr(self, key))
         d_i = self.inner_diameter
-        if not is_real(d_i) or not math.isfinite(d_i) or d_i < 0:
+        if not is_finite_real(d_i) or d_i < 0:
             _fail("inner_diameter", d_i, "expected a finite number >= 0 (0 for a solid rod)")
         if d_i >= self.outer_diameter:
             _fail("inner_diameter", d_i, f"must be smaller than outer_diameter={self.outer_diameter!r}")

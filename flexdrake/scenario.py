@@ -7,7 +7,6 @@ objects. (No `from __future__ import annotations` here: the YAML loader reads th
 
 import copy
 import dataclasses as dc
-import math
 import typing
 from pathlib import Path
 
@@ -16,7 +15,7 @@ from pydrake.common.yaml import yaml_load, yaml_load_typed
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.plant import MultibodyPlantConfig
 
-from flexdrake.checks import is_real
+from flexdrake.checks import is_finite_real
 from flexdrake.hybrid_controller import HybridControllerGains
 from flexdrake.loads import LoadStep
 from flexdrake.models import MODELS_DIR
@@ -38,17 +37,13 @@ __all__ = [
 def _check_vector(key: str, value: object, size: int | None) -> None:
     """Raises ValueError unless `value` is a list of `size` (any, if None) finite real numbers."""
     items = value if isinstance(value, (list, tuple)) else None
-    if (
-        items is None
-        or (size is not None and len(items) != size)
-        or not all(is_real(v) and math.isfinite(v) for v in items)
-    ):
+    if items is None or (size is not None and len(items) != size) or not all(is_finite_real(v) for v in items):
         expected = f"{size} finite numbers" if size is not None else "a list of finite numbers"
         raise ValueError(f"Scenario: {key}={value!r}; expected {expected}")
 
 
 def _check_positive(key: str, value: object, *, allow_zero: bool = False) -> None:
-    if not (is_real(value) and math.isfinite(value) and (value >= 0 if allow_zero else value > 0)):
+    if not (is_finite_real(value) and (value >= 0 if allow_zero else value > 0)):
         raise ValueError(
             f"Scenario: {key}={value!r}; expected a finite {'non-negative' if allow_zero else 'positive'} number"
         )
@@ -203,7 +198,7 @@ class Scenario:
         if self.estimator.axial_force_prior is not None:
             _check_positive("estimator.axial_force_prior", self.estimator.axial_force_prior)
         for key, value in self.extra.items():
-            if not (is_real(value) and math.isfinite(value)):
+            if not is_finite_real(value):
                 raise ValueError(f"Scenario: extra.{key}={value!r}; expected a finite number")
         self.schedule.validate()
         self.controller.validate()

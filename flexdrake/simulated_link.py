@@ -56,7 +56,7 @@ from pydrake.multibody.tree import (
 from pydrake.systems.framework import Context
 
 from flexdrake import paper
-from flexdrake.checks import is_real
+from flexdrake.checks import is_finite_real
 from flexdrake.params import FlexibleLinkParams
 
 __all__ = [
@@ -306,9 +306,9 @@ def AddFlexibleLink(
         raise ValueError("AddFlexibleLink: the plant is already finalised; add the link before plant.Finalize()")
     if isinstance(num_segments, bool) or not isinstance(num_segments, (int, np.integer)) or num_segments < 2:
         raise ValueError(f"AddFlexibleLink: num_segments={num_segments!r} must be an integer >= 2")
-    if not (is_real(damping_ratio) and math.isfinite(damping_ratio) and damping_ratio > 0.0):
+    if not (is_finite_real(damping_ratio) and damping_ratio > 0.0):
         raise ValueError(f"AddFlexibleLink: damping_ratio={damping_ratio!r} must be a finite positive number")
-    if probe_radius is not None and not (is_real(probe_radius) and math.isfinite(probe_radius) and probe_radius > 0.0):
+    if probe_radius is not None and not (is_finite_real(probe_radius) and probe_radius > 0.0):
         raise ValueError(f"AddFlexibleLink: probe_radius={probe_radius!r} must be None or positive (m)")
     link = copy.deepcopy(link)  # the model keeps its own copy of the parameters it was built from
     link.validate()

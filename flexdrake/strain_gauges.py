@@ -34,7 +34,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder, DiscreteValues, LeafSystem
 from pydrake.systems.primitives import MatrixGain
 
-from flexdrake.checks import is_real
+from flexdrake.checks import is_finite_real, is_real
 from flexdrake.sample_hold import InitializedZeroOrderHold
 
 if typing.TYPE_CHECKING:
@@ -107,7 +107,7 @@ def _optional_positive(key: str, value: float | None) -> float:
     """0 stands for 'off'."""
     if value is None:
         return 0.0
-    if not (is_real(value) and math.isfinite(value) and value > 0.0):
+    if not (is_finite_real(value) and value > 0.0):
         raise ValueError(f"GaugeNoiseConfig: {key}={value!r} must be None or a finite positive number")
     return float(value)
 
@@ -172,11 +172,7 @@ def _bridge_config(noise: GaugeNoiseConfig, num_channels: int) -> _BridgeConfig:
                 raise ValueError(
                     f"GaugeNoiseConfig: {key}[{k}].channel={channel!r}; expected 0 <= channel < 3·N_e = {num_channels}"
                 )
-            if (
-                isinstance(start, (bool, np.bool_))
-                or not isinstance(start, (int, float, np.floating, np.integer))
-                or not math.isfinite(start)
-            ):
+            if not is_finite_real(start):
                 raise ValueError(f"GaugeNoiseConfig: {key}[{k}].start_time={start!r}; expected a finite time (s)")
     return _BridgeConfig(
         seed=noise.seed,
