@@ -1,6 +1,7 @@
-"""Per-step cost of the sensing chain (gauges + estimator + endpoint) inside a running simulation (issue 4).
+"""Per-step cost of the sensing chain (gauges + estimator + endpoint) inside a running simulation (issues 4, 11).
 
-The diagram: UR5e + 20-segment flexible link (the sims' plant: 1 ms SAP "lagged" steps, unsampled output ports),
+The diagram: UR5e + flexible link (N = 20 midpoint segments, the issue's basis,
+and the default Gauss N = 5) (the sims' plant: 1 ms SAP "lagged" steps, unsampled output ports),
 the arm driven by Drake's InverseDynamicsController through a joint-space move (home → link horizontal). The same
 diagram is timed in this process with the sensing systems added one by one. What a controller would read is
 sampled at every step by C++ ZeroOrderHolds (`strains`; then the estimator's `X_C0Cn`, `F_Cno_C0`, `valid`; then
@@ -12,8 +13,13 @@ Cases run interleaved, `--repeats` times each. Each run is timed in slices of `-
 cost is the sum over slices of the best time of that slice over the repeats (the same part of the same motion in
 every case, each slice from its least disturbed run: robust to other load on a shared machine).
 
-Reported: wall time per simulated step of each case, the increments, and the ratio
-(case − plant) / plant. Target (issue 4): ≤ 20 % at N = 20 for the full chain.
+The fused rows are `FlexibleLinkSensor` (one Python update per gauge sample) fed by the gauges' `strains_now`, as
+the station wires it; "main job's settings" is 500 Hz, selfweight "model", the axial prior, 1 µε gauge noise.
+
+Reported: wall time per simulated step of each case, the increments, and the ratio (case − plant) / plant.
+Targets (issue 11): the fused chain ≤ 15 % at the main job's settings and ≤ 20 % at 1 kHz ideal gauges, at N = 20
+(the basis of the issue's figures; the N = 5 rows are reported too). Also reported: the numba kernel's first-run
+compile time (a fresh process with an empty cache) and its load time from the cache (a fresh process).
 
     ./run python -m benchmarks.bench_sensing [--repeats 5] [--duration 2.0] [--slice 0.1]
 """
@@ -25,6 +31,9 @@ import dataclasses as dc
 import importlib.metadata
 import math
 import os
+import subprocess
+import sys
+import tempfile
 import time
 
 import numpy as np
@@ -41,17 +50,19 @@ from flexdrake.core.estimator_config import EstimatorConfig
 from flexdrake.core.params import FlexibleLinkParams
 from flexdrake.sim.models import UR5E_HOME_Q, AddUr5e
 from flexdrake.sim.simulated_link import AddFlexibleLink
-from flexdrake.sim.strain_gauges import StrainGaugeArray
+from flexdrake.sim.strain_gauges import GaugeNoiseConfig, StrainGaugeArray
 from flexdrake.station.scenario import Scenario
 from flexdrake.station.simulated_sensing import AddSimulatedFlexibleLinkSensing
 from flexdrake.systems.link_estimator import FlexibleLinkEstimator
 
 TIME_STEP = 1e-3  # s
-NUM_SEGMENTS = 20
+NUM_SEGMENTS = (20, 5)  # (N, placement): the issue's basis (midpoint N = 20) and the default (Gauss N = 5)
+PLACEMENT = {20: "midpoint", 5: "gauss"}
 X_FC0 = RigidTransform(RotationMatrix.MakeYRotation(-math.pi / 2))  # link x along the flange's z axis
 Q_END = np.array([0.5, -math.pi / 2, math.pi / 2, 0.0, math.pi / 2, 0.0])  # rad: flange (and link) horizontal
 BANDWIDTH = 12.0  # rad/s: PID triple pole of the arm controller, well below the link's first mode
-TARGET_RATIO = 0.20
+TARGET_RATIO = 0.20  # issue 4: the separate chain at 1 kHz; issue 11: the fused chain at 1 kHz, ideal gauges
+TARGET_MAIN = 0.15  # issue 11: the fused chain at the main job's settings
 PLANT_CONFIG = Scenario().plant_config  # the sims' plant: 1 ms SAP "lagged" steps, unsampled output ports
 assert PLANT_CONFIG.time_step == TIME_STEP
 
@@ -63,6 +74,9 @@ class Case:
     selfweight: str = "none"
     sample_period: float = 1e-3  # s, gauges and estimator
     null_core: bool = False  # the estimator's core replaced by a constant (diagnostic)
+    noise: float = 0.0  # gauge white noise σ (strain)
+    prior: float | None = 5.0  # axial_force_prior (N), EstimatorConfig's default
+    target: float | None = None  # the issue's target for this row (ratio), None if none
 
 
 CASES = (
@@ -73,7 +87,11 @@ CASES = (
     Case("full, selfweight='model'", 3, "model"),
     Case("full, gauges at 200 Hz", 3, sample_period=5e-3),
     Case("full, plumbing only (constant core)", 3, null_core=True),
-)
+    Case("fused, 1 kHz ideal gauges", 4, target=TARGET_RATIO),
+    Case("fused, 1 kHz ideal, selfweight='model'", 4, "model"),
+    Case("fused, main job's settings (500 Hz, model, prior, 1 µε)", 4, "model", 2e-3, noise=1e-6, target=TARGET_MAIN),
+    Case("separate, main job's settings", 3, "model", 2e-3, noise=1e-6),
+)  # fmt: skip
 
 
 def _replace_core_by_constant(estimator: FlexibleLinkEstimator, link: FlexibleLinkParams) -> None:
@@ -106,12 +124,17 @@ def _add_readers(builder: DiagramBuilder, ports: list) -> None:
         builder.Connect(port, hold.get_input_port())
 
 
-def build(case: Case, link: FlexibleLinkParams, duration: float) -> Built:
+def build(case: Case, link: FlexibleLinkParams, duration: float, num_segments: int) -> Built:
     builder = DiagramBuilder()
     plant, _ = AddMultibodyPlant(PLANT_CONFIG, builder)
     arm = AddUr5e(plant)
     model = AddFlexibleLink(
-        plant, link, flange_frame=plant.GetFrameByName("flange", arm), X_FC0=X_FC0, num_segments=NUM_SEGMENTS
+        plant,
+        link,
+        flange_frame=plant.GetFrameByName("flange", arm),
+        X_FC0=X_FC0,
+        num_segments=num_segments,
+        joint_placement=PLACEMENT[num_segments],
     )
     plant.Finalize()
     control_plant = MultibodyPlant(0.0)
@@ -139,15 +162,22 @@ def build(case: Case, link: FlexibleLinkParams, duration: float) -> Built:
             config=EstimatorConfig(selfweight="none"),
         )
         ports = [(estimator, name) for name in ("X_C0Cn", "F_Cno_C0", "valid")]
-    elif case.stage == 3:
+    elif case.stage >= 3:
         sensing = AddSimulatedFlexibleLinkSensing(
             builder=builder,
             plant=plant,
             control_plant=control_plant,
             link_model=model,
             flange_frame=plant.GetFrameByName("flange", arm),
-            estimator=EstimatorConfig(selfweight=case.selfweight, sample_period=case.sample_period),
+            gauges=GaugeNoiseConfig(white_noise_stddev=case.noise),
+            estimator=EstimatorConfig(
+                selfweight=case.selfweight,
+                sample_period=case.sample_period,
+                axial_force_prior=case.prior,
+                strain_noise=case.noise or 1e-6,
+            ),
             add_baselines=False,
+            fused=case.stage == 4,
         ).sensing
         ports = [(sensing.endpoint, name) for name in ("X_WCn", "F_Cno_W", "J_WCn")]
         ports.append((sensing.estimator, "valid"))
@@ -172,14 +202,41 @@ def run(built: Built, duration: float, slice_duration: float) -> list[float]:
     return times
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--repeats", type=int, default=5, help="runs per case, interleaved; the best counts")
-    parser.add_argument("--duration", type=float, default=2.0, help="simulated seconds per run")
-    parser.add_argument("--slice", type=float, default=0.1, help="simulated seconds per timed slice")
-    args = parser.parse_args()
-    link = FlexibleLinkParams.paper_link()
-    built = [build(case, link, args.duration) for case in CASES]
+_COMPILE_PROBE = """
+import time
+import numpy as np
+start = time.perf_counter()
+from flexdrake.core.estimator import LinkEstimator
+from flexdrake.core.estimator_config import EstimatorConfig
+from flexdrake.core.params import FlexibleLinkParams
+from flexdrake.core.paper_study import paper_load_solution
+link = FlexibleLinkParams.paper_link()
+core = LinkEstimator.from_config(link, EstimatorConfig(selfweight="model"))
+strains = paper_load_solution(link, 1.357).strains().ravel()
+ready = time.perf_counter()
+core.estimate_packed(strains, gravity_C0=np.array([0.0, 0.0, -9.81]))
+first = time.perf_counter()
+core.estimate_packed(strains, gravity_C0=np.array([0.0, 0.0, -9.81]))
+print(first - ready, time.perf_counter() - first)
+"""
+
+
+def numba_first_call() -> dict:
+    """The compiled kernel's first call in a fresh process: with an empty numba cache (compilation) and with the
+    cache that the first run left (loading), against a second call (s)."""
+    out = {}
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        for label in ("compile_empty_cache_s", "load_from_cache_s"):
+            result = subprocess.run([sys.executable, "-c", _COMPILE_PROBE], env=env, capture_output=True, text=True)
+            first, second = (float(x) for x in result.stdout.split())
+            out[label] = first
+            out["warm_call_s"] = second
+    return out
+
+
+def measure(num_segments: int, link: FlexibleLinkParams, args: argparse.Namespace) -> list[dict]:
+    built = [build(case, link, args.duration, num_segments) for case in CASES]
     runs: list[list[list[float]]] = [[] for _ in CASES]  # [case][repeat][slice]
     for _ in range(args.repeats):
         for k, b in enumerate(built):
@@ -191,49 +248,87 @@ def main() -> None:
     for k, case in enumerate(CASES):
         increment = per_step[k] - per_step[k - 1] if k and case.stage == CASES[k - 1].stage + 1 else None
         ratio = (per_step[k] - plant_cost) / plant_cost
-        rows.append([case.label, per_step[k], "" if increment is None else f"{increment:.1f}", f"{100 * ratio:.1f} %"])
+        verdict = "" if case.target is None else ("pass" if ratio <= case.target else "FAIL")
+        target = "" if case.target is None else f"≤ {100 * case.target:.0f} %"
+        rows.append(
+            [case.label, per_step[k], "" if increment is None else f"{increment:.1f}", f"{100 * ratio:.1f} %",
+             target, verdict]
+        )  # fmt: skip
         cases.append(
             {
                 "label": case.label,
+                "num_segments": num_segments,
+                "joint_placement": PLACEMENT[num_segments],
                 "stage": case.stage,
+                "fused": case.stage == 4,
                 "selfweight": case.selfweight,
                 "sample_period": case.sample_period,
+                "gauge_noise": case.noise,
+                "axial_force_prior": case.prior,
                 "null_core": case.null_core,
                 "us_per_step": per_step[k],
                 "us_per_step_runs": [sum(r) / steps * 1e6 for r in runs[k]],
                 "overhead_ratio": ratio,
+                "target_ratio": case.target,
+                "target_met": None if case.target is None else bool(ratio <= case.target),
             }
         )
     print_table(
-        f"Sensing cost per 1 ms step, UR5e + N={NUM_SEGMENTS} link ({args.repeats} runs of {args.duration} s, best "
-        f"per {args.slice} s slice)",
-        ["case", "µs/step", "increment µs", "vs plant"],
+        f"Sensing cost per 1 ms step, UR5e + {PLACEMENT[num_segments]} N={num_segments} link ({args.repeats} runs "
+        f"of {args.duration} s interleaved, best per {args.slice} s slice)",
+        ["case", "µs/step", "increment µs", "vs plant", "target", ""],
         rows,
     )
-    ratio = cases[3]["overhead_ratio"]
-    met = ratio <= TARGET_RATIO
+    return cases
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--repeats", type=int, default=5, help="runs per case, interleaved; the best counts")
+    parser.add_argument("--duration", type=float, default=2.0, help="simulated seconds per run")
+    parser.add_argument("--slice", type=float, default=0.1, help="simulated seconds per timed slice")
+    args = parser.parse_args()
+    link = FlexibleLinkParams.paper_link()
+    numba_times = numba_first_call()
+    cases = [c for n in NUM_SEGMENTS for c in measure(n, link, args)]
     print(
-        f"\nsensing overhead at N={NUM_SEGMENTS}: {100 * ratio:.1f} % of the plant step (target ≤ 20 %: "
-        f"{'met' if met else 'MISSED'})"
+        f"\nnumba kernel, fresh process: first call {numba_times['compile_empty_cache_s']:.2f} s with an empty cache "
+        f"(compilation), {1e3 * numba_times['load_from_cache_s']:.0f} ms from the cache; a warm call "
+        f"{1e6 * numba_times['warm_call_s']:.0f} µs"
     )
+    targets = [c for c in cases if c["target_ratio"] is not None and c["num_segments"] == NUM_SEGMENTS[0]]
+    for c in targets:
+        print(
+            f"{c['label']} at N={c['num_segments']}: {100 * c['overhead_ratio']:.1f} % of the plant step "
+            f"(target ≤ {100 * c['target_ratio']:.0f} %: {'pass' if c['target_met'] else 'FAIL'})"
+        )
     write_json(
         "sensing",
         {
             "benchmark": "sensing",
             "description": "UR5e + flexible link, InverseDynamicsController move, 1 ms SAP (lagged) step, unsampled "
-            "output ports; cost of "
-            "gauges + estimator + endpoint (outputs read every step) relative to the plant + controller",
+            "output ports; cost of gauges + estimator + endpoint (separate) or the fused FlexibleLinkSensor (outputs "
+            "read every step) relative to the plant + controller, interleaved in one process",
             "drake_version": importlib.metadata.version("drake"),
             "cpu_count": os.cpu_count(),
-            "num_segments": NUM_SEGMENTS,
+            "num_segments": list(NUM_SEGMENTS),
             "time_step": TIME_STEP,
             "duration": args.duration,
             "repeats": args.repeats,
             "slice": args.slice,
+            "numba": numba_times,
             "cases": cases,
-            "overhead_ratio": ratio,
-            "target_ratio": TARGET_RATIO,
-            "target_met": met,
+            "targets": [
+                {
+                    "label": c["label"],
+                    "num_segments": c["num_segments"],
+                    "ratio": c["overhead_ratio"],
+                    "target": c["target_ratio"],
+                    "pass": c["target_met"],
+                }
+                for c in targets
+            ],
+            "all_targets_met": all(c["target_met"] for c in targets),
         },
     )
 

@@ -10,12 +10,15 @@ then the arm stops and the link's swing decays. Compared with the true endpoint 
 
 Writes `out/arm_motion/` (or the scenario's output folder): `recording.html`, `tracking.png`, `endpoint.png`,
 `log.npz` (every plotted signal), `summary.json` (RMS/max position error in mm and orientation error in degrees of
-both, over the whole run and while moving).
+both, and their phantom wrench: nothing touches the tip, so `phantom_force_rms_N`, `phantom_force_max_N` and
+`phantom_moment_rms_Nm` of F_Cno_W are all error; over the whole run and while moving).
 
     ./run python sims/arm_motion.py
 
 `scenario.extra` keys (besides the controller gains of `joint_space.py`): `motion_start` (s, default 0.5),
-`segment_time` (s per waypoint, default 1.5), `motion_scale` (scales the waypoint offsets, default 1.0).
+`segment_time` (s per waypoint, default 1.5), `motion_scale` (scales the waypoint offsets, default 1.0),
+`base_swing` (rad, default 0: if nonzero, the base joint alone swings by this angle, rest to rest, in one
+`segment_time`, instead of the waypoints).
 """
 
 from __future__ import annotations

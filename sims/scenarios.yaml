@@ -16,7 +16,7 @@ static_load: &static_load
   link: {file: "package://flexdrake/links/paper_link.yaml", probe_radius: null}
   gauges:
     white_noise_stddev: [1.0e-6]
-  estimator: {order: second, selfweight: model, sample_period: 0.001, axial_force_prior: null}
+  estimator: {order: second, selfweight: model, sample_period: 0.001, axial_force_prior: null, inertia: none}
   loads:
     - {mass: 1.357, start: 2.0, end: 5.5, ramp: 0.3}
     - {mass: 2.273, start: 7.0, end: 10.5, ramp: 0.3}
@@ -33,7 +33,7 @@ static_load_misaligned:
     bias: [0.0, 2.0e-6, 2.0e-6]
 
 # All six joints through four waypoints (C², rest to rest), the link bending under its inertial loads.
-arm_motion:
+arm_motion: &arm_motion
   name: arm_motion
   random_seed: 5
   simulation_duration: 5.5
@@ -45,6 +45,34 @@ arm_motion:
     white_noise_stddev: [1.0e-6]
   estimator: {order: second, selfweight: model, sample_period: 0.001, axial_force_prior: 5.0}
   extra: {motion_start: 0.5, segment_time: 0.8, motion_scale: 1.0, kp: 2500.0, kd: 100.0, ki: 20000.0}
+
+# The motion cases of issue 12 (nothing touches the tip: the estimated wrench is phantom; summary.json reports it).
+# The station's default clamp motion is none; add `estimator: {..., inertia: imu}` (or joints) to compare. benchmarks/bench_dynamic_wrench.py runs each with none, joints and imu.
+# At rest: the same arm, not moving (the gauges' noise floor).
+arm_motion_rest:
+  <<: *arm_motion
+  name: arm_motion_rest
+  simulation_duration: 3.0
+  extra: {motion_start: 0.5, segment_time: 0.8, motion_scale: 0.0, kp: 2500.0, kd: 100.0, ki: 20000.0}
+
+# Faster waypoints: 0.566 s per segment, twice the shipped peak joint acceleration (21 rad/s² against 10.5).
+arm_motion_fast:
+  <<: *arm_motion
+  name: arm_motion_fast
+  extra: {motion_start: 0.5, segment_time: 0.566, motion_scale: 1.0, kp: 2500.0, kd: 100.0, ki: 20000.0}
+
+# The base joint alone swings 90° rest to rest (a quintic): in 1.0 s (peak 9.1 rad/s²) and in 0.6 s (25 rad/s²).
+arm_motion_swing_1s:
+  <<: *arm_motion
+  name: arm_motion_swing_1s
+  simulation_duration: 3.5
+  extra: {motion_start: 0.5, segment_time: 1.0, base_swing: 1.5707963267948966, kp: 2500.0, kd: 100.0, ki: 20000.0}
+
+arm_motion_swing_0p6s:
+  <<: *arm_motion
+  name: arm_motion_swing_0p6s
+  simulation_duration: 3.5
+  extra: {motion_start: 0.5, segment_time: 0.6, base_swing: 1.5707963267948966, kp: 2500.0, kd: 100.0, ki: 20000.0}
 
 # The main job (sims/hybrid_force.py) with harsher gauges: 3 µε white noise, 1° bridge misalignment.
 hybrid_force_noisy:

@@ -24,26 +24,31 @@ kinematics alone, so that a dropout in contact does not let go of the surface. T
 meanwhile. When `valid` returns, the task-space law resumes from the frozen integrators.
 
 The controller is a discrete system at `control_period`: each update computes the torque from the inputs and stores
-it in the `tau` state group; the `actuation` output is that group (zero-order hold, as on hardware). The first
+it in the `tau` state group; the `actuation` output is that group (zero-order hold, as on hardware, served by
+Drake's C++). An update crosses into Python once: it reads the inputs, takes the arm's kinematics at q from the
+control plant in one pass (the flange's pose and spatial Jacobian, gravity forces, and the mass matrix only when
+`joint_damping_rate` uses it; every point Jacobian it needs is the flange's shifted to that point), and runs the
+law above as one compiled (numba, `cache=True`) kernel, `_control_step`, that writes the state groups in place. The first
 torque is computed at initialisation; the deflection low-pass starts at the first periodic update (see
 `_initialize`). The last term of τ is joint damping scaled by each joint's inertia (`joint_damping_rate` c, M_jj the
 diagonal of the mass matrix).
 """
 
 import dataclasses as dc
+import math
 import typing
 
+import numba
 import numpy as np
-from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.common.value import AbstractValue, Value
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.math import RigidTransform
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, JacobianWrtVariable
 from pydrake.systems.framework import Context, DiscreteStateIndex, DiscreteValues, LeafSystem
 
+from flexdrake.core._packed_kernel import _rotation_from_vector
 from flexdrake.core.params import FlexibleLinkParams
-from flexdrake.core.spatial import rotate_wrench, skew
 
 __all__ = ["HybridControllerGains", "HybridPositionForceController"]
 
@@ -106,15 +111,205 @@ class HybridControllerGains:
 _ZERO6 = np.zeros(6)
 
 
-def _rotation_vector(R: RotationMatrix) -> np.ndarray:
-    """φ with exp([φ]×) = R (Drake's angle-axis, |φ| ≤ π)."""
-    aa = R.ToAngleAxis()
-    return aa.angle() * aa.axis()
+@numba.njit(cache=True)
+def _rotation_vector(R: np.ndarray, out: np.ndarray) -> None:
+    """φ (3,) with exp([φ]×) = R (3, 3), |φ| ≤ π: Drake's (Eigen's) `ToAngleAxis` — the quaternion of R (Eigen's
+    branch on the trace and the largest diagonal entry), then 2 atan2(|v|, |w|) about ±v/|v|."""
+    trace = R[0, 0] + R[1, 1] + R[2, 2]
+    if trace > 0.0:
+        t = math.sqrt(trace + 1.0)
+        w = 0.5 * t
+        t = 0.5 / t
+        x, y, z = (R[2, 1] - R[1, 2]) * t, (R[0, 2] - R[2, 0]) * t, (R[1, 0] - R[0, 1]) * t
+    else:
+        i = 0
+        if R[1, 1] > R[0, 0]:
+            i = 1
+        if R[2, 2] > R[i, i]:
+            i = 2
+        j, k = (i + 1) % 3, (i + 2) % 3
+        t = math.sqrt(R[i, i] - R[j, j] - R[k, k] + 1.0)
+        v = np.empty(3)
+        v[i] = 0.5 * t
+        t = 0.5 / t
+        w = (R[k, j] - R[j, k]) * t
+        v[j] = (R[j, i] + R[i, j]) * t
+        v[k] = (R[k, i] + R[i, k]) * t
+        x, y, z = v[0], v[1], v[2]
+    n = math.sqrt(x * x + y * y + z * z)
+    if n == 0.0:
+        out[0] = out[1] = out[2] = 0.0
+        return
+    scale = 2.0 * math.atan2(n, abs(w)) / n
+    if w < 0.0:
+        scale = -scale
+    out[0], out[1], out[2] = scale * x, scale * y, scale * z
 
 
-def _rotation_from_vector(phi: np.ndarray) -> RotationMatrix:
-    angle = float(np.linalg.norm(phi))
-    return RotationMatrix() if angle < 1e-300 else RotationMatrix(AngleAxis(angle, phi / angle))
+@numba.njit(cache=True)
+def _point_jacobian(J_F: np.ndarray, r: np.ndarray, out: np.ndarray) -> None:
+    """out (6, n) ← the spatial Jacobian (rows [ω; v], world) of the point P of the flange body at r = p_FoP in
+    world components, from the flange origin's J_F: J_ω alike, J_v(P) = J_v(Fo) − [r]× J_ω (v_P = v_Fo + ω × r)."""
+    for c in range(J_F.shape[1]):
+        w0, w1, w2 = J_F[0, c], J_F[1, c], J_F[2, c]
+        out[0, c], out[1, c], out[2, c] = w0, w1, w2
+        out[3, c] = J_F[3, c] - (r[1] * w2 - r[2] * w1)
+        out[4, c] = J_F[4, c] - (r[2] * w0 - r[0] * w2)
+        out[5, c] = J_F[5, c] - (r[0] * w1 - r[1] * w0)
+
+
+@numba.njit(cache=True)
+def _in_frame(R: np.ndarray, x: np.ndarray, out: np.ndarray, transpose: bool) -> None:
+    """out ← [R a; R b] (or Rᵀ) for the 6-vector x = [a; b]: both halves rotated."""
+    for half in range(2):
+        o = 3 * half
+        for r in range(3):
+            acc = 0.0
+            for c in range(3):
+                acc += (R[c, r] if transpose else R[r, c]) * x[o + c]
+            out[o + r] = acc
+
+
+@numba.njit(cache=True)
+def _control_step(
+    q, v, valid, X_WCn, F_W, J_in, has_J, X_WTd, V_des_W, F_des, S_in,
+    X_WF, J_F, generalized_gravity, mass_diagonal,
+    X_FC0, X_CnT, p_F_centroid, weight_W, p_C0Cn_straight, gains6, scalars, effort,
+    tau_out, I_m, I_f, q_hold, hold_active, last_selection, p_FT, deflection, filter_initialised,
+):  # fmt: skip
+    """One control step (the class docstring's law) on arrays, writing the state groups in place.
+
+    Poses are [R | p] (3, 4) in world; F_W the wrench on the link [m; f] at Cno, world; J_in (6, n) the endpoint
+    Jacobian if `has_J`; X_WF, J_F the flange's pose and its origin's spatial Jacobian at q;
+    gains6 (5, 6): K_p, K_i, K_d, D, integral limits; scalars: [filter α, k_f, k_i force, period, hold k_p,
+    hold k_d, joint damping rate, null-space damping]."""
+    n = q.shape[0]
+    R_WF = X_WF[:, :3]
+    p_WF = X_WF[:, 3]
+    alpha, kf, ki_force, period = scalars[0], scalars[1], scalars[2], scalars[3]
+    hold_kp, hold_kd, damping_rate, null_damping = scalars[4], scalars[5], scalars[6], scalars[7]
+    # Gravity: the arm's, and the link's weight at its undeformed centroid through the flange.
+    J = np.empty((6, n))
+    r = R_WF @ p_F_centroid
+    _point_jacobian(J_F, r, J)
+    tau = np.empty(n)
+    for c in range(n):
+        tau[c] = -generalized_gravity[c] - (J[3, c] * weight_W[0] + J[4, c] * weight_W[1] + J[5, c] * weight_W[2])
+    saturated = False
+    for c in range(n):
+        if abs(tau_out[c]) >= effort[c] - 1e-9:
+            saturated = True
+    R_TdW = X_WTd[:, :3].T.copy()
+    if not valid:
+        if not hold_active[0] > 0.5:
+            q_hold[:] = q
+        hold_active[0] = 1.0
+        for c in range(n):
+            tau[c] += hold_kp * (q_hold[c] - q[c]) - hold_kd * v[c]
+        pressing = False
+        for k in range(6):
+            if last_selection[k] > 0.5:
+                pressing = True
+        if pressing:  # keep pressing on the last valid force axes, through T's last valid place on the flange
+            _point_jacobian(J_F, R_WF @ p_FT, J)
+            V = np.empty(6)
+            _in_frame(R_TdW, J @ v, V, False)
+            W = np.empty(6)
+            for k in range(6):
+                W[k] = last_selection[k] * (F_des[k] + I_f[k] - gains6[3, k] * V[k])
+            W_W = np.empty(6)
+            _in_frame(R_TdW, W, W_W, True)
+            tau += J.T @ W_W
+    else:
+        hold_active[0] = 0.0
+        S = np.empty(6)
+        for k in range(6):
+            S[k] = 1.0 if S_in[k] > 0.5 else 0.0
+            if S[k] != last_selection[k]:  # an axis switching control starts its new integrator from zero
+                I_m[k] = 0.0
+                I_f[k] = 0.0
+            last_selection[k] = S[k]
+        # The pose fed back: the rigid pose plus the low-passed deflection (or the estimate itself).
+        R_Cn = X_WCn[:, :3]
+        p_Cn = X_WCn[:, 3]
+        if alpha >= 1.0:
+            R_fb = R_Cn.copy()
+            p_fb = p_Cn.copy()
+        else:
+            R_WC0 = R_WF @ X_FC0[:, :3]
+            p_rigid = p_WF + R_WF @ (X_FC0[:, 3] + X_FC0[:, :3] @ p_C0Cn_straight)
+            measured = np.empty(6)
+            _rotation_vector(R_Cn @ R_WC0.T, measured[:3])
+            measured[3:] = p_Cn - p_rigid
+            if filter_initialised[0] > 0.5:
+                for k in range(6):
+                    deflection[k] = deflection[k] + alpha * (measured[k] - deflection[k])
+            else:
+                deflection[:] = measured
+            R_d = np.empty((3, 3))
+            _rotation_from_vector(deflection[:3].copy(), R_d)
+            R_fb = R_d @ R_WC0
+            p_fb = p_rigid + deflection[3:]
+        filter_initialised[0] = 1.0
+        R_WT = R_fb @ X_CnT[:, :3]
+        p_WT = p_fb + R_fb @ X_CnT[:, 3]
+        p_FT[:] = R_WF.T @ (p_WT - p_WF)  # where T is on the flange body, for pressing on through a hold
+        J_Cn = np.empty((6, n))
+        if has_J:
+            J_Cn[:, :] = J_in
+        else:
+            _point_jacobian(J_F, p_Cn - p_WF, J_Cn)
+        # Jacobian of T's origin (fixed to the endpoint's body): v_T = v_Cn + ω × p_CnT = v_Cn − p_CnT × ω.
+        p_CnT = p_WT - p_fb
+        J_T = J_Cn.copy()
+        for c in range(n):
+            w0, w1, w2 = J_Cn[0, c], J_Cn[1, c], J_Cn[2, c]
+            J_T[3, c] -= p_CnT[1] * w2 - p_CnT[2] * w1
+            J_T[4, c] -= p_CnT[2] * w0 - p_CnT[0] * w2
+            J_T[5, c] -= p_CnT[0] * w1 - p_CnT[1] * w0
+        # Everything below in T_desired axes.
+        V_T = np.empty(6)
+        _in_frame(R_TdW, J_T @ v, V_T, False)
+        V_des = np.empty(6)
+        _in_frame(R_TdW, V_des_W, V_des, False)
+        e_W = np.empty(6)
+        _rotation_vector(X_WTd[:, :3] @ R_WT.T, e_W[:3])
+        e_W[3:] = X_WTd[:, 3] - p_WT
+        e_X = np.empty(6)
+        _in_frame(R_TdW, e_W, e_X, False)
+        # The wrench on the link about T's origin (m_T = m_Cn − p_CnT × f), then the press: its negative.
+        f0, f1, f2 = F_W[3], F_W[4], F_W[5]
+        F_T = np.empty(6)
+        F_T[0] = F_W[0] - (p_CnT[1] * f2 - p_CnT[2] * f1)
+        F_T[1] = F_W[1] - (p_CnT[2] * f0 - p_CnT[0] * f2)
+        F_T[2] = F_W[2] - (p_CnT[0] * f1 - p_CnT[1] * f0)
+        F_T[3], F_T[4], F_T[5] = f0, f1, f2
+        F_on = np.empty(6)
+        _in_frame(R_TdW, F_T, F_on, False)
+        W = np.empty(6)
+        for k in range(6):
+            e_F = F_des[k] + F_on[k]  # F_desired − F_press, F_press = −F_on
+            if not saturated:
+                limit = gains6[4, k]
+                I_m[k] = min(max(I_m[k] + gains6[1, k] * e_X[k] * period, -limit), limit)
+                I_f[k] = min(max(I_f[k] + ki_force * e_F * period, -limit), limit)
+            I_m[k] *= 1.0 - S[k]
+            I_f[k] *= S[k]
+            W_m = gains6[0, k] * e_X[k] + I_m[k] + gains6[2, k] * (V_des[k] - V_T[k])
+            W_f = F_des[k] + kf * e_F + I_f[k] - gains6[3, k] * V_T[k]
+            W[k] = S[k] * W_f + (1.0 - S[k]) * W_m
+        W_W = np.empty(6)
+        _in_frame(R_TdW, W, W_W, True)
+        tau += J_T.T @ W_W
+        if null_damping > 0.0:
+            # Damping in the null space of J_WTᵀ (empty for a 6-DoF arm away from singularities).
+            N = np.eye(n) - J_T.T @ np.linalg.solve(J_T @ J_T.T + 1e-6 * np.eye(6), J_T)
+            tau -= N @ (null_damping * v)
+        if damping_rate > 0.0:
+            for c in range(n):
+                tau[c] -= damping_rate * mass_diagonal[c] * v[c]
+    for c in range(n):
+        tau_out[c] = min(max(tau[c], -effort[c]), effort[c])
 
 
 class HybridPositionForceController(LeafSystem):

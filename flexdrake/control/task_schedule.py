@@ -3,15 +3,18 @@
 A schedule is a start pose of the task frame and a list of `TaskPhase`s. Each phase moves the desired
 task-frame origin to `position` (world, m) with a smooth (minimum-jerk) profile over `duration`, ramps the desired
 press wrench to `wrench_T` over `force_ramp`, and selects which axes are force-controlled. The orientation of T
-stays that of the start pose. `TaskScheduleSource` evaluates it at the context time; its outputs match the inputs
+is the start pose's unless a phase gives `rpy_WT`: then it turns from the previous orientation to that one about a
+fixed axis, with the phase's profile (a pivot about T's origin when the position is kept, e.g. reorienting the arm
+while the tip stays in contact). `TaskScheduleSource` evaluates it at the context time; its outputs match the inputs
 of `HybridPositionForceController`.
 """
 
 import dataclasses as dc
 
 import numpy as np
+from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.common.value import AbstractValue, Value
-from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.framework import BasicVector, Context, LeafSystem, ValueProducer
 
 __all__ = ["TaskPhase", "TaskSchedule", "TaskScheduleSource"]
@@ -35,6 +38,9 @@ class TaskPhase:
     """Force-controlled axes [rx, ry, rz, x, y, z] of T during the phase."""
     profile: str = "min_jerk"
     """Position profile: "min_jerk" (rest to rest) or "linear" (constant speed, e.g. a slide)."""
+    rpy_WT: list[float] | None = None
+    """Desired orientation of T in world at the end of the phase, roll-pitch-yaw (rad); None keeps the previous one.
+    The rotation between the two is about one fixed axis, timed by `profile` like the position."""
 
 
 @dc.dataclass
@@ -57,6 +63,10 @@ class TaskSchedule:
                 raise ValueError(f"{where}: duration={phase.duration!r}; expected > 0 (s)")
             if phase.position is not None and len(phase.position) != 3:
                 raise ValueError(f"{where}: position={phase.position!r}; expected 3 numbers (m)")
+            if phase.rpy_WT is not None and (
+                len(phase.rpy_WT) != 3 or not np.all(np.isfinite(np.asarray(phase.rpy_WT, dtype=float)))
+            ):
+                raise ValueError(f"{where}: rpy_WT={phase.rpy_WT!r}; expected 3 finite angles (rad) or null")
             if len(phase.wrench_T) != 6 or len(phase.force_axes) != 6:
                 raise ValueError(f"{where}: wrench_T and force_axes need 6 entries [rx, ry, rz, x, y, z]")
             if phase.profile not in ("min_jerk", "linear"):
@@ -87,6 +97,17 @@ class TaskSchedule:
         ends = np.cumsum([p.duration for p in self.phases])
         return int(min(np.searchsorted(ends, t, side="right"), len(self.phases) - 1))
 
+    @staticmethod
+    def _profile(phase: TaskPhase, tau: float) -> tuple[float, float]:
+        """(s, ds/dt) of `phase`'s profile at normalised time τ ∈ [0, 1]."""
+        inside = 0.0 <= tau < 1.0  # the phase starting at t has its velocity at t (no zero sample there)
+        if phase.profile == "linear":
+            return tau, (1.0 / phase.duration if inside else 0.0)
+        # minimum jerk: s(τ) = 10τ³ − 15τ⁴ + 6τ⁵
+        return tau**3 * (10 - 15 * tau + 6 * tau * tau), (
+            30 * tau * tau * (1 - tau) ** 2 / phase.duration if inside else 0.0
+        )
+
     def evaluate(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(p_WT (3), v_WT (3), wrench_T (6), force_axes (6)) at time t."""
         p = np.asarray(self.start_position, dtype=float)
@@ -98,12 +119,7 @@ class TaskSchedule:
             last = k == len(self.phases) - 1
             if t < t0 + phase.duration or last:
                 tau = float(np.clip((t - t0) / phase.duration, 0.0, 1.0))
-                inside = 0.0 <= tau < 1.0  # the phase starting at t has its velocity at t (no zero sample there)
-                if phase.profile == "linear":
-                    s, ds = tau, (1.0 / phase.duration if inside else 0.0)
-                else:  # minimum jerk: s(τ) = 10τ³ − 15τ⁴ + 6τ⁵
-                    s = tau**3 * (10 - 15 * tau + 6 * tau * tau)
-                    ds = 30 * tau * tau * (1 - tau) ** 2 / phase.duration if inside else 0.0
+                s, ds = self._profile(phase, tau)
                 ramp = 1.0 if phase.force_ramp == 0 else float(np.clip((t - t0) / phase.force_ramp, 0.0, 1.0))
                 return (
                     p + s * (target - p),
@@ -113,6 +129,20 @@ class TaskSchedule:
                 )
             p, wrench, t0 = target, w_target, t0 + phase.duration
         return p, np.zeros(3), wrench, np.zeros(6)
+
+    def orientation(self, t: float) -> tuple[RotationMatrix, np.ndarray]:
+        """(R_WT, w_WT (3, rad/s)): T's desired orientation in world and its angular velocity at time t."""
+        R = RollPitchYaw(self.rpy_WT).ToRotationMatrix()
+        t0 = 0.0
+        for k, phase in enumerate(self.phases):
+            target = R if phase.rpy_WT is None else RollPitchYaw(phase.rpy_WT).ToRotationMatrix()
+            if t < t0 + phase.duration or k == len(self.phases) - 1:
+                s, ds = self._profile(phase, float(np.clip((t - t0) / phase.duration, 0.0, 1.0)))
+                turn = (R.inverse() @ target).ToAngleAxis()  # in the previous orientation's axes
+                axis_W = R.matrix() @ turn.axis()
+                return R @ RotationMatrix(AngleAxis(s * turn.angle(), turn.axis())), ds * turn.angle() * axis_W
+            R, t0 = target, t0 + phase.duration
+        return R, np.zeros(3)
 
 
 class TaskScheduleSource(LeafSystem):
@@ -135,13 +165,14 @@ class TaskScheduleSource(LeafSystem):
             raise ValueError("TaskScheduleSource: schedule.phases is empty; expected at least one phase")
         schedule.validate()
         self._schedule = schedule
-        self._R_WT = RollPitchYaw(schedule.rpy_WT).ToRotationMatrix()
         # One evaluation per time serves all four outputs.
         self._cache = self.DeclareCacheEntry(
             "setpoints",
             ValueProducer(
-                allocate=lambda: AbstractValue.Make((np.zeros(3), np.zeros(3), np.zeros(6), np.zeros(6))),
-                calc=lambda c, value: value.set_value(self._schedule.evaluate(c.get_time())),
+                allocate=lambda: AbstractValue.Make((np.zeros(3), np.zeros(3), np.zeros(6), np.zeros(6), None, None)),
+                calc=lambda c, value: value.set_value(
+                    self._schedule.evaluate(c.get_time()) + self._schedule.orientation(c.get_time())
+                ),
             ),
             prerequisites_of_calc={self.time_ticket()},
         )
@@ -149,13 +180,13 @@ class TaskScheduleSource(LeafSystem):
         self.DeclareAbstractOutputPort(
             "X_WT_desired",
             lambda: Value(RigidTransform()),
-            lambda c, out: out.set_value(RigidTransform(self._R_WT, self._eval(c)[0])),
+            lambda c, out: out.set_value(RigidTransform(self._eval(c)[4], self._eval(c)[0])),
             prerequisites_of_calc=time,
         )
         self.DeclareVectorOutputPort(
             "V_WT_desired",
             6,
-            lambda c, out: out.SetFromVector(np.concatenate([np.zeros(3), self._eval(c)[1]])),
+            lambda c, out: out.SetFromVector(np.concatenate([self._eval(c)[5], self._eval(c)[1]])),
             prerequisites_of_calc=time,
         )
         self.DeclareVectorOutputPort(
@@ -175,5 +206,5 @@ class TaskScheduleSource(LeafSystem):
     def schedule(self) -> TaskSchedule:
         return self._schedule
 
-    def _eval(self, context: Context) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def _eval(self, context: Context) -> tuple:
         return self._cache.Eval(context)

@@ -1,13 +1,18 @@
 """The single-sample estimate as one compiled (numba) kernel: the hot path of the Drake systems.
 
-It computes exactly what `LinkEstimator.estimate` computes for one sample in the common case (series order, every
-station usable, consistent readings, a bend the series holds), from the constant matrices the numpy estimator
-builds at construction (`LinkEstimator._kernel_constants`), so there is one set of equations with two evaluations:
-the numpy one (the reference, batched) and this one (one sample, no numpy call overhead). Anything else, it hands
-back to the numpy path (`status` 1). `tests/core/test_packed_kernel.py` holds the two equal.
+It computes exactly what `LinkEstimator.estimate` computes for one sample in the common cases (series order,
+every reading finite and in range, a bend the series holds), from the constant matrices the numpy estimator builds
+at construction (`LinkEstimator._kernel_constants`), so there is one set of equations with two evaluations: the
+numpy one (the reference, batched) and this one (one sample, no numpy call overhead). The common cases include a
+moving arm's: the body-force model of a clamp that accelerates and rotates (docs/math.md section 3.8: the uniform
+part as gravity g − a_C0, the rotational part by the numpy path's own quadrature on the estimated shape), and
+readings that fail the consistency test (section 3.7), which are re-fitted without the one station that explains
+them (the numpy path's pattern matrices) or declared invalid. Anything else (a dropped or over-range reading, a
+non-finite tare difference, a bend beyond the series' limit) it hands back to the numpy path (`status` GENERAL).
+`tests/core/test_packed_kernel.py` holds the two equal.
 
 Compiled with `cache=True` (the machine code is kept in `__pycache__`, so a process does not recompile); the
-kernel closes over no array, as caching requires.
+kernels close over no array, as caching requires.
 """
 
 from __future__ import annotations
@@ -21,7 +26,8 @@ __all__ = ["GENERAL", "INVALID", "OK", "estimate_one"]
 
 OK, GENERAL, INVALID = 0, 1, 2
 """Kernel status: the packed estimate is valid; the sample needs the numpy path (non-finite or over-range
-readings, an inconsistent reading, a bend beyond the series' limit); the sample is invalid."""
+readings, a bend beyond the series' limit); the sample is invalid (including readings that fail the consistency
+test and that no single station explains)."""
 
 
 @numba.njit(cache=True, fastmath=False)
@@ -48,17 +54,65 @@ def _rotation_from_vector(phi: np.ndarray, out: np.ndarray) -> None:
 
 
 @numba.njit(cache=True)
+def _fit(strains: np.ndarray, fit_T: np.ndarray, a: np.ndarray) -> None:
+    """a (M,) ← strains (3 N_e,) @ fit_T (3 N_e, M): `CurvatureFit.fit` for one station pattern."""
+    M = fit_T.shape[1]
+    for m in range(M):
+        a[m] = 0.0
+    for j in range(strains.shape[0]):
+        e = strains[j]
+        for m in range(M):
+            a[m] += e * fit_T[j, m]
+
+
+@numba.njit(cache=True)
+def _residual_ratio(
+    strains: np.ndarray,
+    a: np.ndarray,
+    reconstruction: np.ndarray,
+    skip: int,
+    sizes: np.ndarray,
+    chi2_table: np.ndarray,
+    strain_noise: float,
+) -> float:
+    """`CurvatureFit.residual_ratio` for one sample: every station used but `skip` (−1: none); max over the
+    components k of χ²_k / c(dof_k), components without redundancy (dof_k ≤ 0) contributing 0."""
+    n3 = strains.shape[0]
+    M = a.shape[0]
+    chi2 = np.zeros(3)
+    for j in range(n3):
+        if j // 3 == skip:
+            continue
+        predicted = 0.0
+        for m in range(M):
+            predicted += a[m] * reconstruction[m, j]
+        r = strains[j] - predicted
+        chi2[j % 3] += r * r
+    used = n3 // 3 - (1 if skip >= 0 else 0)
+    ratio = 0.0
+    for k in range(3):
+        dof = used - sizes[k]
+        if dof > 0:
+            ratio = max(ratio, chi2[k] / (strain_noise * strain_noise) / chi2_table[dof])
+    return ratio
+
+
+@numba.njit(cache=True)
 def estimate_one(
     strains: np.ndarray,
     gravity: np.ndarray,
     tare: np.ndarray,
+    motion: np.ndarray,
     mode: int,
     saturation: float,
     fit_T: np.ndarray,
     reconstruction: np.ndarray,
-    chi2_limits: np.ndarray,
+    sizes: np.ndarray,
+    chi2_table: np.ndarray,
     strain_noise: float,
     test_consistency: bool,
+    isolation_T: np.ndarray,
+    isolation_ok: np.ndarray,
     theta_map: np.ndarray,
     series_power: float,
     series_coef: float,
@@ -74,16 +128,22 @@ def estimate_one(
     axial_weight: float,
     length: float,
     reach: float,
+    motion_W: np.ndarray,
+    motion_const: np.ndarray,
+    motion_weights: np.ndarray,
     out: np.ndarray,
 ) -> tuple[int, float, float]:
     """One sample: `out` (24,) ← [p_C0Cno (3), R_C0Cn row-major (9), F_Cno_Cn (6), F_Cno_C0 (6)].
 
     Args:
-        strains (3 N_e,), gravity (3,) in {C0} (mode 2), tare (3 N_e,) (mode 1); mode 0 none, 1 tare, 2 model;
+        strains (3 N_e,), gravity (3,) in {C0} (mode 2), tare (3 N_e,) (mode 1); motion: the clamp's motion
+        [a_C0, ω, α] in {C0} (9,) (mode 2), or empty for a clamp at rest; mode 0 none, 1 tare, 2 model;
         saturation: full scale (strain), or inf; reach: the farthest a valid tip may lie from the clamp (m; inf
-        for first order); the rest: `LinkEstimator._kernel_constants`.
+        for first order); motion_W, motion_const, motion_weights: the body-force quadrature (its nodes'
+        position forms and weights), needed with a motion only; the rest: `LinkEstimator._kernel_constants`.
     Returns:
-        (status, residual ratio, series error estimate (m)).
+        (status, residual ratio, series error estimate (m)); the ratio is that of the fit on every station (the
+        numpy path's `residual_ratio`, taken before any station is isolated).
     """
     n3 = strains.shape[0]
     N = n3 // 3
@@ -91,26 +151,33 @@ def estimate_one(
         if not (abs(strains[j]) < saturation):  # NaN, ±inf or over range: the numpy path drops the station
             return GENERAL, 0.0, 0.0
     M = fit_T.shape[1]
-    a = np.zeros(M)
-    for j in range(n3):
-        e = strains[j]
-        for m in range(M):
-            a[m] += e * fit_T[j, m]
-    # The readings' consistency test (every station used: fixed degrees of freedom per component).
+    a = np.empty(M)
+    _fit(strains, fit_T, a)
+    # The readings' consistency test; an inconsistent sample is re-fitted without the one station that explains
+    # it (`LinkEstimator._isolate_station`), else invalid.
     ratio = 0.0
+    skip = -1
     if test_consistency:
-        chi2 = np.zeros(3)
-        for j in range(n3):
-            predicted = 0.0
-            for m in range(M):
-                predicted += a[m] * reconstruction[m, j]
-            r = strains[j] - predicted
-            chi2[j % 3] += r * r
-        for k in range(3):
-            if chi2_limits[k] > 0.0:
-                ratio = max(ratio, chi2[k] / (strain_noise * strain_noise) / chi2_limits[k])
+        ratio = _residual_ratio(strains, a, reconstruction, -1, sizes, chi2_table, strain_noise)
         if ratio > 1.0:
-            return GENERAL, ratio, 0.0
+            largest = max(sizes[0], max(sizes[1], sizes[2]))
+            if N - 1 <= largest:  # no redundancy left to confirm a re-fit
+                return INVALID, ratio, 0.0
+            candidate = np.empty(M)
+            found = 0
+            for j in range(N):
+                if not isolation_ok[j]:  # too few or too ill-conditioned stations without j: no fit
+                    continue
+                _fit(strains, isolation_T[j], candidate)
+                if _residual_ratio(strains, candidate, reconstruction, j, sizes, chi2_table, strain_noise) <= 1.0:
+                    found += 1
+                    skip = j
+                    for m in range(M):
+                        a[m] = candidate[m]
+                    if found > 1:  # ambiguous
+                        return INVALID, ratio, 0.0
+            if found != 1:
+                return INVALID, ratio, 0.0
     # Truncation error estimate of the series: L θ^p / c with θ the largest |Θ| at the stations and the tip.
     P = theta_map.shape[1] // 3
     theta2 = 0.0
@@ -159,9 +226,14 @@ def estimate_one(
             if not math.isfinite(delta[j]):
                 return GENERAL, ratio, series_error
     elif mode == 2:
+        moving = motion.shape[0] == 9
         for c in range(3):
             if not math.isfinite(gravity[c]):
                 return INVALID, ratio, series_error
+        if moving:
+            for c in range(9):
+                if not math.isfinite(motion[c]):
+                    return INVALID, ratio, series_error
         Ki = integ_W.shape[1]
         int_p = integ_const.copy()
         for f in range(F):
@@ -169,22 +241,67 @@ def estimate_one(
             if v != 0.0:
                 for k in range(Ki):
                     int_p[k] += v * integ_W[f, k]
-        qg0, qg1, qg2 = mass_per_length * gravity[0], mass_per_length * gravity[1], mass_per_length * gravity[2]
+        # The uniform load q (g − a_C0): the self-weight term with that gravity (EndpointWrenchSolver.
+        # self_weight_strains).
+        g0, g1, g2 = gravity[0], gravity[1], gravity[2]
+        if moving:
+            g0, g1, g2 = g0 - motion[0], g1 - motion[1], g2 - motion[2]
+        qg0, qg1, qg2 = mass_per_length * g0, mass_per_length * g1, mass_per_length * g2
+        body = np.empty((N, 3))  # the body-force moment at each station, in {C0}
         for i in range(N):
             l0 = int_p[3 * i] - arm[i] * p[i, 0]
             l1 = int_p[3 * i + 1] - arm[i] * p[i, 1]
             l2 = int_p[3 * i + 2] - arm[i] * p[i, 2]
-            m0 = l1 * qg2 - l2 * qg1  # lever × (q g), in {C0}
-            m1 = l2 * qg0 - l0 * qg2
-            m2 = l0 * qg1 - l1 * qg0
+            body[i, 0] = l1 * qg2 - l2 * qg1  # lever × (q g), in {C0}
+            body[i, 1] = l2 * qg0 - l0 * qg2
+            body[i, 2] = l0 * qg1 - l1 * qg0
+        if moving:
+            # The rotational part: −q Σ_k W[i, k] (p_k − p_i) × (α × p_k + ω × (ω × p_k)) over the quadrature's
+            # nodes on the estimated shape (EndpointWrenchSolver.rotating_frame_strains).
+            w0, w1, w2 = motion[3], motion[4], motion[5]
+            al0, al1, al2 = motion[6], motion[7], motion[8]
+            ww = w0 * w0 + w1 * w1 + w2 * w2
+            Km = motion_W.shape[1]
+            pm = motion_const.copy()
+            for f in range(F):
+                v = features[f]
+                if v != 0.0:
+                    for k in range(Km):
+                        pm[k] += v * motion_W[f, k]
+            nodes = Km // 3
+            acc = np.empty((nodes, 3))
+            for k in range(nodes):
+                x0, x1, x2 = pm[3 * k], pm[3 * k + 1], pm[3 * k + 2]
+                wp = w0 * x0 + w1 * x1 + w2 * x2
+                acc[k, 0] = (al1 * x2 - al2 * x1) + w0 * wp - ww * x0
+                acc[k, 1] = (al2 * x0 - al0 * x2) + w1 * wp - ww * x1
+                acc[k, 2] = (al0 * x1 - al1 * x0) + w2 * wp - ww * x2
+            for i in range(N):
+                m0 = m1 = m2 = 0.0
+                for k in range(nodes):
+                    w = motion_weights[i, k]
+                    if w != 0.0:
+                        d0, d1, d2 = pm[3 * k] - p[i, 0], pm[3 * k + 1] - p[i, 1], pm[3 * k + 2] - p[i, 2]
+                        m0 += w * (d1 * acc[k, 2] - d2 * acc[k, 1])
+                        m1 += w * (d2 * acc[k, 0] - d0 * acc[k, 2])
+                        m2 += w * (d0 * acc[k, 1] - d1 * acc[k, 0])
+                body[i, 0] -= mass_per_length * m0
+                body[i, 1] -= mass_per_length * m1
+                body[i, 2] -= mass_per_length * m2
+        for i in range(N):
             for c in range(3):  # R_iᵀ m, per channel over C_e
-                delta[3 * i + c] -= (R[i, 0, c] * m0 + R[i, 1, c] * m1 + R[i, 2, c] * m2) * inv_ce[c]
-    # The wrench: equilibrated normal equations (CsᵀCs + ridge [+ axial prior]) x = Csᵀ Δε, F = scale x.
+                delta[3 * i + c] -= (R[i, 0, c] * body[i, 0] + R[i, 1, c] * body[i, 1] + R[i, 2, c] * body[i, 2]) * (
+                    inv_ce[c]
+                )
+    # The wrench: equilibrated normal equations (CsᵀCs + ridge [+ axial prior]) x = Csᵀ Δε, F = scale x, over the
+    # stations used (an isolated station carries no weight).
     n = N  # the tip's evaluation index
     A = np.zeros((6, 6))
     b = np.zeros(6)
     row = np.empty(6)
     for i in range(N):
+        if i == skip:
+            continue
         r0, r1, r2 = p[n, 0] - p[i, 0], p[n, 1] - p[i, 1], p[n, 2] - p[i, 2]
         for c in range(3):  # channel c of station i: (R_iᵀ column c) · [I | [r]×] / C_e, scaled
             u0, u1, u2 = R[i, 0, c] * inv_ce[c], R[i, 1, c] * inv_ce[c], R[i, 2, c] * inv_ce[c]

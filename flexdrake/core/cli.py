@@ -4,6 +4,7 @@
                        [--selfweight none|tare|model] [--tare-rows K]
                        [--axial-force-prior SIGMA_N|none] [--strain-noise SIGMA_EPS]
                        [--series-error-limit METRES|none] [--false-alarm-rate RATE|none] [--with-std]
+                       [--inertia none|imu] [--alpha-time-constant S]
     flexdrake demo
 
 The defaults are `EstimatorConfig()`'s, flexdrake's one set of defaults (self-weight modelled from g_x, g_y, g_z;
@@ -16,6 +17,9 @@ its folder (through a symbolic link: the link's target's folder) and renamed int
 or interrupted run (Ctrl-C, SIGTERM) leaves a previous result intact and no temporary file; devices and FIFOs
 (`-o /dev/null`, `-o /dev/stdout`) are written directly (`flexdrake.core.atomic_output`). Every error is one line on
 standard error and exit status 2.
+`--inertia imu` removes the link's inertial loads on a moving arm (the body-force model, docs/math.md section 3.8)
+with the motion of the clamp read from an IMU at C0 in the log (columns acc_x.. and gyro_x..); the station's other
+source, the arm's joint states, needs the arm's kinematic model and is not offered here.
 The axial force F_x is poorly observable from bending and torsion gauges (docs/math.md section 3): `--with-std` adds
 each {C0} wrench component's σ for the gauges' noise, and `--axial-force-prior` stops F_x from being amplified noise.
 """
@@ -34,6 +38,8 @@ from flexdrake.core.atomic_output import atomic_text_output
 from flexdrake.core.estimator import LinkEstimator
 from flexdrake.core.estimator_config import ORDERS, SELFWEIGHT_MODES, EstimatorConfig
 from flexdrake.core.gauge_log import (
+    MAX_ACCELERATION,
+    MAX_ANGULAR_RATE,
     MAX_GRAVITY,
     MAX_STRAIN,
     OUTPUT_COLUMNS,
@@ -57,12 +63,67 @@ input (comma-separated, UTF-8, a header row naming each column once):
                      |eps| > {MAX_STRAIN:g} is a missing reading: that station is dropped for the row
   g_x, g_y, g_z      gravity in {{C0}} (m/s²) for --selfweight model: a row whose gravity is
                      missing, not finite or |g| > {MAX_GRAVITY:g} m/s² is estimated as valid = 0
+  acc_x, acc_y, acc_z, gyro_x, gyro_y, gyro_z
+                     for --inertia imu: an IMU at the clamp, at C0 in {{C0}} axes: the accelerometer's
+                     specific force a − g (m/s²; +9.81 up at rest) and the angular velocity (rad/s);
+                     t is then required and must increase (α is the filtered difference of ω over t);
+                     the accelerometer carries gravity, so g_x, g_y, g_z are not needed (and not
+                     used). A row with a missing, non-finite or implausible reading (|acc| >
+                     {MAX_ACCELERATION:g} m/s², |gyro| > {MAX_ANGULAR_RATE:g} rad/s) is estimated as valid = 0
 Malformed files (a column given twice, a missing column, another delimiter, a cell that is not a number, a
 non-finite t, a row of the wrong length, no data rows) are errors: one line naming the file, row and column,
 exit status 2, and nothing written."""
 
 
 _DEFAULTS = EstimatorConfig()
+ALPHA_TIME_CONSTANT = 0.005
+"""s: the low-pass on dω/dt, as the station's `ClampMotionFromImu`."""
+
+
+class _ImuMotion:
+    """The clamp's motion [a_C0, ω, α] of each row from the log's IMU columns, streamed chunk by chunk.
+
+    a_C0 is the accelerometer's specific force m = a − g with gravity 0 given to the estimator, so that the body
+    force q (g − a_C0) is −q m, exactly the estimator's g_C0 − (m + g_C0) of the station; α is the difference of ω
+    between consecutive rows over their t, low-passed (first order, time constant τ; gain 1 − exp(−Δt/τ) per row),
+    0 at the first row and after a row without a usable ω (the filter restarts)."""
+
+    def __init__(self, path: str, time_constant: float) -> None:
+        if not (np.isfinite(time_constant) and time_constant >= 0):
+            raise GaugeLogError(f"--alpha-time-constant {time_constant!r}; expected a time >= 0 (s)")
+        self._path = path
+        self._tau = time_constant
+        self._previous: tuple[int, float, np.ndarray] | None = None  # (row, t, ω) of the last row with a usable ω
+        self._last: tuple[int, float] | None = None  # (row, t) of the last row
+        self._alpha = np.zeros(3)
+
+    def motion(self, chunk: GaugeLogChunk) -> np.ndarray:
+        """(T, 9): [a_C0, ω, α] per row, NaN where a reading is missing; GaugeLogError if t does not increase."""
+        t, m, omega, rows = chunk.t, chunk.specific_force, chunk.angular_velocity, chunk.row_numbers
+        out = np.empty((t.size, 9))
+        out[:, :3] = m
+        out[:, 3:6] = omega
+        usable = np.all(np.isfinite(omega), axis=1)
+        for k in range(t.size):
+            if self._last is not None and not t[k] > self._last[1]:
+                raise GaugeLogError(
+                    f"{self._path}: row {rows[k]}, column 't': {float(t[k])!r} does not increase (row {self._last[0]}: "
+                    f"{self._last[1]!r}); --inertia imu differentiates the gyroscope over t"
+                )
+            self._last = (int(rows[k]), float(t[k]))
+            if not usable[k]:
+                self._previous = None
+                out[k, 6:] = np.nan
+                continue
+            if self._previous is None:
+                self._alpha = np.zeros(3)
+            else:
+                dt = t[k] - self._previous[1]
+                gain = 1.0 if self._tau == 0 else -np.expm1(-dt / self._tau)
+                self._alpha = self._alpha + gain * ((omega[k] - self._previous[2]) / dt - self._alpha)
+            self._previous = (int(rows[k]), float(t[k]), omega[k].copy())
+            out[k, 6:] = self._alpha
+        return out
 
 
 def _optional_float(text: str) -> float | None:
@@ -137,6 +198,22 @@ def _parser() -> argparse.ArgumentParser:
         "'none': no test); a flagged row is re-fitted without the one station that explains it, else valid = 0; "
         "the residual_ratio column is the test (> 1: flagged)",
     )
+    e.add_argument(
+        "--inertia",
+        choices=("none", "imu"),
+        default="none",
+        help="the clamp's motion for the body-force model: none (a link at rest, the default) or imu (the log's "
+        "acc_x.. and gyro_x.. columns; --selfweight model). The station's 'joints' source needs the arm's model: "
+        "not available here",
+    )
+    e.add_argument(
+        "--alpha-time-constant",
+        type=float,
+        default=ALPHA_TIME_CONSTANT,
+        metavar="S",
+        help=f"--inertia imu: time constant (s) of the first-order low-pass on the difference of ω that gives α "
+        f"(default: {ALPHA_TIME_CONSTANT:g}; 0: the raw difference)",
+    )
     e.add_argument("--with-std", action="store_true", help="add σ columns " + ", ".join(STD_COLUMNS) + " after valid")
     sub.add_parser("demo", help="the paper's two load cases against the exact rod: accuracy table")
     return p
@@ -177,10 +254,17 @@ def _estimate(args: argparse.Namespace) -> int:
         strain_noise=args.strain_noise,
         series_error_limit=args.series_error_limit,
         false_alarm_rate=args.false_alarm_rate,
+        inertia=args.inertia,
     )
     config.validate("flexdrake estimate: option")
     estimator = LinkEstimator.from_config(link, config)
-    chunks = read_gauge_log(args.strains, link.num_stations, need_gravity=args.selfweight == "model")
+    imu = _ImuMotion(args.strains, args.alpha_time_constant) if args.inertia == "imu" else None
+    chunks = read_gauge_log(
+        args.strains,
+        link.num_stations,
+        need_gravity=args.selfweight == "model" and imu is None,
+        need_imu=imu is not None,
+    )
     tare = None
     if args.selfweight == "tare":
         tare, chunks = _with_tare(chunks, args.tare_rows, args.strains)
@@ -192,8 +276,16 @@ def _estimate(args: argparse.Namespace) -> int:
     with atomic_text_output(args.output) as out:
         out.write(",".join(OUTPUT_COLUMNS + (STD_COLUMNS if args.with_std else ())) + "\n")  # plain names: no quoting
         for chunk in chunks:
+            if imu is None:
+                gravity, motion = chunk.gravity_C0, None
+            else:  # the accelerometer carries gravity (see _ImuMotion)
+                gravity, motion = np.zeros((chunk.t.size, 3)), imu.motion(chunk)
             est = estimator.estimate(
-                chunk.strains, gravity_C0=chunk.gravity_C0, tare_strains=tare, with_covariance=args.with_std
+                chunk.strains,
+                gravity_C0=gravity,
+                tare_strains=tare,
+                with_covariance=args.with_std,
+                clamp_motion=motion,
             )
             write_estimates(out, chunk.t, est, with_std=args.with_std)
     return 0

@@ -243,8 +243,13 @@ class LinkEstimator:
         # `shape`'s pose evaluators (series or None, exact) for the last s.
         self._shape_evaluators: tuple[bytes, typing.Callable | None, typing.Callable] | None = None
         self._kernel_constants = None if self.order == "exact" else self._make_kernel_constants()
-        self._no_tare = np.zeros(3 * self.num_stations)  # placeholders of the kernel's unused inputs
+        self._kernel_motion: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # built on first need
+        M = self.fit.num_coefficients
+        # Placeholders of the kernel's unused inputs (a clamp at rest: no motion, no quadrature).
+        self._no_tare = np.zeros(3 * self.num_stations)
         self._no_gravity = np.zeros(3)
+        self._no_motion = np.zeros(0)
+        self._no_motion_constants = (np.zeros((M + M * M, 0)), np.zeros(0), np.zeros((self.num_stations, 0)))
 
     @classmethod
     def from_config(
@@ -302,21 +307,32 @@ class LinkEstimator:
 
     def _make_kernel_constants(self) -> tuple:
         """The constant matrices of the series path, in `_packed_kernel.estimate_one`'s argument order (after the
-        sample's strains, gravity and tare)."""
-        sizes = np.asarray(self.fit.sizes)
-        dof = self.num_stations - sizes
-        limits = np.where(dof > 0, self.fit._chi2_limits(self.false_alarm_rate or 0.5)[np.clip(dof, 0, None)], 0.0)
+        sample's strains, gravity, tare and motion, before the body-force quadrature's `_kernel_motion_constants`):
+        the numpy path's own matrices, so that both evaluate one set of equations."""
+        N = self.num_stations
+        M = self.fit.num_coefficients
+        # The consistency test's re-fits without one station j (`_isolate_station`): the fit's pattern matrices.
+        isolation_T = np.zeros((N, 3 * N, M))
+        isolation_ok = np.zeros(N, dtype=bool)
+        if self.false_alarm_rate is not None and N - 1 > max(self.fit.sizes):
+            everything = (1 << N) - 1
+            for j in range(N):
+                P = self.fit._pattern_matrix(everything & ~(1 << j))
+                if P is not None:
+                    isolation_T[j], isolation_ok[j] = P.T, True
         forms = self._series._forms
         integrals = self._series._integrals
-        M = self.fit.num_coefficients
         return (
             {"none": 0, "tare": 1, "model": 2}[self.selfweight],
             np.inf if self.saturation_limit is None else self.saturation_limit,
             np.ascontiguousarray(self.fit.all_stations_matrix),
             self.fit._reconstruction,
-            np.ascontiguousarray(limits, dtype=float),
+            np.asarray(self.fit.sizes, dtype=np.int64),
+            np.ascontiguousarray(self.fit._chi2_limits(self.false_alarm_rate or 0.5), dtype=float),
             self.strain_noise,
             self.false_alarm_rate is not None,
+            isolation_T,
+            isolation_ok,
             self._theta_map,
             2.0 if self.order == "first" else 3.0,
             6.0 if self.order == "first" else 24.0,
@@ -333,6 +349,21 @@ class LinkEstimator:
             self.link.length,
             self.link.length if self.order == "second" else np.inf,  # the farthest a valid tip may lie
         )
+
+    def _kernel_motion_constants(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The body-force quadrature for `_packed_kernel.estimate_one` (built on the first sample with a motion):
+        the position forms at its nodes, (M + M², 3 K) and (3 K,), and its weights (N_e, K), taken from the numpy
+        path's `_motion_quadrature`."""
+        if self._kernel_motion is None:
+            pose, W = self._motion_quadrature()
+            forms = pose._forms
+            columns = (6 * np.arange(pose.s_eval.size)[:, None] + np.arange(3)[None, :]).ravel()  # [p] of [p; φ]
+            self._kernel_motion = (
+                np.ascontiguousarray(forms._W[:, columns]),
+                np.ascontiguousarray(forms.const[columns]),
+                np.ascontiguousarray(W),
+            )
+        return self._kernel_motion
 
     def _exact_estimator(self) -> LinkEstimator:
         """The same estimator with exact integration, for the samples whose series error is over the limit."""
@@ -447,27 +478,25 @@ class LinkEstimator:
         None if the sample is invalid; its `residual_ratio`).
 
         The same numbers as `estimate` for that sample, for callers that estimate one sample at a time (the Drake
-        system, at every gauge sample): the common case (series order, every reading finite) skips the batch
-        bookkeeping in one compiled kernel (`flexdrake.core._packed_kernel`, held equal to `estimate` by the tests);
-        any other case (non-finite or over-range readings, which need the re-fit on the usable stations; readings
-        that fail the consistency test; a bend beyond the series' limit; order="exact") goes through `estimate`.
+        systems, at every gauge sample): the common cases skip the batch bookkeeping in one compiled kernel
+        (`flexdrake.core._packed_kernel`, held equal to `estimate` by the tests): a series order with every reading
+        finite and in range, gravity alone or the body forces of a moving clamp (`clamp_motion`), readings that
+        pass the consistency test or that fail it (re-fitted without the one station that explains them, or
+        invalid). Any other case (non-finite or over-range readings, which need the re-fit on the usable stations;
+        a bend beyond the series' limit; order="exact") goes through `estimate`.
 
         Args:
             strains: (N_e, 3) or (3·N_e,), channel order of `estimate`.
-            gravity_C0, tare_strains, clamp_motion: as for `estimate`, one sample ((3,), (N_e, 3), (9,)); with a
-                clamp_motion the sample goes through `estimate` (the compiled kernel models gravity alone).
+            gravity_C0, tare_strains, clamp_motion: as for `estimate`, one sample ((3,), (N_e, 3), (9,)).
         """
-        flat = np.asarray(strains, dtype=float).reshape(1, -1)
-        if flat.shape[1] != 3 * self.num_stations:
+        flat = np.asarray(strains, dtype=float).reshape(-1)
+        if flat.shape[0] != 3 * self.num_stations:
             raise ValueError(
-                f"LinkEstimator: strains have {flat.shape[1]} entries; expected 3·N_e = {3 * self.num_stations}"
+                f"LinkEstimator: strains have {flat.shape[0]} entries; expected 3·N_e = {3 * self.num_stations}"
             )
-        flat = self._drop_over_range(flat)
-        eps = flat.reshape(1, self.num_stations, 3)
-        if clamp_motion is not None:
-            return self._estimate_packed_general(eps, gravity_C0, tare_strains, self._check_motion(clamp_motion, 1))
-        if self.order == "exact" or not np.isfinite(np.add.reduce(flat, axis=1)[0]):
-            return self._estimate_packed_general(eps, gravity_C0, tare_strains)
+        motion = None if clamp_motion is None else self._check_motion(clamp_motion, 1)
+        if self.order == "exact":
+            return self._estimate_packed_general(flat.reshape(1, -1, 3), gravity_C0, tare_strains, motion)
         if tare_strains is not None:
             tare = np.asarray(tare_strains, dtype=float).reshape(-1)
         elif self._tare is not None:
@@ -482,10 +511,16 @@ class LinkEstimator:
             gravity = np.asarray(gravity_C0, dtype=float).reshape(3)
         else:
             gravity = self._no_gravity
+        if motion is None:
+            moving, quadrature = self._no_motion, self._no_motion_constants
+        else:
+            moving, quadrature = np.array(motion[0], dtype=float), self._kernel_motion_constants()  # a (9,) copy
         out = np.empty(24)
-        status, ratio, _ = _packed_kernel.estimate_one(flat[0], gravity, tare, *self._kernel_constants, out)
-        if status == _packed_kernel.GENERAL:  # dropped or inconsistent readings, a large bend: the numpy path
-            return self._estimate_packed_general(eps, gravity_C0, tare_strains)
+        status, ratio, _ = _packed_kernel.estimate_one(
+            flat, gravity, tare, moving, *self._kernel_constants, *quadrature, out
+        )
+        if status == _packed_kernel.GENERAL:  # dropped or over-range readings, a large bend: the numpy path
+            return self._estimate_packed_general(flat.reshape(1, -1, 3), gravity_C0, tare_strains, motion)
         return (out if status == _packed_kernel.OK else None), ratio
 
     def _estimate_packed_general(
@@ -659,19 +694,24 @@ class LinkEstimator:
         if self._quad is not None:
             p_nodes, W = p[:, self._quad[0] :], self._quad[1]
         else:
-            if self._motion_quad is None:
-                # Positions are polynomials of degree ≤ 2 max(sizes) + 1 in s (second order), so the integrand,
-                # bilinear in p, has degree ≤ 4 max(sizes) + 2: 2 max(sizes) + 2 Gauss points per interval are exact.
-                nodes, Wm = _interval_quadrature(
-                    self.link.station_arc_lengths, self.link.length, 2 * max(self.fit.sizes) + 2
-                )
-                self._motion_quad = (SeriesPose(self.fit, nodes, "first" if self.order == "first" else "second"), Wm)
-            pose, W = self._motion_quad
+            pose, W = self._motion_quadrature()
             p_nodes = pose.poses(a)[0]
         eps_sw = eps_sw + self.wrench_solver.rotating_frame_strains(
             p[:, :n], R[:, :n], p_nodes, W, clamp_motion[:, 3:6], clamp_motion[:, 6:9]
         )
         return eps - eps_sw, None if all_used else use
+
+    def _motion_quadrature(self) -> tuple[SeriesPose, np.ndarray]:
+        """The series orders' body-force quadrature (built on first use): the pose evaluator at its nodes and the
+        weights (N_e, K) of ∫_{s_i}^L."""
+        if self._motion_quad is None:
+            # Positions are polynomials of degree ≤ 2 max(sizes) + 1 in s (second order), so the integrand,
+            # bilinear in p, has degree ≤ 4 max(sizes) + 2: 2 max(sizes) + 2 Gauss points per interval are exact.
+            nodes, Wm = _interval_quadrature(
+                self.link.station_arc_lengths, self.link.length, 2 * max(self.fit.sizes) + 2
+            )
+            self._motion_quad = (SeriesPose(self.fit, nodes, "first" if self.order == "first" else "second"), Wm)
+        return self._motion_quad
 
     def _check_motion(self, clamp_motion: np.ndarray | None, T: int) -> np.ndarray | None:
         """clamp_motion as a (T, 9) array (None stays None); refused unless selfweight="model"."""

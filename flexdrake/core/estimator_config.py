@@ -14,13 +14,29 @@ import math
 
 from flexdrake.core.checks import is_finite_real
 
-__all__ = ["INERTIA_SOURCES", "ORDERS", "SELFWEIGHT_MODES", "EstimatorConfig"]
+__all__ = [
+    "DYNAMICS_MODELS",
+    "INERTIA_SOURCES",
+    "MODAL_DAMPING_LAWS",
+    "ORDERS",
+    "SELFWEIGHT_MODES",
+    "WRENCH_MODELS",
+    "EstimatorConfig",
+]
 
 ORDERS = ("first", "second", "exact")
 """Pose orders: the first- and second-order series of docs/math.md section 2, or exact integration."""
 SELFWEIGHT_MODES = ("none", "tare", "model")
 INERTIA_SOURCES = ("none", "imu", "joints")
 """Where the clamp's motion comes from (`EstimatorConfig.inertia`)."""
+DYNAMICS_MODELS = ("static", "modal")
+"""How the wrench is read from the strains (`EstimatorConfig.dynamics`): as loads at rest, or through the modal
+Kalman filter of docs/math.md section 3.9."""
+WRENCH_MODELS = ("random_walk", "rate")
+"""The modal filter's model of the endpoint wrench (`EstimatorConfig.wrench_model`)."""
+MODAL_DAMPING_LAWS = ("proportional", "uniform")
+"""How the modal filter damps modes above the first (`EstimatorConfig.modal_damping`)."""
+_MAX_MODAL_MODES = 4
 """How the link's own weight is removed from the strains before the wrench (docs/math.md section 3)."""
 
 
@@ -53,6 +69,29 @@ class EstimatorConfig:
     """Where the clamp's motion for the body-force model (docs/math.md section 3.8) comes from, in the Drake systems:
     "none" (a link at rest: self-weight only), "imu" (an accelerometer and a gyroscope at the clamp) or "joints" (the
     arm's joint states through its kinematics, v̇ filtered); the core takes the motion as an argument."""
+    dynamics: str = "static"
+    """"static": the strains are read as loads at rest (with the body forces of `inertia`); "modal": a Kalman
+    filter on the link's first bending modes, driven by gravity and the clamp's motion, with the endpoint wrench as
+    a random-walk unknown input, corrects the static estimate for the link's own vibration (docs/math.md section
+    3.9; `flexdrake.core.modal_observer`, the Drake system `flexdrake.systems.dynamic_link_estimator`)."""
+    modal_modes: int = 2
+    """"modal": bending modes per plane in the filter (1 to 4; clamped-free modes of the uniform link: 12.4, 77.4,
+    217, 425 Hz for the paper's link)."""
+    modal_damping_ratio: float = 0.03
+    """"modal": damping ratio ζ₁ of the first bending mode (dimensionless)."""
+    modal_damping: str = "proportional"
+    """"modal": damping of the higher modes: "proportional" (stiffness-proportional, ζ_k = ζ₁ ω_k/ω₁, as the
+    simulated link's joint damping) or "uniform" (ζ_k = ζ₁)."""
+    force_random_walk: float = 100.0
+    """"modal": how fast the filter lets the endpoint wrench change: the random-walk rate of the force (N/√s) with
+    wrench_model "random_walk", of its rate (N/s/√s) with "rate"; moments take it × L. Larger follows steps
+    faster and passes more gauge noise (docs/math.md section 3.9)."""
+    wrench_model: str = "rate"
+    """"modal": the endpoint wrench's model in the filter: "random_walk" (`force_random_walk` in N/√s) or "rate"
+    (a random walk of its rate, `force_random_walk` in N/s/√s: ramps are followed without lag)."""
+    modal_acceleration_noise: float = 0.01
+    """"modal": white acceleration noise (m/s² per √Hz) spread uniformly along the link, the filter's allowance for
+    what its modal model misses (unmodelled loads, the clamp motion's errors)."""
 
     def validate(self, where: str = "EstimatorConfig") -> None:
         """Raises ValueError naming `where`.key, the value and what was expected."""
@@ -62,6 +101,27 @@ class EstimatorConfig:
             raise ValueError(f"{where}.selfweight={self.selfweight!r}; expected one of {list(SELFWEIGHT_MODES)}")
         if self.inertia not in INERTIA_SOURCES:
             raise ValueError(f"{where}.inertia={self.inertia!r}; expected one of {list(INERTIA_SOURCES)}")
+        if self.dynamics not in DYNAMICS_MODELS:
+            raise ValueError(f"{where}.dynamics={self.dynamics!r}; expected one of {list(DYNAMICS_MODELS)}")
+        if self.dynamics == "modal" and self.selfweight != "model":
+            raise ValueError(
+                f"{where}.dynamics='modal' needs selfweight='model' (the filter models gravity), not "
+                f"{self.selfweight!r}"
+            )
+        if self.modal_damping not in MODAL_DAMPING_LAWS:
+            raise ValueError(
+                f"{where}.modal_damping={self.modal_damping!r}; expected one of {list(MODAL_DAMPING_LAWS)}"
+            )
+        if self.wrench_model not in WRENCH_MODELS:
+            raise ValueError(f"{where}.wrench_model={self.wrench_model!r}; expected one of {list(WRENCH_MODELS)}")
+        modes = self.modal_modes
+        if isinstance(modes, bool) or not isinstance(modes, int) or not 1 <= modes <= _MAX_MODAL_MODES:
+            raise ValueError(f"{where}.modal_modes={modes!r}; expected an integer from 1 to {_MAX_MODAL_MODES}")
+        for key in ("modal_damping_ratio", "force_random_walk", "modal_acceleration_noise"):
+            value = getattr(self, key)
+            if not (is_finite_real(value) and value >= 0) or (key != "modal_acceleration_noise" and value == 0):
+                expected = "a finite number >= 0" if key == "modal_acceleration_noise" else "a finite positive number"
+                raise ValueError(f"{where}.{key}={value!r}; expected {expected}")
         if self.inertia != "none" and self.selfweight != "model":
             raise ValueError(
                 f"{where}.inertia={self.inertia!r} needs selfweight='model' (the body-force model), not "

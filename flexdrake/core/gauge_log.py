@@ -3,8 +3,11 @@
 Input: comma-separated, UTF-8 (a byte-order mark is ignored), any line endings; a header row naming each column
 once; an optional column `t` (s, finite, copied as it is); the strain columns `eps_alpha_i, eps_y_i, eps_z_i` for
 stations i = 1..N_e in the order of the link's `gauge_positions` (dimensionless strain); optionally `g_x, g_y, g_z`
-(gravity in m/s², expressed in {C0}). Empty or NaN cells are missing readings, and so are readings no gauge or
-accelerometer could give (|ε| > `MAX_STRAIN`, |g| > `MAX_GRAVITY`, ±inf). Other columns are ignored.
+(gravity in m/s², expressed in {C0}); optionally (`need_imu`) an IMU at the clamp, `acc_x, acc_y, acc_z` (the
+accelerometer's specific force a − g, m/s²) and `gyro_x, gyro_y, gyro_z` (angular velocity, rad/s), both at C0 in
+{C0} axes. Empty or NaN cells are missing readings, and so are readings no gauge or accelerometer could give
+(|ε| > `MAX_STRAIN`, |g| > `MAX_GRAVITY`, |acc| > `MAX_ACCELERATION`, |gyro| > `MAX_ANGULAR_RATE`, ±inf). Other
+columns are ignored.
 
 Output: one row per input row with the columns of `OUTPUT_COLUMNS`; wrenches in the papers' [force, moment] order
 (the wrench applied by the environment on the link at the endpoint, moment about the endpoint).
@@ -30,6 +33,9 @@ from flexdrake.core.estimator import LinkEstimate
 from flexdrake.core.spatial import quaternion_from_rotation, wrench_to_paper_order
 
 __all__ = [
+    "IMU_COLUMNS",
+    "MAX_ACCELERATION",
+    "MAX_ANGULAR_RATE",
     "MAX_GRAVITY",
     "MAX_STRAIN",
     "OUTPUT_COLUMNS",
@@ -72,9 +78,17 @@ stays far below. A row beyond it (or with a missing or non-finite component) has
 MAX_STRAIN = 0.05
 """Largest plausible strain magnitude (5 %): beyond a foil gauge's range (typically ±3 %) and any elastic link
 (metals yield below 1 %). A reading beyond it (or ±inf) is a missing reading; a log in µε reads as all missing."""
+MAX_ACCELERATION = 500.0
+"""Largest plausible accelerometer reading |a − g| (m/s², 51 g): beyond the range of the MEMS parts used on robots
+(±16 g to ±40 g). A row beyond it (or with a missing or non-finite component) has no usable specific force."""
+MAX_ANGULAR_RATE = 100.0
+"""Largest plausible gyroscope reading |ω| (rad/s, 5700 °/s): beyond any MEMS gyroscope's range (±2000 °/s is
+common); a row beyond it has no usable angular velocity."""
+IMU_COLUMNS = ("acc_x", "acc_y", "acc_z", "gyro_x", "gyro_y", "gyro_z")
+"""The IMU's columns (`need_imu`): specific force (m/s²) and angular velocity (rad/s), at C0 in {C0} axes."""
 _CHANNELS = ("alpha", "y", "z")
 _STRAIN_COLUMN = re.compile(r"^eps_(alpha|y|z)_(\d+)$")
-_OTHER_COLUMNS = frozenset({"t", "g_x", "g_y", "g_z"})
+_OTHER_COLUMNS = frozenset({"t", "g_x", "g_y", "g_z", *IMU_COLUMNS})
 
 
 class GaugeLogError(ValueError):
@@ -91,6 +105,12 @@ class GaugeLogChunk:
     """(T, N_e, 3), NaN where a reading is missing."""
     gravity_C0: np.ndarray | None
     """(T, 3) (m/s²) when the file has g_x, g_y, g_z."""
+    specific_force: np.ndarray | None = None
+    """(T, 3) (m/s²) the accelerometer's acc_x, acc_y, acc_z (read with `need_imu`), NaN rows where missing."""
+    angular_velocity: np.ndarray | None = None
+    """(T, 3) (rad/s) the gyroscope's gyro_x, gyro_y, gyro_z (read with `need_imu`), NaN rows where missing."""
+    row_numbers: np.ndarray | None = None
+    """(T,) each row's number in the file (the header is row 1), for messages about a row."""
 
 
 def _parse(cell: str, path: str, row: int, column: str) -> float:
@@ -114,7 +134,7 @@ def _not_utf8(text: str) -> bool:
 
 
 def read_gauge_log(
-    path: str, num_stations: int, *, need_gravity: bool = False, chunk_rows: int = 8192
+    path: str, num_stations: int, *, need_gravity: bool = False, need_imu: bool = False, chunk_rows: int = 8192
 ) -> Iterator[GaugeLogChunk]:
     """Yields the log in chunks of at most `chunk_rows` rows (memory stays bounded for any file size).
 
@@ -122,6 +142,8 @@ def read_gauge_log(
     ±`MAX_STRAIN` is treated as missing (its station is dropped for that row); a row whose gravity is missing, not
     finite or of magnitude beyond `MAX_GRAVITY` gets NaN gravity (an estimate that needs it is then invalid). Time
     stamps are copied as they are: they must be finite, but need not increase (each row is estimated on its own).
+    With `need_imu`, the IMU_COLUMNS and `t` are required; a row whose accelerometer or gyroscope reading is missing,
+    not finite or implausible gets NaN for that sensor.
 
     Raises:
         GaugeLogError: an unreadable or empty file, no data rows, a header that is not comma-separated, a column
@@ -147,7 +169,7 @@ def read_gauge_log(
                     " (a UTF-16 file? save it as UTF-8)" if name.startswith(("\udcff\udcfe", "\udcfe\udcff")) else ""
                 )
                 raise GaugeLogError(f"{path}: row 1, column {j + 1}: cannot read the name ({_NOT_UTF8}){utf16}")
-        cols, has_gravity, has_t = _columns(path, header, num_stations, need_gravity)
+        cols, has_gravity, has_t = _columns(path, header, num_stations, need_gravity, need_imu)
         rows = _DataRows(f, path, cols, len(header))
         buffer = numbers = None  # a chunk gathered from blocks of fewer rows (blank lines, the csv module's path)
         count = 0
@@ -299,7 +321,7 @@ def _parse_records(
 
 
 def _columns(
-    path: str, header: list[str], num_stations: int, need_gravity: bool
+    path: str, header: list[str], num_stations: int, need_gravity: bool, need_imu: bool = False
 ) -> tuple[list[tuple[str, int]], bool, bool]:
     """The (name, index) of the columns to read (strains, then g_x, g_y, g_z if present, then t if present),
     whether gravity and t are present; GaugeLogError for a header that cannot be read as the docstring says."""
@@ -343,6 +365,15 @@ def _columns(
     cols = [(name, seen[name]) for name in wanted]
     if has_gravity:
         cols += [(g, seen[g]) for g in gravity_cols]
+    if need_imu:
+        for name in (*IMU_COLUMNS, "t"):
+            if name not in seen:
+                raise GaugeLogError(
+                    f"{path}: row 1, column {name!r}: missing; --inertia imu needs the IMU at the clamp as columns "
+                    f"{', '.join(IMU_COLUMNS)} (specific force in m/s², angular velocity in rad/s, at C0 in {{C0}} "
+                    "axes) and time stamps t (s)"
+                )
+        cols += [(name, seen[name]) for name in IMU_COLUMNS]
     has_t = "t" in seen
     if has_t:
         cols.append(("t", seen["t"]))
@@ -410,7 +441,16 @@ def _chunk(
             )
     else:
         t = np.arange(first_index, first_index + data.shape[0], dtype=float)
-    return GaugeLogChunk(t=t, strains=strains, gravity_C0=g)
+    m = omega = None
+    imu_start = 3 * n + (3 if has_gravity else 0)
+    if data.shape[1] - imu_start - (1 if has_t else 0) == 6:  # the IMU's columns were read
+        m = data[:, imu_start : imu_start + 3]
+        omega = data[:, imu_start + 3 : imu_start + 6]
+        for x, limit in ((m, MAX_ACCELERATION), (omega, MAX_ANGULAR_RATE)):
+            x[~np.all(np.abs(x) <= limit, axis=1)] = np.nan  # a component missing or implausible: the whole row
+    return GaugeLogChunk(
+        t=t, strains=strains, gravity_C0=g, specific_force=m, angular_velocity=omega, row_numbers=np.array(numbers)
+    )
 
 
 def write_estimates(out: typing.TextIO, t: np.ndarray, estimate: LinkEstimate, *, with_std: bool = False) -> None:

@@ -18,10 +18,10 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
-from pydrake.geometry import SceneGraph
-from pydrake.math import RigidTransform
+from pydrake.geometry import Box, Cylinder, ProximityProperties, SceneGraph
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.parsing import PackageMap, Parser
-from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex
 
 from flexdrake.core.resources import models_dir
@@ -174,6 +174,65 @@ def AddTable(plant: MultibodyPlant, *, X_WT: RigidTransform, name: str = "table"
         ValueError: if `plant` already has a model instance called `name`.
     """
     return _add_welded_model(plant, url=TABLE_URL, name=name, body_frame="table_top", X_WF=X_WT)
+
+
+SURFACE_SHAPES = ("box", "cylinder")
+"""The shapes `AddContactSurface` builds."""
+SURFACE_COLOR = np.array([0.55, 0.42, 0.30, 1.0])
+"""The table's colour (table.sdf, RGBA), for every surface."""
+
+
+def AddContactSurface(
+    plant: MultibodyPlant,
+    *,
+    X_WS: RigidTransform,
+    shape: str = "box",
+    size: tuple[float, float, float] = (1.0, 1.2, 0.05),
+    radius: float = 0.3,
+    stiffness: float = 1e6,
+    dissipation: float = 5.0,
+    friction: float = 0.5,
+    name: str = "surface",
+) -> None:
+    """Registers a fixed surface to push on, on the world body: its collision and illustration geometry.
+
+    The surface frame S is on the surface, z along its outward normal, x and y in it:
+    - "box": a `size` (x, y, z) box whose top face's centre is S (the table's geometry, with other contact
+      properties);
+    - "cylinder": a cylinder of `radius` and length `size[0]`, its axis along S's x, its highest line through S's
+      origin (below S: the centre is at −radius along S's z). Sliding along S's y goes over the curve, the normal
+      turning by y/radius (rad).
+
+    Contact is point contact (the probe is a sphere), with `stiffness` (N/m, Drake's point_contact_stiffness,
+    combined in series with the probe's), `dissipation` (s/m, Hunt–Crossley) and Coulomb `friction` (static =
+    dynamic, combined with the probe's by Drake's rule).
+
+    Raises:
+        ValueError: naming the argument, its value and what was expected.
+    """
+    if shape not in SURFACE_SHAPES:
+        raise ValueError(f"AddContactSurface: shape={shape!r}; expected one of {SURFACE_SHAPES}")
+    for key, value in (("stiffness", stiffness), ("dissipation", dissipation), ("friction", friction)):
+        positive = key == "stiffness"
+        if not (np.isfinite(value) and (value > 0 if positive else value >= 0)):
+            kind = "positive" if positive else "non-negative"
+            raise ValueError(f"AddContactSurface: {key}={value!r}; expected a finite {kind} number")
+    if shape == "box":
+        geometry = Box(*size)
+        X_SG = RigidTransform([0.0, 0.0, -size[2] / 2.0])
+    else:
+        if not (np.isfinite(radius) and radius > 0):
+            raise ValueError(f"AddContactSurface: radius={radius!r}; expected a positive length (m)")
+        geometry = Cylinder(radius, size[0])
+        X_SG = RigidTransform(RotationMatrix.MakeYRotation(np.pi / 2.0), [0.0, 0.0, -radius])  # axis z → S's x
+    X_WG = X_WS @ X_SG
+    props = ProximityProperties()
+    props.AddProperty("material", "coulomb_friction", CoulombFriction(friction, friction))
+    props.AddProperty("material", "point_contact_stiffness", float(stiffness))
+    props.AddProperty("material", "hunt_crossley_dissipation", float(dissipation))
+    body = plant.world_body()
+    plant.RegisterCollisionGeometry(body, X_WG, geometry, f"{name}_collision", props)
+    plant.RegisterVisualGeometry(body, X_WG, geometry, f"{name}_visual", SURFACE_COLOR)
 
 
 def inertia_scaled_pid_gains(

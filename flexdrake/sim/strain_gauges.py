@@ -8,7 +8,8 @@ The signal chain of one sample, in the order the hardware applies it (`GaugeNois
 default): misalignment of the bending bridges (rotates each station's (ε_y, ε_z) pair) → gain (gauge-factor)
 error → constant bias → white noise → quantisation → saturation at full scale (an over-range reading is exactly
 ±saturation_limit, as an ADC's end code) → faults (a dead channel reads NaN, a stuck channel repeats its last
-reading). An estimator told the full scale (`saturation_limit` of `LinkEstimator`, which `AddFlexibleLinkSensing`
+reading, a saturated channel reads a fixed rail value, a dropout blanks every channel for a window). An estimator
+told the full scale (`saturation_limit` of `LinkEstimator`, which `AddFlexibleLinkSensing`
 passes on) drops over-range readings like dead ones; a stuck channel cannot be told from a steady reading by any
 estimator and gives wrong numbers while `valid` stays 1, as it would on hardware. Channel index c ∈ [0, 3·N_e) is
 station c // 3, component c % 3 of [ε_α, ε_y, ε_z].
@@ -16,11 +17,19 @@ station c // 3, component c % 3 of [ε_α, ε_y, ε_z].
 The noise of sample k (taken at t = k·sample_period) is a pure function of (seed, k), so the same seed gives the
 same readings, and re-evaluating a context gives the same result.
 
+Timing. A sample taken at t_k reads the plant state of the instant t_k (the state before the plant's step at t_k,
+the one every update event at t_k sees). `strains` holds it from t_k on, like any Drake discrete state: an update
+event at t_k still reads the previous sample there. `strains_now` is the reading the gauges take *now*: read by an
+update event at a gauge instant t_k it is the sample of t_k itself, the value `strains` then holds; a consumer that
+samples at the gauge instants (`FlexibleLinkSensor`) reads it to see the strains and the arm of the same instant.
+
 Cost. `StrainGaugeArray` is a small diagram. The noise-free read-out ε = K_ε x is a C++ `MatrixGain`. With ideal
 gauges (the default) it is sampled by a C++ `ZeroOrderHold`, and a Python system only supplies the initialisation
 sample (once, at initialisation: a `ZeroOrderHold` takes its first sample at the first step), so no Python code
-runs per step and `strains` is `strains_true`. With any non-ideality configured, a Python system samples the
-read-out and applies the non-idealities at every sample, as before.
+runs per step, `strains` is `strains_true` and `strains_now` is the read-out itself. With any non-ideality
+configured, a Python system applies the non-idealities: its `strains_now` output computes the reading of the
+current sample, and its periodic update stores that same value (one evaluation per sample when both happen at the
+sample instant: the output is cached).
 """
 
 # No `from __future__ import annotations`: yaml_load_typed reads the dataclass field types at run time.
@@ -40,7 +49,7 @@ from flexdrake.systems.primitives import InitializedZeroOrderHold
 if typing.TYPE_CHECKING:
     from flexdrake.sim.simulated_link import FlexibleLinkModel
 
-__all__ = ["ChannelFault", "GaugeNoiseConfig", "StrainGaugeArray"]
+__all__ = ["ChannelFault", "ChannelSaturation", "Dropout", "GaugeNoiseConfig", "StrainGaugeArray"]
 
 _FloatOrList = list[float] | float  # list first: yaml_load_typed tries the union members in order
 _NOISE_BLOCK = 1024  # samples of white noise drawn at once (noise stays a pure function of (seed, k))
@@ -54,6 +63,32 @@ class ChannelFault:
     """Channel index in [0, 3·N_e): station channel // 3, component channel % 3 of [ε_α, ε_y, ε_z]."""
     start_time: float = 0.0
     """Time from which the fault is present (s); samples taken at t ≥ start_time are affected."""
+
+
+@dc.dataclass
+class ChannelSaturation:
+    """A channel whose amplifier is driven to a rail from a given time on (e.g. a broken half-bridge, or a gauge
+    debonded under load): it reads the constant `value` whatever the strain."""
+
+    channel: int = 0
+    """Channel index in [0, 3·N_e), as for `ChannelFault`."""
+    start_time: float = 0.0
+    """Time from which the channel is railed (s); samples taken at t ≥ start_time read `value`."""
+    value: float | None = None
+    """The railed reading (strain); None for +saturation_limit (the amplifier's positive full scale, which an
+    estimator told the full scale drops as over-range). A value inside the full scale is a wrong but plausible
+    reading, which the estimator's consistency test has to catch."""
+
+
+@dc.dataclass
+class Dropout:
+    """An acquisition dropout: every channel reads NaN for the samples taken at start_time ≤ t < end_time (a lost
+    bus or a driver restart); the estimator flags those samples invalid (`valid` 0) and holds its last estimate."""
+
+    start_time: float = 0.0
+    """Start of the window (s)."""
+    end_time: float = 0.0
+    """End of the window (s), > start_time; the sample at end_time reads again."""
 
 
 @dc.dataclass
@@ -84,6 +119,10 @@ class GaugeNoiseConfig:
     stuck_channels: list[ChannelFault] = dc.field(default_factory=list)
     """Channels that repeat their last reading before start_time from then on (a frozen acquisition). No estimator
     can tell a frozen reading from a steady one: the estimates are wrong with `valid` = 1, as on hardware."""
+    saturated_channels: list[ChannelSaturation] = dc.field(default_factory=list)
+    """Channels railed at a fixed reading from their start_time on (`ChannelSaturation`), applied after `stuck`."""
+    dropouts: list[Dropout] = dc.field(default_factory=list)
+    """Windows in which every channel reads NaN (`Dropout`), applied last."""
 
 
 def _per_channel(key: str, value: _FloatOrList, num_stations: int) -> np.ndarray:
@@ -125,6 +164,8 @@ class _BridgeConfig:
     limit: float
     dead: list[ChannelFault]
     stuck: list[ChannelFault]
+    saturated: list[ChannelSaturation]
+    dropouts: list[Dropout]
 
     @property
     def ideal(self) -> bool:
@@ -137,6 +178,8 @@ class _BridgeConfig:
             and not self.limit
             and not self.dead
             and not self.stuck
+            and not self.saturated
+            and not self.dropouts
         )
 
 
@@ -163,7 +206,7 @@ def _bridge_config(noise: GaugeNoiseConfig, num_channels: int) -> _BridgeConfig:
         bridge[3 * i + 1 : 3 * i + 3, 3 * i + 1 : 3 * i + 3] = [[c, s], [-s, c]]
     quantum = _optional_positive("quantization_step", noise.quantization_step)
     limit = _optional_positive("saturation_limit", noise.saturation_limit)
-    for key in ("dead_channels", "stuck_channels"):
+    for key in ("dead_channels", "stuck_channels", "saturated_channels"):
         for k, fault in enumerate(getattr(noise, key)):
             channel, start = fault.channel, fault.start_time
             if not (is_real(channel) and isinstance(channel, (int, np.integer))):
@@ -174,6 +217,29 @@ def _bridge_config(noise: GaugeNoiseConfig, num_channels: int) -> _BridgeConfig:
                 )
             if not is_finite_real(start):
                 raise ValueError(f"GaugeNoiseConfig: {key}[{k}].start_time={start!r}; expected a finite time (s)")
+    saturated = []
+    for k, fault in enumerate(noise.saturated_channels):
+        value = fault.value
+        if value is None:
+            if not limit:
+                raise ValueError(
+                    f"GaugeNoiseConfig: saturated_channels[{k}].value=None; expected a reading (strain), or set "
+                    "saturation_limit (None reads +saturation_limit)"
+                )
+            value = limit
+        elif not is_finite_real(value):
+            raise ValueError(
+                f"GaugeNoiseConfig: saturated_channels[{k}].value={value!r}; expected a finite reading (strain) or None"
+            )
+        saturated.append(ChannelSaturation(channel=fault.channel, start_time=fault.start_time, value=float(value)))
+    for k, window in enumerate(noise.dropouts):
+        start, end = window.start_time, window.end_time
+        if not is_finite_real(start):
+            raise ValueError(f"GaugeNoiseConfig: dropouts[{k}].start_time={start!r}; expected a finite time (s)")
+        if not (is_finite_real(end) and end > start):
+            raise ValueError(
+                f"GaugeNoiseConfig: dropouts[{k}].end_time={end!r}; expected a finite time (s) > start_time={start!r}"
+            )
     return _BridgeConfig(
         seed=noise.seed,
         sigma=sigma,
@@ -184,12 +250,15 @@ def _bridge_config(noise: GaugeNoiseConfig, num_channels: int) -> _BridgeConfig:
         limit=limit,
         dead=noise.dead_channels,
         stuck=noise.stuck_channels,
+        saturated=saturated,
+        dropouts=noise.dropouts,
     )
 
 
 class _GaugeBridges(LeafSystem):
-    """The bridges' and acquisition's non-idealities, applied at every sample of the noise-free strains (its input,
-    the read-out ε = K_ε x of the plant state at the sampling instant); holds `strains` and `strains_true`."""
+    """The bridges' and acquisition's non-idealities applied to the noise-free strains (its input, the read-out
+    ε = K_ε x of the plant state): `strains_now` is the reading of the current sample, computed when evaluated;
+    the periodic update stores it (`strains`) with the noise-free input (`strains_true`)."""
 
     def __init__(self, config: _BridgeConfig, num_channels: int, sample_period: float) -> None:
         super().__init__()
@@ -198,11 +267,21 @@ class _GaugeBridges(LeafSystem):
         self._num_channels = num_channels
         self._noise_block_index: int | None = None
         self._noise_block = np.zeros((0, num_channels))
-        self._true_input = self.DeclareVectorInputPort("strains_now", num_channels)
+        self._true_input = self.DeclareVectorInputPort("strains_true_now", num_channels)
         self._measured_index = self.DeclareDiscreteState(num_channels)
         self._true_index = self.DeclareDiscreteState(num_channels)
         self.DeclareStateOutputPort("strains", self._measured_index)
         self.DeclareStateOutputPort("strains_true", self._true_index)
+        self._now = self.DeclareVectorOutputPort(
+            "strains_now",
+            num_channels,
+            self._calc_now,
+            prerequisites_of_calc={
+                self._true_input.ticket(),
+                self.time_ticket(),
+                self.discrete_state_ticket(self._measured_index),
+            },
+        )
         self.DeclareInitializationDiscreteUpdateEvent(self._sample)
         self.DeclarePeriodicDiscreteUpdateEvent(sample_period, 0.0, self._sample)
 
@@ -227,21 +306,32 @@ class _GaugeBridges(LeafSystem):
             np.clip(eps, -c.limit, c.limit, out=eps)
         return eps
 
-    def _sample(self, context: Context, discrete_state: DiscreteValues) -> None:
+    def _calc_now(self, context: Context, out) -> None:
+        """The reading of sample k = round(t / period) of the current input: the faults need only the time and
+        the last stored reading (a stuck channel repeats it)."""
         t = context.get_time()
         k = max(0, round(t / self._period))
-        true = np.array(self._true_input.Eval(context))
-        measured = self._measure(true, k)
-        if self._config.stuck and k > 0:
+        c = self._config
+        measured = self._measure(self._true_input.Eval(context), k)
+        if c.stuck and k > 0:
             previous = context.get_discrete_state(self._measured_index).get_value()
-            for fault in self._config.stuck:
+            for fault in c.stuck:
                 if t >= fault.start_time:
                     measured[fault.channel] = previous[fault.channel]
-        for fault in self._config.dead:
+        for fault in c.saturated:
+            if t >= fault.start_time:
+                measured[fault.channel] = fault.value
+        for fault in c.dead:
             if t >= fault.start_time:
                 measured[fault.channel] = np.nan
-        discrete_state.set_value(self._measured_index, measured)
-        discrete_state.set_value(self._true_index, true)
+        for window in c.dropouts:
+            if window.start_time <= t < window.end_time:
+                measured[:] = np.nan
+        out.SetFromVector(measured)
+
+    def _sample(self, context: Context, discrete_state: DiscreteValues) -> None:
+        discrete_state.set_value(self._measured_index, self._now.Eval(context))
+        discrete_state.set_value(self._true_index, self._true_input.Eval(context))
 
 
 class StrainGaugeArray(Diagram):
@@ -255,12 +345,16 @@ class StrainGaugeArray(Diagram):
         output_ports:
         - strains
         - strains_true
+        - strains_now
 
-    `plant_state` is the plant's [q; v] (size plant.num_multibody_states()); `strains` and `strains_true` have size
-    3·N_e (channels [ε_α, ε_y, ε_z] per station, stations concatenated), dimensionless. Samples are taken at
-    t_k = k·sample_period (and at initialisation); as with every Drake discrete update, the sample taken at t_k
-    is visible on the outputs for t_k < t ≤ t_(k+1) (zero-order hold), and the initialisation sample from the
-    start. `strains_true` holds the same samples without any non-ideality, for evaluation only.
+    `plant_state` is the plant's [q; v] (size plant.num_multibody_states()); `strains`, `strains_true` and
+    `strains_now` have size 3·N_e (channels [ε_α, ε_y, ε_z] per station, stations concatenated), dimensionless.
+    Samples are taken at t_k = k·sample_period (and at initialisation) from the plant state of that instant; as
+    with every Drake discrete update, the sample taken at t_k is visible on `strains` for t_k < t ≤ t_(k+1)
+    (zero-order hold), and the initialisation sample from the start. `strains_true` holds the same samples without
+    any non-ideality, for evaluation only. `strains_now` is the reading the gauges would take now (the read-out
+    itself for ideal gauges): an update event at t_k that reads it gets the sample of t_k, the strains of the same
+    plant state as its other inputs (module docstring); it is not held between samples.
 
     A diagram (see the module docstring): with ideal gauges it runs no Python code per step.
     """
@@ -300,11 +394,12 @@ class StrainGaugeArray(Diagram):
             builder.Connect(readout.get_output_port(), held.get_input_port())
             builder.ExportOutput(held.get_output_port(), "strains")
             builder.ExportOutput(held.get_output_port(), "strains_true")
+            builder.ExportOutput(readout.get_output_port(), "strains_now")
         else:
             bridges = builder.AddNamedSystem("bridges", _GaugeBridges(config, num_channels, self._period))
             builder.Connect(readout.get_output_port(), bridges.get_input_port())
-            builder.ExportOutput(bridges.GetOutputPort("strains"), "strains")
-            builder.ExportOutput(bridges.GetOutputPort("strains_true"), "strains_true")
+            for name in ("strains", "strains_true", "strains_now"):
+                builder.ExportOutput(bridges.GetOutputPort(name), name)
         builder.BuildInto(self)
 
     @staticmethod

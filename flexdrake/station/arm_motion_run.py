@@ -1,7 +1,10 @@
 """The arm-motion job (`sims/arm_motion.py`): its embedded scenario, run, pose-error metrics and plots.
 
-`run(scenario)` drives the arm through the waypoints under the joint-space controller and compares flexdrake's
-and the rigid baseline's endpoint pose with the truth; it writes the outputs the script documents.
+`run(scenario)` drives the arm through the waypoints (or, with `extra.base_swing`, swings the base joint alone)
+under the joint-space controller and compares flexdrake's and the rigid baseline's endpoint pose with the truth.
+Nothing touches the tip (no probe, no table, no loads), so the true endpoint wrench is zero and any estimated
+wrench is phantom: the summary reports it (|force| and |moment| of F_Cno_W) for both estimates. It writes the
+outputs the script documents.
 """
 
 from __future__ import annotations
@@ -73,29 +76,54 @@ ESTIMATES = ("flexdrake", "baseline")
 
 
 def joint_trajectory(scenario: Scenario):
-    """(trajectory, (t_start, t_end) of the motion) from the scenario's initial q and `extra`."""
+    """(trajectory, (t_start, t_end) of the motion) from the scenario's initial q and `extra`: the waypoints, or
+    with a nonzero `base_swing` (rad) one rest-to-rest swing of the first (base) joint by that angle, scaled by
+    `motion_scale`, in `segment_time` (a quintic: peak acceleration 5.77 × angle / segment_time²)."""
     q0, _ = initial_pose(scenario)
     start = scenario.extra.get("motion_start", 0.5)
     segment = scenario.extra.get("segment_time", 1.5)
     scale = scenario.extra.get("motion_scale", 1.0)
-    waypoints = np.vstack([q0, q0 + scale * WAYPOINT_OFFSETS])
+    swing = scenario.extra.get("base_swing", 0.0)
+    if not segment > 0:
+        raise ValueError(f"Scenario: extra.segment_time={segment!r}; expected a positive time (s)")
+    if swing:
+        offsets = np.zeros((1, q0.size))
+        offsets[0, 0] = swing
+    else:
+        offsets = WAYPOINT_OFFSETS
+    waypoints = np.vstack([q0, q0 + scale * offsets])
     times = start + segment * np.arange(len(waypoints))
     return rest_to_rest_trajectory(times, waypoints), (float(times[0]), float(times[-1]))
 
 
 def pose_errors(log: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """Per estimate: position error (mm) and orientation error (deg) against the true endpoint pose, (T,) each."""
-    p_true, R_true = poses_from_log(log["X_WCn_true"])
+    """Per estimate: position error (mm) and orientation error (deg) against the true endpoint pose, (T,) each:
+    flexdrake's against the truth of its gauge instants (`X_WCn_true_at_gauges`: the plant state it was computed
+    from), the baseline's (computed on demand) against the truth read at the same time."""
     out = {}
-    for name, key in (("flexdrake", "X_WCn_est"), ("baseline", "X_WCn_baseline")):
+    for name, key, truth in (("flexdrake", "X_WCn_est", "X_WCn_true_at_gauges"),
+                             ("baseline", "X_WCn_baseline", "X_WCn_true")):  # fmt: skip
+        p_true, R_true = poses_from_log(log[truth] if truth in log else log["X_WCn_true"])
         p, R = poses_from_log(log[key])
         out[f"{name}_position_error_mm"] = 1e3 * np.linalg.norm(p - p_true, axis=1)
         out[f"{name}_orientation_error_deg"] = rotation_angle_deg(R, R_true)
     return out
 
 
+def phantom_wrench(log: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Per estimate: |force| (N) and |moment| (N·m) of its F_Cno_W, (T,) each; nothing touches the tip, so the true
+    endpoint wrench is zero and all of it is phantom (the link's unmodelled inertial loads, noise, ringing)."""
+    out = {}
+    for name, key in (("flexdrake", "F_Cno_W_est"), ("baseline", "F_Cno_W_baseline")):
+        F = log[key]  # [torque; force]
+        out[f"{name}_phantom_force_N"] = np.linalg.norm(F[:, 3:], axis=1)
+        out[f"{name}_phantom_moment_Nm"] = np.linalg.norm(F[:, :3], axis=1)
+    return out
+
+
 def metrics(log: dict[str, np.ndarray], errors: dict[str, np.ndarray], motion: tuple[float, float]) -> dict:
-    """RMS and max errors of both estimates, over the whole run and while the arm moves."""
+    """RMS and max errors of both estimates' pose, and RMS/max of their phantom wrench, over the whole run and while
+    the arm moves (`errors` holds `pose_errors` and `phantom_wrench`)."""
     t = log["t"]
     windows = {"all": np.ones_like(t, dtype=bool), "moving": (t >= motion[0]) & (t <= motion[1])}
     out: dict = {}
@@ -111,6 +139,13 @@ def metrics(log: dict[str, np.ndarray], errors: dict[str, np.ndarray], motion: t
                 "orientation_rms_deg": float(np.sqrt(np.mean(ang**2))),
                 "orientation_max_deg": float(ang.max()),
             }
+            force = errors[f"{name}_phantom_force_N"][mask]
+            moment = errors[f"{name}_phantom_moment_Nm"][mask]
+            out[name][window].update(
+                phantom_force_rms_N=float(np.sqrt(np.mean(force**2))),
+                phantom_force_max_N=float(force.max()),
+                phantom_moment_rms_Nm=float(np.sqrt(np.mean(moment**2))),
+            )
     out["valid_fraction"] = float(np.mean(log["valid"][:, 0] > 0.5))
     return out
 
@@ -121,8 +156,11 @@ def format_summary(summary: dict) -> str:
         ("max position error (mm)", "position_max_mm", "{:.3f}"),
         ("RMS orientation error (deg)", "orientation_rms_deg", "{:.4f}"),
         ("max orientation error (deg)", "orientation_max_deg", "{:.4f}"),
+        ("RMS phantom |force| (N)", "phantom_force_rms_N", "{:.3f}"),
+        ("max phantom |force| (N)", "phantom_force_max_N", "{:.3f}"),
+        ("RMS phantom |moment| (N·m)", "phantom_moment_rms_Nm", "{:.3f}"),
     ]
-    lines = [f"arm_motion [{summary['scenario']}]: endpoint pose X_WCn vs truth"]
+    lines = [f"arm_motion [{summary['scenario']}]: endpoint pose X_WCn vs truth; wrench F_Cno_W vs zero (phantom)"]
     for window in ("all", "moving"):
         if window not in summary["flexdrake"]:
             continue
@@ -194,7 +232,12 @@ def recording_overlay(
         ],
         phases=[
             (0.0, "at rest"),
-            (motion[0], "moving: six joints through four waypoints"),
+            (
+                motion[0],
+                "moving: the base joint swings"
+                if scenario.extra.get("base_swing", 0.0)
+                else "moving: six joints through four waypoints",
+            ),
             (motion[1], "stopped: the link's swing decays"),
         ],
         notes=["The arrow is the estimated force on the link's tip: its own inertia while the arm accelerates."],
@@ -218,7 +261,7 @@ def run(
         start = time.perf_counter()
         job = build_joint_space_diagram(scenario, trajectory, meshcat=meshcat)
         log, rtf = simulate_run(job, scenario, meshcat=meshcat, quiet=quiet, live=live)
-        errors = pose_errors(log)
+        errors = {**pose_errors(log), **phantom_wrench(log)}
         summary = metrics(log, errors, motion)
         summary.update(run_summary(job, scenario, log, rtf, start), motion_window_s=list(motion))
         plot(log, errors, motion, folder)
@@ -235,7 +278,7 @@ def run(
     return summary
 
 
-EXTRA_KEYS = DEFAULT_GAIN_KEYS
+EXTRA_KEYS = (*DEFAULT_GAIN_KEYS, "base_swing")
 """The `extra` keys `run` reads beyond those of `DEFAULT_SCENARIO` (the joint-space controller's gains)."""
 report = format_summary
 """The text the command line prints of a summary."""

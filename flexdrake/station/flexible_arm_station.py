@@ -19,6 +19,10 @@ controller, named `{instance}.{port}`:
 | `loads.mass` | out | the weight hanging on the extension bar now (kg), with `scenario.loads` |
 
 `truth.contact_force_W` is the force the table applies on the probe (world, N). `baseline.valid` is constant 1.
+`estimates` ("both", the default; "flexdrake"; "baseline") chooses which sensing is built: a run that reads one
+does not pay for the other (the `flexdrake.*` and `gauges.*` ports, or the `baseline.*` ports, are then absent).
+flexdrake's sensing is the fused `FlexibleLinkSensor` (one Python update per gauge sample; the estimate of the
+gauge instant, docs/simulation.md section 3).
 The arm-only control plant that the estimators use is built by `MakeControlPlant(scenario)`; build another one with
 the same function for a controller.
 """
@@ -45,7 +49,7 @@ from pydrake.visualization import ApplyVisualizationConfig
 
 from flexdrake.core import paper
 from flexdrake.sim.loads import HangingWeights
-from flexdrake.sim.models import AddTable, make_parser
+from flexdrake.sim.models import AddContactSurface, AddTable, make_parser
 from flexdrake.sim.simulated_link import (
     DEFAULT_DAMPING_RATIO,
     AddFlexibleLink,
@@ -160,10 +164,15 @@ def solve_flange_ik(
     raise ValueError(f"solve_flange_ik: no joint positions reach the flange pose {X_WF_desired} (residual {err})")
 
 
+_ESTIMATES = ("both", "flexdrake", "baseline")
+
+
 def BuildFlexibleArmStation(
-    builder: DiagramBuilder, scenario: Scenario, meshcat: Meshcat | None = None
+    builder: DiagramBuilder, scenario: Scenario, meshcat: Meshcat | None = None, *, estimates: str = "both"
 ) -> StationParts:
     """Adds the station's systems to `builder` (see `MakeFlexibleArmStation`), without exporting ports."""
+    if estimates not in _ESTIMATES:
+        raise ValueError(f"BuildFlexibleArmStation: estimates={estimates!r}; expected one of {_ESTIMATES}")
     plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
     plant.set_name("plant")
     arm = _add_arm(plant, scenario)
@@ -204,8 +213,21 @@ def BuildFlexibleArmStation(
             f"{scenario.link.file!r}, plant_config.time_step={plant.time_step()!r}): {e}"
         ) from None
     if scenario.table.enabled:
-        X_WS = scenario.table.X_WT.GetDeterministicValue()
-        AddTable(plant, X_WT=X_WS @ RigidTransform([0.0, 0.0, -_TABLE_HALF_THICKNESS]))
+        table = scenario.table
+        X_WS = table.X_WT.GetDeterministicValue()
+        if table.is_plain_table():
+            AddTable(plant, X_WT=X_WS @ RigidTransform([0.0, 0.0, -_TABLE_HALF_THICKNESS]))
+        else:
+            AddContactSurface(
+                plant,
+                X_WS=X_WS,
+                shape=table.shape,
+                radius=table.cylinder_radius,
+                stiffness=1e6 if table.stiffness is None else table.stiffness,
+                dissipation=table.dissipation,
+                friction=table.friction,
+                name="table",
+            )
     plant.Finalize()
 
     control_plant = MakeControlPlant(scenario)
@@ -233,8 +255,11 @@ def BuildFlexibleArmStation(
         X_FC0=X_FC0,
         gauges=noise,
         estimator=scenario.estimator,
-        add_baselines=True,
+        add_baselines=estimates != "flexdrake",
+        add_flexdrake=estimates != "baseline",
+        fused=scenario.estimator.dynamics == "static",  # the modal observer runs as its own system
         subtract_link_weight=True,
+        imu=dc.replace(scenario.imu, seed=scenario.random_seed),
     )
 
     truth = builder.AddNamedSystem("truth_endpoint", FramePoseTruth(plant, link_model.endpoint_frame))
@@ -245,6 +270,11 @@ def BuildFlexibleArmStation(
     if scenario.loads:
         loads = builder.AddNamedSystem("loads", HangingWeights(plant, link_model, scenario.loads))
         builder.Connect(loads.get_output_port(0), plant.get_applied_spatial_force_input_port())
+    if meshcat is not None and sensing.sensing is None:
+        raise ValueError(
+            "BuildFlexibleArmStation: the recording draws flexdrake's estimate; estimates='baseline' "
+            "builds none (pass meshcat=None)"
+        )
     if meshcat is not None:
         # What the recording shows (docs: README "Recordings"): Drake's illustration of the plant (every model the
         # scenario adds: arm, link, table, ...), flexdrake's estimate (ghost and force arrow), the contact points,
@@ -258,7 +288,7 @@ def BuildFlexibleArmStation(
             meshcat=meshcat,
             lcm=_in_process_lcm(),
         )
-        estimator, endpoint = sensing.sensing.estimator, sensing.sensing.endpoint
+        estimator = endpoint = sensing.sensing  # FlexibleLinkSensing finds each port on the system that has it
         # The arrow draws the well-observed force: without the axial component while its σ is large (F_x, seen
         # only through the link's bend), which would otherwise swing it by tens of newtons on a straight link.
         observed = builder.AddNamedSystem("estimate_visualizer_force", WellObservedForce(max_std=2.0))
@@ -270,7 +300,7 @@ def BuildFlexibleArmStation(
             meshcat=meshcat,
             shape_port=estimator.GetOutputPort("shape_C0"),
             X_WC0_port=endpoint.GetOutputPort("X_WC0"),
-            shape_arc_lengths=estimator.shape_arc_lengths,
+            shape_arc_lengths=sensing.sensing.estimator.shape_arc_lengths,
             F_port=observed.GetOutputPort("F_Cno_W"),
             X_WCn_port=endpoint.GetOutputPort("X_WCn"),
             valid_port=estimator.GetOutputPort("valid"),
@@ -327,26 +357,26 @@ def BuildFlexibleArmStation(
     )
 
 
-def MakeFlexibleArmStation(scenario: Scenario, meshcat: Meshcat | None = None) -> Diagram:
+def MakeFlexibleArmStation(scenario: Scenario, meshcat: Meshcat | None = None, *, estimates: str = "both") -> Diagram:
     """The station Diagram for `scenario`, with the exported ports of the module docstring."""
     builder = DiagramBuilder()
-    parts = BuildFlexibleArmStation(builder, scenario, meshcat)
+    parts = BuildFlexibleArmStation(builder, scenario, meshcat, estimates=estimates)
     plant, arm, sensing = parts.plant, parts.arm, parts.sensing
     name = plant.GetModelInstanceName(arm)
     builder.ExportInput(plant.get_actuation_input_port(arm), f"{name}.actuation")
     builder.ExportOutput(plant.get_state_output_port(arm), f"{name}.state")
-    for port in ("X_WCn", "F_Cno_W", "J_WCn", "X_WC0"):
-        builder.ExportOutput(sensing.sensing.endpoint.GetOutputPort(port), f"flexdrake.{port}")
-    for port in ("X_C0Cn", "F_Cno_Cn", "F_Cno_C0", "shape_C0", "valid", "F_Cno_C0_std", "residual_ratio"):
-        builder.ExportOutput(sensing.sensing.estimator.GetOutputPort(port), f"flexdrake.{port}")
-    builder.ExportOutput(sensing.sensing.gravity_C0_port(), "flexdrake.gravity_C0")
-    builder.ExportOutput(sensing.rigid_baseline.GetOutputPort("X_WCn"), "baseline.X_WCn")
-    builder.ExportOutput(sensing.rigid_baseline.GetOutputPort("J_WCn"), "baseline.J_WCn")
-    builder.ExportOutput(sensing.wrist_baseline.GetOutputPort("F_Cno_W"), "baseline.F_Cno_W")
-    always_valid = builder.AddNamedSystem("baseline_valid", ConstantVectorSource([1.0]))
-    builder.ExportOutput(always_valid.get_output_port(), "baseline.valid")
-    builder.ExportOutput(sensing.gauges.GetOutputPort("strains"), "gauges.strains")
-    builder.ExportOutput(sensing.gauges.GetOutputPort("strains_true"), "gauges.strains_true")
+    if sensing.sensing is not None:
+        for port in ("X_WCn", "F_Cno_W", "J_WCn", "X_WC0", "X_C0Cn", "F_Cno_Cn", "F_Cno_C0", "shape_C0", "valid",
+                     "F_Cno_C0_std", "residual_ratio", "gravity_C0"):  # fmt: skip
+            builder.ExportOutput(sensing.sensing.GetOutputPort(port), f"flexdrake.{port}")
+        builder.ExportOutput(sensing.gauges.GetOutputPort("strains"), "gauges.strains")
+        builder.ExportOutput(sensing.gauges.GetOutputPort("strains_true"), "gauges.strains_true")
+    if sensing.rigid_baseline is not None:
+        builder.ExportOutput(sensing.rigid_baseline.GetOutputPort("X_WCn"), "baseline.X_WCn")
+        builder.ExportOutput(sensing.rigid_baseline.GetOutputPort("J_WCn"), "baseline.J_WCn")
+        builder.ExportOutput(sensing.wrist_baseline.GetOutputPort("F_Cno_W"), "baseline.F_Cno_W")
+        always_valid = builder.AddNamedSystem("baseline_valid", ConstantVectorSource([1.0]))
+        builder.ExportOutput(always_valid.get_output_port(), "baseline.valid")
     builder.ExportOutput(builder.GetSubsystemByName("truth_endpoint").get_output_port(), "truth.X_WCn")
     if parts.link_model.probe_geometry is not None:
         contact = builder.GetSubsystemByName("truth_contact")

@@ -12,7 +12,6 @@ be sagging. That was an initialisation defect, fixed here.)
 from __future__ import annotations
 
 import argparse
-import dataclasses as dc
 import math
 import sys
 import time
@@ -20,13 +19,21 @@ import typing
 from pathlib import Path
 
 import numpy as np
-from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.math import RigidTransform
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from flexdrake.control.hybrid_controller import HybridPositionForceController
-from flexdrake.control.task_schedule import TaskPhase, TaskScheduleSource
+from flexdrake.control.controller_factory import (
+    FLEXDRAKE_ONLY_INPUTS,
+    SCHEDULE_INPUTS,
+    SENSING_INPUTS,
+    ControllerFactory,
+    ControllerSetup,
+    make_reference_controller,
+)
+from flexdrake.control.task_schedule import TaskScheduleSource
 from flexdrake.sim.simulated_link import SolveLinkStaticEquilibrium
+from flexdrake.station.contact_tasks import contact_metrics, contact_schedule
 from flexdrake.station.flexible_arm_station import (
     BuildFlexibleArmStation,
     MakeControlPlant,
@@ -43,6 +50,7 @@ from flexdrake.station.run_support import (
     log_vector_ports,
     make_meshcat,
     run_record,
+    sampled_at_gauge_instants,
     scene_legend,
     simulate_with_progress,
     write_recording,
@@ -183,13 +191,9 @@ def rest_state(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
     return plant.GetPositions(context), X_WCn.translation()
 
 
-RELEASE_TIME = 0.3
-"""s: the force setpoint's ramp down to 0 before the lift (`with_contact_schedule`)."""
-
-
 def with_contact_schedule(scenario: Scenario) -> Scenario:
-    """Fills an empty schedule with settle, approach, press, slide, hold, release, lift (numbers from
-    `scenario.extra`).
+    """Fills an empty schedule with the main job's slide (`flexdrake.station.contact_tasks.slide_phases`: settle,
+    approach, press, slide, hold, release, lift; numbers from `scenario.extra`).
 
     The task starts where the link's tip is at rest (`rest_state`), and lets go gently: "release" ramps the force
     setpoint down to 0 over `RELEASE_TIME` before "lift" hands the normal axis back to position control. (Lifting
@@ -197,78 +201,70 @@ def with_contact_schedule(scenario: Scenario) -> Scenario:
     first, rotating the link's root tip-down, and the true contact force rose to 11.5-13 N for 5 ms before the
     probe came off: a defect of the schedule, now removed.)
 
-    The contact task needs the probe (`link.probe_radius`) and a level table (`table.enabled`, `table.X_WT.rotation`
-    zero: the schedule presses along world z); anything else is rejected here, before any simulation."""
-    where = f"scenario {scenario.name!r}"
-    if scenario.link.probe_radius is None:
-        raise ValueError(f"{where}: link.probe_radius=None; the contact task needs the probe sphere (m)")
-    if not scenario.table.enabled:
-        raise ValueError(f"{where}: table.enabled=False; the contact task needs the table")
-    R_WT = scenario.table.X_WT.GetDeterministicValue().rotation().matrix()
-    if np.abs(R_WT - np.eye(3)).max() > 1e-12:
-        rpy_deg = np.degrees(RollPitchYaw(R_WT).vector()).round(6).tolist()
-        raise ValueError(
-            f"{where}: table.X_WT.rotation (rpy {rpy_deg} deg) is not level; the contact task presses along world z "
-            "and needs a level table (no rotation)"
-        )
-    if scenario.schedule.phases:
-        return scenario
-    _, p0 = rest_state(scenario)
-    extra = scenario.extra
-    force = extra.get("force_setpoint", 10.0)
-    distance = extra.get("slide_distance", 0.30)
-    speed = extra.get("slide_speed", 0.05)
-    z_contact = scenario.table.X_WT.GetDeterministicValue().translation()[2] + (scenario.link.probe_radius or 0.0)
-    above = [p0[0], p0[1], z_contact + extra.get("approach_height", 0.004)]
-    slid = [above[0], above[1] + distance, above[2]]
-    press = [0.0] * 5 + [-force]
-    z_force = [False] * 5 + [True]
-    phases = [
-        TaskPhase(name="settle", duration=0.5),
-        TaskPhase(name="approach", duration=1.5, position=above),
-        TaskPhase(name="press", duration=2.0, wrench_T=press, force_ramp=1.0, force_axes=z_force),
-        TaskPhase(name="slide", duration=distance / speed, position=slid, wrench_T=press, force_axes=z_force,
-                  profile="linear"),
-        TaskPhase(name="hold", duration=0.5, wrench_T=press, force_axes=z_force),
-        TaskPhase(name="release", duration=RELEASE_TIME, force_ramp=RELEASE_TIME, force_axes=z_force),
-        TaskPhase(name="lift", duration=1.0, position=[slid[0], slid[1], slid[2] + 0.05]),
-    ]  # fmt: skip
-    schedule = dc.replace(scenario.schedule, start_position=list(p0), phases=phases)
-    scheduled = dc.replace(scenario, schedule=schedule)
-    scheduled.validate()  # the periods against the duration, now that the schedule gives it
-    return scheduled
+    The contact task needs the probe (`link.probe_radius`) and the table (`table.enabled`); a surface that is not
+    level needs `contour.enabled` (the press follows the estimated normal); anything else is rejected here, before
+    any simulation."""
+    return contact_schedule(scenario, "slide")
 
 
-def build_controlled_diagram(scenario: Scenario, sensing: str, meshcat=None):
-    """Station + hybrid controller fed by `sensing` ("flexdrake" or "baseline") + schedule + loggers."""
-    builder = DiagramBuilder()
-    station = builder.AddNamedSystem("station", MakeFlexibleArmStation(scenario, meshcat))
-    control_plant = MakeControlPlant(scenario)
-    link = scenario.link.load_params()
-    X_FC0 = scenario.link.X_FC0.GetDeterministicValue()
+def controller_setup(scenario: Scenario, control_plant) -> ControllerSetup:
+    """What a controller factory receives for `scenario` (`flexdrake.control.controller_factory`)."""
     _, X_WC0 = initial_pose(scenario)
-    # Task frame T: world-aligned for the undeformed link at the start (T's z is the table normal).
-    X_CnT = RigidTransform(X_WC0.rotation().inverse(), np.zeros(3))
-    controller = builder.AddNamedSystem(
-        "controller",
-        HybridPositionForceController(
-            control_plant,
-            flange_frame=control_plant.GetFrameByName(scenario.arm.flange_frame),
-            X_FC0=X_FC0,
-            link=link,
-            X_CnT=X_CnT,
-            gains=scenario.controller,
-            control_period=scenario.control_period,
-        ),
+    return ControllerSetup(
+        control_plant=control_plant,
+        flange_frame=control_plant.GetFrameByName(scenario.arm.flange_frame),
+        X_FC0=scenario.link.X_FC0.GetDeterministicValue(),
+        link=scenario.link.load_params(),
+        # Task frame T: world-aligned for the undeformed link at the start (T's z is the table normal).
+        X_CnT=RigidTransform(X_WC0.rotation().inverse(), np.zeros(3)),
+        control_period=scenario.control_period,
+        gains=scenario.controller,
+        contour=scenario.contour,
+        scenario=scenario,
     )
-    schedule = builder.AddNamedSystem("schedule", TaskScheduleSource(scenario.schedule))
+
+
+def connect_controller(builder: DiagramBuilder, station, schedule, controller, *, scenario: Scenario, sensing: str):
+    """Wires `controller`'s input ports by name (the factory protocol, `flexdrake.control.controller_factory`) to
+    the station's arm state, `sensing`'s estimates and the schedule, and its `actuation` to the arm.
+
+    Raises:
+        ValueError: naming an input port the protocol does not offer (for this sensing) or a missing `actuation`.
+    """
     arm = scenario.arm.name
-    builder.Connect(station.GetOutputPort(f"{arm}.state"), controller.GetInputPort("arm_state"))
-    for port in ("X_WCn", "F_Cno_W", "J_WCn", "valid"):
-        builder.Connect(station.GetOutputPort(f"{sensing}.{port}"), controller.GetInputPort(port))
-    for port in ("X_WT_desired", "V_WT_desired", "F_desired_T", "force_selection"):
-        builder.Connect(schedule.GetOutputPort(port), controller.GetInputPort(port))
+    offered = {"arm_state": station.GetOutputPort(f"{arm}.state")}
+    names = SENSING_INPUTS + (FLEXDRAKE_ONLY_INPUTS if sensing == "flexdrake" else ())
+    offered |= {name: station.GetOutputPort(f"{sensing}.{name}") for name in names}
+    offered |= {name: schedule.GetOutputPort(name) for name in SCHEDULE_INPUTS}
+    for k in range(controller.num_input_ports()):
+        port = controller.get_input_port(k)
+        if port.get_name() not in offered:
+            raise ValueError(
+                f"controller {controller.get_name()!r}: input port {port.get_name()!r} is not offered to controllers "
+                f"with sensing {sensing!r}; expected a subset of {sorted(offered)}"
+            )
+        builder.Connect(offered[port.get_name()], port)
+    if not controller.HasOutputPort("actuation"):
+        raise ValueError(f"controller {controller.get_name()!r} has no output port 'actuation' (the arm's torques)")
     builder.Connect(controller.GetOutputPort("actuation"), station.GetInputPort(f"{arm}.actuation"))
+
+
+def build_controlled_diagram(
+    scenario: Scenario, sensing: str, meshcat=None, *, controller_factory: ControllerFactory | None = None
+):
+    """Station + a controller (from `controller_factory`, default the reference hybrid controller) fed by `sensing`
+    ("flexdrake" or "baseline") + schedule + loggers."""
+    builder = DiagramBuilder()
+    # The station builds only the sensing this run reads (the baseline run does not pay for flexdrake's chain).
+    station = builder.AddNamedSystem("station", MakeFlexibleArmStation(scenario, meshcat, estimates=sensing))
+    control_plant = MakeControlPlant(scenario)
+    factory = make_reference_controller if controller_factory is None else controller_factory
+    controller = factory(controller_setup(scenario, control_plant))
+    controller.set_name("controller")
+    builder.AddSystem(controller)
+    schedule = builder.AddNamedSystem("schedule", TaskScheduleSource(scenario.schedule))
+    connect_controller(builder, station, schedule, controller, scenario=scenario, sensing=sensing)
+    arm = scenario.arm.name
 
     def pose(port):
         converter = builder.AddSystem(PoseToVector())
@@ -286,12 +282,17 @@ def build_controlled_diagram(scenario: Scenario, sensing: str, meshcat=None):
         "F_Cno_W_est": wrench(station.GetOutputPort(f"{sensing}.F_Cno_W")),
         "X_WT_desired": pose(schedule.GetOutputPort("X_WT_desired")),
         "F_desired_T": schedule.GetOutputPort("F_desired_T"),
-        "strains": station.GetOutputPort("gauges.strains"),
         "phase": schedule.GetOutputPort("phase"),
         "valid": station.GetOutputPort(f"{sensing}.valid"),
         "arm_state": station.GetOutputPort(f"{arm}.state"),
         "actuation": controller.GetOutputPort("actuation"),
     }
+    if sensing == "flexdrake":
+        ports["strains"] = station.GetOutputPort("gauges.strains")
+        # The truth of the plant state flexdrake's estimate was computed from (`sampled_at_gauge_instants`).
+        ports["X_WCn_true_at_gauges"] = sampled_at_gauge_instants(
+            builder, ports["X_WCn_true"], scenario.estimator.sample_period
+        )
     if scenario.link.probe_radius is not None:
         ports["contact_force_W"] = station.GetOutputPort("truth.contact_force_W")
         ports["in_contact"] = station.GetOutputPort("truth.in_contact")
@@ -301,11 +302,19 @@ def build_controlled_diagram(scenario: Scenario, sensing: str, meshcat=None):
 
 
 def simulate(
-    scenario: Scenario, sensing: str, *, meshcat=None, quiet: bool = False, live: bool = False
+    scenario: Scenario,
+    sensing: str,
+    *,
+    meshcat=None,
+    quiet: bool = False,
+    live: bool = False,
+    controller_factory: ControllerFactory | None = None,
 ) -> tuple[dict, float]:
     """Runs one controlled simulation from rest (`rest_state`); returns (logs, real-time factor). `live`: the
     Meshcat is watched (`make_meshcat(live=True)`): shown as it runs, at real time."""
-    diagram, loggers, _control_plant, station = build_controlled_diagram(scenario, sensing, meshcat)
+    diagram, loggers, _control_plant, station = build_controlled_diagram(
+        scenario, sensing, meshcat, controller_factory=controller_factory
+    )
     simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulator_config, simulator)
     plant = station.GetSubsystemByName("plant")
@@ -368,6 +377,7 @@ def hybrid_force_metrics(scenario: Scenario, log: dict) -> dict:
     def rms(x: np.ndarray) -> float:
         return np.sqrt(np.mean(x**2))
 
+    scores = contact_metrics(scenario, log)
     return {
         "slide_samples": int(np.sum(slide)),
         "slide_normal_force_rms_error_N": over_slide(err, rms),
@@ -381,6 +391,10 @@ def hybrid_force_metrics(scenario: Scenario, log: dict) -> dict:
         "contact_losses": losses,
         "first_contact_time_s": float(t[first]) if first is not None else None,
         "force_settling_time_s": settling,
+        # Issue 12's contact scores: the estimate while nothing touches, and in the impact window after first contact.
+        "precontact_phantom_max_N": scores["precontact_phantom_max_N"],
+        "after_contact_estimate_rms_N": scores["after_contact_estimate_rms_N"],
+        "after_contact_estimate_max_N": scores["after_contact_estimate_max_N"],
     }
 
 
@@ -406,8 +420,17 @@ def phase_descriptions(scenario: Scenario) -> list[tuple[float, str]]:
 
 
 def mid_slide_time(scenario: Scenario) -> float:
-    """The middle of the slide (s): the instant the README's picture and the browser checks show."""
-    k = scenario.schedule.phase_index("slide")
+    """The middle of the slide (s): the instant the README's picture and the browser checks show; for a schedule
+    without a slide, the middle of its longest force-controlled phase (or of the run)."""
+    phases = scenario.schedule.phases
+    names = [p.name for p in phases]
+    if "slide" in names:
+        k = names.index("slide")
+    else:
+        pressing = [k for k, p in enumerate(phases) if any(p.force_axes)]
+        if not pressing:
+            return 0.5 * scenario.duration
+        k = max(pressing, key=lambda j: phases[j].duration)
     return scenario.schedule.phase_start(k) + 0.5 * scenario.schedule.phases[k].duration
 
 
@@ -440,9 +463,14 @@ def run_hybrid_force(
     record: bool = True,
     live: bool = False,
     argv: list[str] | None = None,
+    metrics: typing.Callable[[Scenario, dict], dict] | None = None,
+    controller_factory: ControllerFactory | None = None,
 ) -> dict:
     """Runs `runs` (flexdrake and/or baseline), writes all outputs atomically, returns the summary. The recording
-    is of the first run (flexdrake's, by default); `live` lets it be watched as it runs (`make_meshcat`)."""
+    is of the first run (flexdrake's, by default); `live` lets it be watched as it runs (`make_meshcat`).
+    `metrics(scenario, log)` scores each run (default `hybrid_force_metrics`, the main job's); `controller_factory`
+    builds the controller (default the reference controller; `flexdrake.control.controller_factory`)."""
+    metrics = hybrid_force_metrics if metrics is None else metrics
     started = time.perf_counter()
     summary: dict = {
         "scenario": scenario.name,
@@ -456,13 +484,15 @@ def run_hybrid_force(
         for sensing in runs:
             meshcat = make_meshcat(live=live) if record and sensing == runs[0] else None
             start = time.perf_counter()
-            log, rtf = simulate(scenario, sensing, meshcat=meshcat, quiet=quiet, live=live)
+            log, rtf = simulate(
+                scenario, sensing, meshcat=meshcat, quiet=quiet, live=live, controller_factory=controller_factory
+            )
             logs[sensing] = log
             np.savez_compressed(folder / f"log_{sensing}.npz", **log)
-            metrics = hybrid_force_metrics(scenario, log)
-            metrics["real_time_factor"] = rtf
-            metrics["wall_time_s"] = time.perf_counter() - start
-            summary["runs"][sensing] = metrics
+            scores = metrics(scenario, log)
+            scores["real_time_factor"] = rtf
+            scores["wall_time_s"] = time.perf_counter() - start
+            summary["runs"][sensing] = scores
             if meshcat is not None:
                 write_recording(
                     folder,

@@ -38,6 +38,7 @@ from flexdrake.station.run_support import (
     RecordingOverlay,
     collect_logs,
     log_vector_ports,
+    sampled_at_gauge_instants,
     simulate_with_progress,
     write_recording,
     write_summary,
@@ -196,6 +197,10 @@ def build_joint_space_diagram(
     }
     if scenario.loads:
         ports["load_mass"] = station.GetOutputPort("loads.mass")
+    # The truth of the plant state flexdrake's estimate was computed from (`sampled_at_gauge_instants`).
+    ports["X_WCn_true_at_gauges"] = sampled_at_gauge_instants(
+        builder, ports["X_WCn_true"], scenario.estimator.sample_period
+    )
     loggers = log_vector_ports(builder, ports, log_period)
     diagram = builder.Build()
     diagram.set_name(f"joint_space[{scenario.name}]")

@@ -161,7 +161,8 @@ def plot_hybrid_force(
         axes[1].plot(t, 1e3 * log["X_WCn_true"][:, 2], color=COLORS[name], lw=1.2, label=f"{name}: true tip")
         axes[1].plot(t, 1e3 * log["X_WCn_est"][:, 2], color=COLORS[name], ls=":", lw=1.2,
                      label=f"{name}: estimated tip")  # fmt: skip
-        error = 1e3 * np.linalg.norm(log["X_WCn_est"][:, :3] - log["X_WCn_true"][:, :3], axis=1)
+        truth = log["X_WCn_true_at_gauges"] if "X_WCn_true_at_gauges" in log else log["X_WCn_true"]
+        error = 1e3 * np.linalg.norm(log["X_WCn_est"][:, :3] - truth[:, :3], axis=1)
         axes[2].semilogy(t, np.maximum(error, 1e-3), color=COLORS[name], lw=0.9, label=LABELS[name])
     if scenario.table.enabled:
         z_contact = scenario.table.X_WT.GetDeterministicValue().translation()[2] + (scenario.link.probe_radius or 0)

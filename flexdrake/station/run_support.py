@@ -45,6 +45,7 @@ from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 from flexdrake.core.atomic_output import FOLDER_NAME_RULE, atomic_folder, folder_name_problem
 from flexdrake.station.scenario import Scenario
 from flexdrake.systems import visualizer
+from flexdrake.systems.primitives import InitializedZeroOrderHold
 
 __all__ = [
     "Readout",
@@ -208,6 +209,18 @@ def simulate_with_progress(
 def log_vector_ports(builder: DiagramBuilder, ports: dict[str, OutputPort], period: float) -> dict[str, VectorLogSink]:
     """A VectorLogSink per named vector port, sampling every `period` s."""
     return {name: LogVectorOutput(port, builder, publish_period=period) for name, port in ports.items()}
+
+
+def sampled_at_gauge_instants(builder: DiagramBuilder, port: OutputPort, period: float) -> OutputPort:
+    """`port` (a vector) sampled at the gauges' instants k·period from the plant state of that instant.
+
+    Why: flexdrake's estimate at t_k is computed from the plant state x_k, before the plant's step at t_k; a logger
+    at t_k runs after the step and sees x_(k+1) (docs/simulation.md, "what is read at one instant"). The truth to
+    score the estimate by is the truth of x_k: a discrete hold samples it before the step, as the sensor does.
+    (Estimates computed on demand, the baselines', are scored against the truth read directly.)"""
+    hold = builder.AddSystem(InitializedZeroOrderHold(period, port.size()))
+    builder.Connect(port, hold.get_input_port())
+    return hold.get_output_port()
 
 
 def collect_logs(loggers: dict[str, VectorLogSink], root_context) -> dict[str, np.ndarray]:

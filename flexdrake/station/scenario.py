@@ -19,6 +19,7 @@ from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.analysis import SimulatorConfig
 from pydrake.visualization import VisualizationConfig
 
+from flexdrake.control.contour_follower import ContourFollowingConfig
 from flexdrake.control.hybrid_controller import HybridControllerGains
 from flexdrake.control.task_schedule import TaskSchedule
 from flexdrake.core.atomic_output import FOLDER_NAME_RULE, folder_name_problem
@@ -26,6 +27,7 @@ from flexdrake.core.checks import is_finite_real
 from flexdrake.core.estimator_config import EstimatorConfig
 from flexdrake.core.params import FlexibleLinkParams
 from flexdrake.core.resources import resolve_path
+from flexdrake.sim.imu import ImuNoiseConfig, imu_noise_problem
 from flexdrake.sim.loads import LoadStep
 from flexdrake.sim.strain_gauges import GaugeNoiseConfig
 from flexdrake.station.schema_check import check_against_schema
@@ -131,7 +133,24 @@ class TableConfig:
 
     enabled: bool = False
     X_WT: Transform = dc.field(default_factory=Transform)
-    """Pose of the table-top surface frame (z up) in the world."""
+    """Pose of the surface frame S in the world: on the surface, z along its outward normal (a rotation tilts it)."""
+    shape: str = "box"
+    """"box": the 1.0 x 1.2 x 0.05 m table top, its top face's centre at S; "cylinder": a cylinder of
+    `cylinder_radius`, 1.0 m long, its axis along S's x and its highest line through S's origin (a curved surface:
+    sliding along S's y, the normal turns by y / radius)."""
+    cylinder_radius: float = 0.3
+    """Radius of the "cylinder" surface (m)."""
+    stiffness: float | None = None
+    """Point-contact stiffness of the surface (N/m, in series with the probe's 2e5 N/m); None: the table's 1e6
+    (rigid next to the probe). E.g. 2e4 is a compliant surface (≈ 18 kN/m in series: 0.55 mm under 10 N)."""
+    dissipation: float = 5.0
+    """Hunt–Crossley dissipation of the surface (s/m)."""
+    friction: float = 0.5
+    """Coulomb friction coefficient of the surface (static = dynamic; combined with the probe's by Drake's rule)."""
+
+    def is_plain_table(self) -> bool:
+        """True if this is table.sdf as shipped (a box with its own contact properties)."""
+        return self.shape == "box" and self.stiffness is None and self.dissipation == 5.0 and self.friction == 0.5
 
 
 @dc.dataclass
@@ -179,7 +198,18 @@ class Scenario:
     """The gauges' non-idealities; the station sets their `seed` from `random_seed` (a nonzero `gauges.seed` that
     differs from `random_seed` is an error)."""
     estimator: EstimatorConfig = dc.field(default_factory=EstimatorConfig)
+    """The estimator's settings. `inertia: imu` (the IMU at {C0}, `imu`) or `joints` removes the link's inertial
+    loads on a moving arm (docs/math.md section 3.8); the default stays "none": benchmarks/bench_dynamic_wrench.py
+    measured the IMU slightly worse on the main job (its noise, where the arm barely accelerates) and the chain
+    several times more expensive (the body-force estimate bypasses the compiled kernel)."""
+    imu: ImuNoiseConfig = dc.field(default_factory=ImuNoiseConfig.mems)
+    """The IMU at the clamp (read with `estimator.inertia: imu`): noise and bias per axis of Drake's ideal
+    accelerometer and gyroscope. Default: a mid-range MEMS part (`ImuNoiseConfig.mems`, its numbers justified in
+    `flexdrake.sim.imu`); all zeros for an ideal IMU. The station sets its `seed` from `random_seed` (a nonzero
+    `imu.seed` that differs from `random_seed` is an error)."""
     controller: HybridControllerGains = dc.field(default_factory=HybridControllerGains)
+    contour: ContourFollowingConfig = dc.field(default_factory=ContourFollowingConfig)
+    """Contour following (the reference controller turns its task frame onto the estimated surface normal)."""
     control_period: float = 2e-3
     """Period of the hybrid controller (s); 500 Hz is the UR5e's own control rate."""
     schedule: TaskSchedule = dc.field(default_factory=TaskSchedule)
@@ -241,16 +271,31 @@ class Scenario:
             _check_pose("arm.initial_flange_pose", self.arm.initial_flange_pose)
         _check_pose("link.X_FC0", self.link.X_FC0)
         _check_pose("table.X_WT", self.table.X_WT)
+        if self.table.shape not in ("box", "cylinder"):
+            raise ValueError(f"Scenario: table.shape={self.table.shape!r}; expected 'box' or 'cylinder'")
+        _check_positive("table.cylinder_radius", self.table.cylinder_radius)
+        if self.table.stiffness is not None:
+            _check_positive("table.stiffness", self.table.stiffness)
+        _check_positive("table.dissipation", self.table.dissipation, allow_zero=True)
+        _check_positive("table.friction", self.table.friction, allow_zero=True)
         if self.link.probe_radius is not None:
             _check_positive("link.probe_radius", self.link.probe_radius)
         if self.link.damping_ratio is not None:
             _check_positive("link.damping_ratio", self.link.damping_ratio)
         self.estimator.validate("Scenario: estimator")
+        if (problem := imu_noise_problem(self.imu, "Scenario: imu")) is not None:
+            raise ValueError(problem)
+        if self.imu.seed not in (0, self.random_seed):
+            raise ValueError(
+                f"Scenario: imu.seed={self.imu.seed!r}; expected 0 or random_seed={self.random_seed!r}, which seeds "
+                "the IMU (set random_seed instead)"
+            )
         for key, value in self.extra.items():
             if not is_finite_real(value):
                 raise ValueError(f"Scenario: extra.{key}={value!r}; expected a finite number")
         self.schedule.validate()
         self.controller.validate()
+        self.contour.validate("Scenario: contour")
 
     def _check_recording(self) -> None:
         rec = self.recording

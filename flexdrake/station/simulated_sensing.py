@@ -15,35 +15,43 @@ without flexdrake would have (straight-link kinematics, a wrist force/torque sen
 from __future__ import annotations
 
 import dataclasses as dc
+import math
 
 import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, ModelInstanceIndex
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import Demultiplexer
+from pydrake.systems.primitives import Demultiplexer, LinearSystem
 from pydrake.systems.sensors import Accelerometer, Gyroscope
 
 from flexdrake.core.estimator_config import EstimatorConfig
+from flexdrake.sim.imu import ImuNoise, ImuNoiseConfig
 from flexdrake.sim.simulated_link import FlexibleLinkModel
 from flexdrake.sim.strain_gauges import GaugeNoiseConfig, StrainGaugeArray
 from flexdrake.systems.baselines import RigidLinkBaseline, WristForceTorqueBaseline
 from flexdrake.systems.clamp_motion import ClampMotionFromImu, ClampMotionFromJoints
 from flexdrake.systems.sensing import AddFlexibleLinkSensing, FlexibleLinkSensing
 
-__all__ = ["AddSimulatedFlexibleLinkSensing", "SimulatedFlexibleLinkSensing"]
+__all__ = ["GYRO_PREFILTER_TIME_CONSTANT", "AddSimulatedFlexibleLinkSensing", "SimulatedFlexibleLinkSensing"]
+
+GYRO_PREFILTER_TIME_CONSTANT = 0.005
+"""s: the IMU's ω is low-passed (first order, this time constant, at the gauges' period) before
+`ClampMotionFromImu` differentiates it, so that α sees a second-order filter (docs/math.md section 3.8)."""
 
 
 @dc.dataclass(frozen=True, eq=False)
 class SimulatedFlexibleLinkSensing:
     """The systems that `AddSimulatedFlexibleLinkSensing` added, already connected."""
 
-    gauges: StrainGaugeArray
-    """The virtual gauges: plant state → `strains` (with non-idealities), `strains_true`."""
+    gauges: StrainGaugeArray | None
+    """The virtual gauges: plant state → `strains` (with non-idealities), `strains_true` (None with
+    add_flexdrake=False)."""
     arm_position: Demultiplexer
     """Splits the arm instance's state [q; v]; output 0 is q (the estimator's and baselines' `arm_position`)."""
-    sensing: FlexibleLinkSensing
-    """flexdrake's estimator, endpoint and gravity hold (`FlexibleLinkSensing`)."""
+    sensing: FlexibleLinkSensing | None
+    """flexdrake's estimator, endpoint and gravity hold, or its fused sensor (`FlexibleLinkSensing`; None with
+    add_flexdrake=False)."""
     rigid_baseline: RigidLinkBaseline | None
     """Straight-link kinematics on the same q (with add_baselines=True, else None)."""
     wrist_baseline: WristForceTorqueBaseline | None
@@ -91,10 +99,12 @@ def _add_clamp_motion(
     estimator: EstimatorConfig,
     *,
     name: str,
+    imu: ImuNoiseConfig | None = None,
 ) -> ClampMotionFromImu | ClampMotionFromJoints | None:
     """The source of the clamp's motion that `estimator.inertia` names (None for "none"), its inputs connected but
     the IMU's `gravity_C0`. The IMU: Drake's `Accelerometer` and `Gyroscope` on the link's base body, with the sensor
-    frame at {C0} (ideal sensors: no noise or bias yet)."""
+    frame at {C0}, followed by `ImuNoise` (bias and white noise, sampled at the gauges' period) unless `imu` is None
+    or ideal."""
     if estimator.inertia == "joints":
         source = builder.AddNamedSystem(
             f"{name}_clamp_motion",
@@ -120,10 +130,72 @@ def _add_clamp_motion(
         source = builder.AddNamedSystem(
             f"{name}_clamp_motion", ClampMotionFromImu(sample_period=estimator.sample_period)
         )
-        builder.Connect(accelerometer.get_measurement_output_port(), source.GetInputPort("specific_force"))
-        builder.Connect(gyroscope.get_measurement_output_port(), source.GetInputPort("angular_velocity"))
+        specific_force = accelerometer.get_measurement_output_port()
+        angular_velocity = gyroscope.get_measurement_output_port()
+        if imu is not None and imu != ImuNoiseConfig(seed=imu.seed):  # an ideal IMU needs no noise system
+            noise = builder.AddNamedSystem(f"{name}_imu_noise", ImuNoise(imu, sample_period=estimator.sample_period))
+            builder.Connect(specific_force, noise.GetInputPort("specific_force_true"))
+            builder.Connect(angular_velocity, noise.GetInputPort("angular_velocity_true"))
+            specific_force = noise.GetOutputPort("specific_force")
+            angular_velocity = noise.GetOutputPort("angular_velocity")
+        if GYRO_PREFILTER_TIME_CONSTANT > 0:  # ω low-passed before its filtered difference: α's filter is 2nd order
+            a = math.exp(-estimator.sample_period / GYRO_PREFILTER_TIME_CONSTANT)
+            prefilter = builder.AddNamedSystem(
+                f"{name}_gyro_prefilter",
+                LinearSystem(  # y_k = x_(k+1) = a x_k + (1 − a) ω_k: the filtered ω of this sample, no extra delay
+                    a * np.eye(3), (1 - a) * np.eye(3), a * np.eye(3), (1 - a) * np.eye(3), estimator.sample_period
+                ),
+            )
+            builder.Connect(angular_velocity, prefilter.get_input_port())
+            angular_velocity = prefilter.get_output_port()
+        builder.Connect(specific_force, source.GetInputPort("specific_force"))
+        builder.Connect(angular_velocity, source.GetInputPort("angular_velocity"))
         return source
     return None
+
+
+def _add_flexdrake(
+    builder: DiagramBuilder,
+    plant: MultibodyPlant,
+    control_plant: MultibodyPlant,
+    link_model: FlexibleLinkModel,
+    control_flange: Frame,
+    X_FC0: RigidTransform,
+    arm: ModelInstanceIndex,
+    split: Demultiplexer,
+    gauges: GaugeNoiseConfig | None,
+    estimator: EstimatorConfig,
+    shape_arc_lengths: np.ndarray | None,
+    fused: bool,
+    prefix: str,
+    imu: ImuNoiseConfig | None = None,
+) -> tuple[StrainGaugeArray, FlexibleLinkSensing]:
+    """The gauges, the clamp-motion source and flexdrake's sensing, wired (`AddSimulatedFlexibleLinkSensing`)."""
+    gauge_array = StrainGaugeArray.AddToBuilder(
+        builder=builder, plant=plant, link_model=link_model, noise=gauges, sample_period=estimator.sample_period
+    )
+    motion = _add_clamp_motion(
+        builder, plant, link_model, control_plant, control_flange, X_FC0, arm, estimator, name=prefix, imu=imu
+    )
+    sensing = AddFlexibleLinkSensing(
+        builder=builder,
+        link=link_model.link,
+        control_plant=control_plant,
+        flange_frame=control_flange,
+        X_FC0=X_FC0,
+        # The fused sensor reads the gauges at its own (the gauges') instants: strains and q of one plant state.
+        strains_port=gauge_array.GetOutputPort("strains_now" if fused else "strains"),
+        arm_position_port=split.get_output_port(0),
+        config=estimator,
+        saturation_limit=None if gauges is None else gauges.saturation_limit,
+        shape_arc_lengths=shape_arc_lengths,
+        clamp_motion_port=None if motion is None else motion.GetOutputPort("clamp_motion"),
+        name=prefix,
+        fused=fused,
+    )
+    if isinstance(motion, ClampMotionFromImu):  # the IMU's a_C0 = m + g_C0 with the estimator's own gravity
+        builder.Connect(sensing.gravity_C0_port(), motion.GetInputPort("gravity_C0"))
+    return gauge_array, sensing
 
 
 def AddSimulatedFlexibleLinkSensing(
@@ -139,6 +211,9 @@ def AddSimulatedFlexibleLinkSensing(
     add_baselines: bool = True,
     subtract_link_weight: bool = True,
     shape_arc_lengths: np.ndarray | None = None,
+    fused: bool = False,
+    add_flexdrake: bool = True,
+    imu: ImuNoiseConfig | None = None,
 ) -> SimulatedFlexibleLinkSensing:
     """Adds gauges, flexdrake's sensing and (optionally) the baselines for `link_model`, and wires them.
 
@@ -156,6 +231,12 @@ def AddSimulatedFlexibleLinkSensing(
         subtract_link_weight: the wrist baseline removes the straight link's static weight (an F/T sensor's tare
             for a known tool).
         shape_arc_lengths: arc lengths of the estimator's `shape_C0` (its default if None).
+        fused: flexdrake's sensing as one `FlexibleLinkSensor` fed by the gauges' `strains_now` (the strains and q
+            of the same instant, one Python update per sample) instead of the separate systems.
+        add_flexdrake: add the gauges and flexdrake's sensing (False: the baselines alone, e.g. for a baseline run
+            that should not pay for flexdrake's chain).
+        imu: the IMU's noise and bias (`flexdrake.sim.imu.ImuNoiseConfig`), read with `estimator.inertia` "imu";
+            an ideal IMU if None.
 
     The estimator is told the gauges' full scale (`gauges.saturation_limit`), as a laboratory knows its
     amplifier's range, so that over-range readings are dropped rather than taken at face value.
@@ -183,33 +264,17 @@ def AddSimulatedFlexibleLinkSensing(
         X_FC0 = plant.CalcRelativeTransform(plant.CreateDefaultContext(), flange_frame, link_model.base_frame)
     prefix = plant.GetModelInstanceName(link_model.model_instance)
 
-    gauge_array = StrainGaugeArray.AddToBuilder(
-        builder=builder, plant=plant, link_model=link_model, noise=gauges, sample_period=estimator.sample_period
-    )
     split = builder.AddNamedSystem(
         f"{arm_name}_position", Demultiplexer([plant.num_positions(arm), plant.num_velocities(arm)])
     )
     builder.Connect(plant.get_state_output_port(arm), split.get_input_port())
     control_flange = control_plant.GetFrameByName(flange_frame.name())
-    motion = _add_clamp_motion(
-        builder, plant, link_model, control_plant, control_flange, X_FC0, arm, estimator, name=prefix
-    )
-    sensing = AddFlexibleLinkSensing(
-        builder=builder,
-        link=link_model.link,
-        control_plant=control_plant,
-        flange_frame=control_flange,
-        X_FC0=X_FC0,
-        strains_port=gauge_array.GetOutputPort("strains"),
-        arm_position_port=split.get_output_port(0),
-        config=estimator,
-        saturation_limit=None if gauges is None else gauges.saturation_limit,
-        shape_arc_lengths=shape_arc_lengths,
-        clamp_motion_port=None if motion is None else motion.GetOutputPort("clamp_motion"),
-        name=prefix,
-    )
-    if isinstance(motion, ClampMotionFromImu):  # the IMU's a_C0 = m + g_C0 with the estimator's own gravity
-        builder.Connect(sensing.gravity_C0_port(), motion.GetInputPort("gravity_C0"))
+    gauge_array = sensing = None
+    if add_flexdrake:
+        gauge_array, sensing = _add_flexdrake(
+            builder, plant, control_plant, link_model, control_flange, X_FC0, arm, split, gauges, estimator,
+            shape_arc_lengths, fused, prefix, imu=imu,
+        )  # fmt: skip
     rigid = wrist = None
     if add_baselines:
         rigid = builder.AddNamedSystem(

@@ -53,7 +53,7 @@ link:
   probe_radius: null
 gauges:
   white_noise_stddev: [1.0e-6]  # 1 µε, a realistic bridge + amplifier
-estimator: {order: second, selfweight: model, sample_period: 0.001, axial_force_prior: null}
+estimator: {order: second, selfweight: model, sample_period: 0.001, axial_force_prior: null, inertia: none}
 loads:
   - {mass: 1.357, start: 2.0, end: 5.5, ramp: 0.3}
   - {mass: 2.273, start: 7.0, end: 10.5, ramp: 0.3}
@@ -120,7 +120,8 @@ def estimate_offline(
     the unloaded strains (N_e, 3)) or "model" (gravity in {C0} as the live estimator had it, the logged
     `gravity_C0`)."""
     link = scenario.link.load_params()
-    est = LinkEstimator.from_config(link, dc.replace(scenario.estimator, selfweight=mode))  # the live settings
+    # the live settings; no clamp motion offline (the static test holds the arm still)
+    est = LinkEstimator.from_config(link, dc.replace(scenario.estimator, selfweight=mode, inertia="none"))
     strains = log["strains"].reshape(-1, link.num_stations, 3)
     if mode == "tare":
         return est.estimate(strains, tare_strains=tare)

@@ -383,16 +383,18 @@ class Progress:
         self.stream.flush()
 
 
-def run_ray(
-    sweep: Sweep,
-    runs: list[RunSpec],
+def run_tasks_on_ray(
+    function: typing.Callable[..., dict],
+    jobs: list[tuple],
     *,
     workers: int,
     address: str | None = None,
     quiet: bool = False,
 ) -> tuple[list[dict], dict]:
-    """Runs `runs` on Ray, at most `workers` at a time; returns (results in run order, engine info). Local Ray
-    (`ray.init(num_cpus=workers)`) unless `address` (any of Ray's forms: "auto", "HOST:PORT", "ray://HOST:PORT")."""
+    """Runs `function(*job)` for every job on Ray, at most `workers` at a time; returns (results in job order,
+    engine info). Each result is a dict with a "status" ("ok" or "failed"); a worker that dies or a task Ray fails
+    gives {"status": "failed", "error"}. Local Ray (`ray.init(num_cpus=workers)`) unless `address` (any of Ray's
+    forms: "auto", "HOST:PORT", "ray://HOST:PORT"). Ctrl-C cancels the pending tasks and re-raises."""
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     import ray
 
@@ -404,25 +406,24 @@ def run_ray(
         else:
             ray.init(num_cpus=workers, **kwargs)
     info = {"engine": "ray", "engine_version": ray.__version__, "workers": workers, "address": address or "local"}
-    task = ray.remote(num_cpus=1, max_retries=0)(run_one)
-    results: list[dict | None] = [None] * len(runs)
+    task = ray.remote(num_cpus=1, max_retries=0)(function)
+    results: list[dict | None] = [None] * len(jobs)
     pending: dict = {}
-    queue = list(runs)
-    progress = Progress(len(runs), quiet=quiet)
+    queue = list(enumerate(jobs))
+    progress = Progress(len(jobs), quiet=quiet)
     try:
         while queue or pending:
             while queue and len(pending) < workers:
-                spec = queue.pop(0)
-                ref = task.remote(sweep.simulation, spec.scenario_yaml, sweep.record, sweep.baseline)
-                pending[ref] = spec
+                index, job = queue.pop(0)
+                pending[task.remote(*job)] = index
             ready, _ = ray.wait(list(pending), num_returns=1)
             for ref in ready:
-                spec = pending.pop(ref)
+                index = pending.pop(ref)
                 try:
                     result = ray.get(ref)
                 except Exception as e:  # the worker died, or Ray failed the task
                     result = {"status": "failed", "error": f"{type(e).__name__}: {' '.join(str(e).split())[:500]}"}
-                results[spec.index] = result
+                results[index] = result
                 progress.update(result["status"] == "ok")
     except KeyboardInterrupt:
         for ref in pending:
@@ -432,6 +433,19 @@ def run_ray(
         if started_here:
             ray.shutdown()
     return typing.cast(list[dict], results), info
+
+
+def run_ray(
+    sweep: Sweep,
+    runs: list[RunSpec],
+    *,
+    workers: int,
+    address: str | None = None,
+    quiet: bool = False,
+) -> tuple[list[dict], dict]:
+    """Runs the sweep's `runs` on Ray (`run_tasks_on_ray`); returns (results in run order, engine info)."""
+    jobs = [(sweep.simulation, spec.scenario_yaml, sweep.record, sweep.baseline) for spec in runs]
+    return run_tasks_on_ray(run_one, jobs, workers=workers, address=address, quiet=quiet)
 
 
 def run_sequential(sweep: Sweep, runs: list[RunSpec], *, quiet: bool = False) -> tuple[list[dict], dict]:

@@ -2,19 +2,28 @@
 
 `FlexibleLinkSensor` does what `FlexibleLinkEstimator` followed by `FlexibleEndpoint` do (the same core estimator,
 `LinkEstimator.estimate_packed`, whose common case is one compiled kernel; the same control-plant kinematics), but
-crosses into Python once per gauge sample: its periodic discrete update reads the strains and q, estimates,
-composes X_WCn = X_WF(q) · X_FC0 · X_C0Cn, the wrench in the world and J_WCn, and stores them in discrete state.
-Its vector outputs are that state, served by Drake's C++ (`DeclareStateOutputPort`): reading them costs no Python.
-The Drake-typed outputs (RigidTransform, SpatialForce, the Jacobian as a matrix) are built from the same state on
-demand, once per update at most (cached), for users whose code wants those types; `shape_C0` and `F_Cno_C0_std`
-are computed only when evaluated (display and error bars).
+crosses into Python once per gauge sample: its periodic update reads the strains and q, estimates, composes
+X_WCn = X_WF(q) · X_FC0 · X_C0Cn, the wrench in the world and J_WCn, and stores them in its state. Every output a
+controller or a logger reads each sample is that state, served by Drake's C++ (`DeclareStateOutputPort`): the
+Drake-typed `X_WCn`, `F_Cno_W`, `J_WCn` are abstract state, their vector forms and `valid`, `residual_ratio`,
+`gravity_C0` discrete state. The rarely read `X_WC0`, `X_C0Cn`, `F_Cno_Cn`, `F_Cno_C0` are built from the state
+when evaluated (cached: once per sample at most); `shape_C0` and `F_Cno_C0_std` are computed only when evaluated
+(display and error bars).
 
-Timing. The update at t_k + offset reads its inputs as they are then: the strains of the gauge instant t_k (the
-simulated gauges hold their sample from t_k; in simulation the offset is one plant step) and the arm's q at the
-update, the freshest (the arm moves much faster than the link's deflection changes). The outputs hold until the
-next update: the link's part lags its gauge instant by `offset` to `offset` + one sample period, the arm's part
-its q by up to one sample period. Invalid samples keep the
-last valid X_C0Cn and wrench (composed with the current q) and set `valid` to 0, as the separate systems do.
+Timing (docs/simulation.md, "Update order at one instant"). The update is an *unrestricted* update at t_k = offset
++ k · sample_period: Drake applies it before the discrete updates of the same instant, which therefore see its
+result. It reads the strains and q of the same plant state x_k, the state before the plant's step at t_k, when its
+`strains` input is the gauges' reading of that instant (`StrainGaugeArray.strains_now` in simulation; on hardware,
+a driver sampling strains and encoders together). So the outputs are the estimate of the instant t_k, link and arm
+alike, and a discrete controller updating at t_k (the plant's actuation) already uses them: no sample of delay
+between the gauges and the control. Its latency against the plant is that of the sampling: the estimate of t_k
+holds until t_(k+1); an observer of the state after the step at t_k (a logger, a publish event, an on-demand
+output such as `FlexibleEndpoint`'s, which composes the q after the step) sees x_(k+1), one plant step later. To
+compare the estimate with the truth, compare it with the truth of the same instant (the truth sampled at the gauge
+instants). Invalid samples keep the last valid X_C0Cn and wrench (composed with the current q) and set `valid` to
+0, as the separate systems do. The clamp motion input (`config.inertia` "imu"/"joints") is read as it is at t_k,
+i.e. the sources' sample of the previous gauge instant (they are discrete systems): one sample older than the
+strains.
 """
 
 from __future__ import annotations
@@ -28,7 +37,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, JacobianWrtVariable
-from pydrake.systems.framework import BasicVector, Context, DiscreteValues, InputPort, LeafSystem
+from pydrake.systems.framework import BasicVector, Context, InputPort, LeafSystem, State
 
 from flexdrake.core.estimator import LinkEstimator
 from flexdrake.core.estimator_config import EstimatorConfig
@@ -62,32 +71,35 @@ class FlexibleLinkSensor(LeafSystem):
         input_ports:
         - strains
         - arm_position
+        - clamp_motion (config.inertia "imu" or "joints")
         output_ports:
         - X_WCn
         - F_Cno_W
         - J_WCn
         - valid
-        - X_WC0
-        - X_C0Cn
-        - F_Cno_Cn
-        - F_Cno_C0
-        - shape_C0
-        - F_Cno_C0_std
         - residual_ratio
         - gravity_C0
         - X_WCn_vector
         - F_Cno_W_vector
         - J_WCn_vector
         - X_WC0_vector
+        - X_WC0
+        - X_C0Cn
+        - F_Cno_Cn
+        - F_Cno_C0
+        - shape_C0
+        - F_Cno_C0_std
 
     Ports (wrenches: applied by the environment on the link at the endpoint origin Cno, moment about Cno, Drake's
     [torque; force] order; poses as vectors: [p (3, m); R row-major (9)]):
-    - `strains`: [ε_α, ε_y, ε_z] per station, size 3·N_e; `arm_position`: q of `control_plant`.
+    - `strains`: [ε_α, ε_y, ε_z] per station, size 3·N_e, the reading of the update's instant (module docstring);
+      `arm_position`: q of `control_plant`; `clamp_motion`: [a_C0, ω, α] in {C0} (size 9), as on
+      `FlexibleLinkEstimator`.
     - `X_WCn`, `F_Cno_W`, `J_WCn`, `X_WC0`, `X_C0Cn`, `F_Cno_Cn`, `F_Cno_C0`, `shape_C0`, `F_Cno_C0_std`,
       `residual_ratio`, `valid`, `gravity_C0`: as on `FlexibleLinkEstimator` and `FlexibleEndpoint` (J_WCn rows
       [ω; v], shape (6, n_v), for the point Cn fixed to the flange at the current deflection).
-    - `X_WCn_vector` (12), `F_Cno_W_vector` (6), `J_WCn_vector` (6·n_v, row-major), `X_WC0_vector` (12), and
-      `valid`, `residual_ratio`, `gravity_C0`: the state itself, served without Python.
+    - `X_WCn`, `F_Cno_W`, `J_WCn`, `X_WCn_vector` (12), `F_Cno_W_vector` (6), `J_WCn_vector` (6·n_v, row-major),
+      `X_WC0_vector` (12), `valid`, `residual_ratio`, `gravity_C0`: the state itself, served without Python.
     """
 
     def __init__(
@@ -108,8 +120,8 @@ class FlexibleLinkSensor(LeafSystem):
         control_plant: the arm alone, finalised.
         flange_frame: the frame F of `control_plant` that {C0} is fixed to; X_FC0: {C0}'s pose in F.
         config: the estimator's settings (`EstimatorConfig()` if None); its `sample_period` is the update's.
-        offset: time of the first update (s; then every sample period): after the instant the inputs were
-            sampled (module docstring).
+        offset: time of the first update (s; then every sample period): 0, the gauges' instants, for a
+            `strains` input that reads the gauges at the update's instant (module docstring).
         saturation_limit, tare_strains, shape_arc_lengths: see `FlexibleLinkEstimator`.
         """
         super().__init__()
@@ -148,6 +160,7 @@ class FlexibleLinkSensor(LeafSystem):
 
         self._strains = self.DeclareVectorInputPort("strains", 3 * link.num_stations)
         self._arm_position = self.DeclareVectorInputPort("arm_position", control_plant.num_positions())
+        self._motion = None if config.inertia == "none" else self.DeclareVectorInputPort("clamp_motion", 9)
         held = np.zeros(_STRAINS + 3 * link.num_stations)
         held[_P] = [link.length, 0.0, 0.0]
         held[_R] = np.eye(3).ravel()
@@ -160,10 +173,16 @@ class FlexibleLinkSensor(LeafSystem):
         self._F_W = self.DeclareDiscreteState(6)
         self._J = self.DeclareDiscreteState(6 * nv)
         self._X_WC0 = self.DeclareDiscreteState(identity)
-        self.DeclarePeriodicDiscreteUpdateEvent(config.sample_period, float(offset), self._update)
-        self.DeclareInitializationDiscreteUpdateEvent(self._update)
+        self._X_WCn_value = self.DeclareAbstractState(Value(RigidTransform()))
+        self._F_W_value = self.DeclareAbstractState(Value(SpatialForce.Zero()))
+        self._J_value = self.DeclareAbstractState(AbstractValue.Make(np.zeros((6, nv))))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(config.sample_period, float(offset), self._update)
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._update)
 
         for name, index in (
+            ("X_WCn", self._X_WCn_value),
+            ("F_Cno_W", self._F_W_value),
+            ("J_WCn", self._J_value),
             ("valid", self._valid),
             ("residual_ratio", self._ratio),
             ("gravity_C0", self._gravity),
@@ -174,22 +193,7 @@ class FlexibleLinkSensor(LeafSystem):
         ):
             self.DeclareStateOutputPort(name, index)
         on = {self.discrete_state_ticket(self._held)}
-        world = {self.discrete_state_ticket(i) for i in (self._X_WCn, self._F_W, self._J, self._X_WC0)}
-        self.DeclareAbstractOutputPort(
-            "X_WCn", lambda: Value(RigidTransform()), self._output(self._X_WCn, _pose), prerequisites_of_calc=world
-        )
-        self.DeclareAbstractOutputPort(
-            "F_Cno_W",
-            lambda: Value(SpatialForce.Zero()),
-            self._output(self._F_W, SpatialForce),
-            prerequisites_of_calc=world,
-        )
-        self.DeclareAbstractOutputPort(
-            "J_WCn",
-            lambda: AbstractValue.Make(np.zeros((6, nv))),
-            self._output(self._J, lambda v: v.reshape(6, nv).copy()),
-            prerequisites_of_calc=world,
-        )
+        world = {self.discrete_state_ticket(self._X_WC0)}
         self.DeclareAbstractOutputPort(
             "X_WC0", lambda: Value(RigidTransform()), self._output(self._X_WC0, _pose), prerequisites_of_calc=world
         )
@@ -244,7 +248,7 @@ class FlexibleLinkSensor(LeafSystem):
 
         return calc
 
-    def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
+    def _update(self, context: Context, state: State) -> None:
         q = self._arm_position.Eval(context)
         self._plant.SetPositions(self._plant_context, q)
         X_WF = self._flange.CalcPoseInWorld(self._plant_context)
@@ -253,23 +257,28 @@ class FlexibleLinkSensor(LeafSystem):
         p_WC0 = X_WF.translation() + R_WF @ self._p_FC0
         gravity_C0 = R_WC0.T @ self._gravity_W
         strains = self._strains.Eval(context)
-        packed, ratio = self._core.estimate_packed(strains, gravity_C0=gravity_C0 if self._model else None)
-        held = discrete_state.get_mutable_value(self._held)
+        motion = None if self._motion is None else self._motion.Eval(context)
+        packed, ratio = self._core.estimate_packed(
+            strains, gravity_C0=gravity_C0 if self._model else None, clamp_motion=motion
+        )
+        discrete = state.get_mutable_discrete_state()
+        held = discrete.get_mutable_value(self._held)
         if packed is not None:
             held[:_HAS_VALID] = packed
             held[_HAS_VALID] = 1.0
             held[_STRAINS:] = strains
-        discrete_state.get_mutable_value(self._valid)[0] = 0.0 if packed is None else 1.0
-        discrete_state.get_mutable_value(self._ratio)[0] = ratio
-        discrete_state.set_value(self._gravity, gravity_C0)
+        discrete.get_mutable_value(self._valid)[0] = 0.0 if packed is None else 1.0
+        discrete.get_mutable_value(self._ratio)[0] = ratio
+        discrete.set_value(self._gravity, gravity_C0)
         p_C0Cn, R_C0Cn = held[_P], held[_R].reshape(3, 3)
-        X = discrete_state.get_mutable_value(self._X_WCn)
+        X = discrete.get_mutable_value(self._X_WCn)
         X[:3] = p_WC0 + R_WC0 @ p_C0Cn
-        X[3:] = (R_WC0 @ R_C0Cn).ravel()
-        F = discrete_state.get_mutable_value(self._F_W)
+        R_WCn = R_WC0 @ R_C0Cn
+        X[3:] = R_WCn.ravel()
+        F = discrete.get_mutable_value(self._F_W)
         F[:3] = R_WC0 @ held[18:21]
         F[3:] = R_WC0 @ held[21:24]
-        X0 = discrete_state.get_mutable_value(self._X_WC0)
+        X0 = discrete.get_mutable_value(self._X_WC0)
         X0[:3] = p_WC0
         X0[3:] = R_WC0.ravel()
         # J of the point Cn fixed to the flange: p_FoCn = X_FC0 p_C0Cn (so v_Cn = v_Fo + ω × p_FoCn).
@@ -281,7 +290,12 @@ class FlexibleLinkSensor(LeafSystem):
             self._world,
             self._world,
         )
-        discrete_state.set_value(self._J, J.ravel())
+        discrete.set_value(self._J, J.ravel())
+        state.get_mutable_abstract_state(self._X_WCn_value).set_value(
+            RigidTransform(RotationMatrix.MakeUnchecked(R_WCn), X[:3])
+        )
+        state.get_mutable_abstract_state(self._F_W_value).set_value(SpatialForce(F))
+        state.get_mutable_abstract_state(self._J_value).set_value(J)
 
     def _calc_shape(self, context: Context, value: AbstractValue) -> None:
         value.set_value(shape_poses(self._core, context.get_discrete_state(self._held).value(), self._shape_s))

@@ -1,4 +1,4 @@
-"""One call that wires flexdrake's sensing for any arm: estimator → endpoint, from a strains port and a q port.
+"""One call that wires flexdrake's sensing for any arm, from a strains port and a q port.
 
 `AddFlexibleLinkSensing` needs no simulation: the strains may come from simulated gauges
 (`flexdrake.station.simulated_sensing.AddSimulatedFlexibleLinkSensing` wires those) or from a hardware driver, and
@@ -7,6 +7,10 @@ q from the arm's state. It adds
     strains ──────────────────> FlexibleLinkEstimator ──X_C0Cn, F_Cno_C0──> FlexibleEndpoint ──> X_WCn, F_Cno_W, J_WCn
     arm_position (q) ─────────────────────────────────────────────────────────^
     FlexibleEndpoint.gravity_C0 ──> InitializedZeroOrderHold ──> FlexibleLinkEstimator.gravity_C0   ("model" only)
+
+or, with `fused=True`, the one system `FlexibleLinkSensor` (the same maths, one update per gauge sample, every output
+a controller reads served from state: the lean chain; the strains port must then read the gauges at the sample
+instants, e.g. `StrainGaugeArray.strains_now`).
 
 The zero-order hold samples gravity at the gauges' instants (and at initialisation, so that it never reads zero),
 so the estimator's two inputs change together and it computes once per gauge sample. (Without it the arm's q, and so
@@ -26,8 +30,10 @@ from pydrake.systems.framework import DiagramBuilder, OutputPort
 
 from flexdrake.core.estimator_config import EstimatorConfig
 from flexdrake.core.params import FlexibleLinkParams
+from flexdrake.systems.dynamic_link_estimator import DynamicLinkEstimator
 from flexdrake.systems.endpoint import FlexibleEndpoint
 from flexdrake.systems.link_estimator import FlexibleLinkEstimator
+from flexdrake.systems.link_sensor import FlexibleLinkSensor
 from flexdrake.systems.primitives import InitializedZeroOrderHold
 
 __all__ = ["AddFlexibleLinkSensing", "FlexibleLinkSensing"]
@@ -35,24 +41,37 @@ __all__ = ["AddFlexibleLinkSensing", "FlexibleLinkSensing"]
 
 @dc.dataclass(frozen=True, eq=False)
 class FlexibleLinkSensing:
-    """The systems that `AddFlexibleLinkSensing` added, already connected."""
+    """The systems that `AddFlexibleLinkSensing` added, already connected. With `fused=True`, `estimator`,
+    `endpoint` and `sensor` are the one `FlexibleLinkSensor`, which has the output ports of both."""
 
-    estimator: FlexibleLinkEstimator
-    """strains [, gravity_C0] → X_C0Cn, F_Cno_Cn, F_Cno_C0, shape_C0, valid, F_Cno_C0_std."""
-    endpoint: FlexibleEndpoint
+    estimator: FlexibleLinkEstimator | DynamicLinkEstimator | FlexibleLinkSensor
+    """strains [, gravity_C0] → X_C0Cn, F_Cno_Cn, F_Cno_C0, shape_C0, valid, F_Cno_C0_std (the modal observer's,
+    `DynamicLinkEstimator`, with config.dynamics "modal")."""
+    endpoint: FlexibleEndpoint | FlexibleLinkSensor
     """arm_position, X_C0Cn, F_Cno_C0 → X_WC0, X_WCn, F_Cno_W, J_WCn, gravity_C0."""
     X_FC0: RigidTransform
     """Pose of {C0} in the flange frame F (a copy)."""
     gravity_hold: InitializedZeroOrderHold | None
-    """Samples the endpoint's gravity_C0 for the estimator at the gauges' instants (selfweight="model"); None
-    otherwise."""
+    """Samples the endpoint's gravity_C0 for the estimator at the gauges' instants (selfweight="model", separate
+    systems); None otherwise."""
+    sensor: FlexibleLinkSensor | None = None
+    """The fused system (`fused=True`), else None."""
 
     def gravity_C0_port(self) -> OutputPort:
-        """Gravity in {C0} as the estimator uses it: held at the gauge instants with "model", else the endpoint's
-        (m/s², size 3)."""
+        """Gravity in {C0} as the estimator uses it: held at the gauge instants with "model" (the fused sensor's
+        is its state), else the endpoint's (m/s², size 3)."""
         if self.gravity_hold is not None:
             return self.gravity_hold.get_output_port()
         return self.endpoint.GetOutputPort("gravity_C0")
+
+    def GetOutputPort(self, name: str) -> OutputPort:
+        """The output port `name` of whichever system provides it (the estimator's, else the endpoint's;
+        `gravity_C0` as `gravity_C0_port`)."""
+        if name == "gravity_C0":
+            return self.gravity_C0_port()
+        if self.estimator.HasOutputPort(name):
+            return self.estimator.GetOutputPort(name)
+        return self.endpoint.GetOutputPort(name)
 
 
 def AddFlexibleLinkSensing(
@@ -70,8 +89,10 @@ def AddFlexibleLinkSensing(
     tare_strains: np.ndarray | None = None,
     clamp_motion_port: OutputPort | None = None,
     name: str = "flexible_link",
+    fused: bool = False,
 ) -> FlexibleLinkSensing:
-    """Adds `FlexibleLinkEstimator` and `FlexibleEndpoint` (and the gravity hold for "model") and connects them.
+    """Adds `FlexibleLinkEstimator` and `FlexibleEndpoint` (and the gravity hold for "model") and connects them;
+    or, with `fused`, one `FlexibleLinkSensor`.
 
     Args:
         builder: the diagram builder.
@@ -87,7 +108,12 @@ def AddFlexibleLinkSensing(
         shape_arc_lengths, tare_strains: see `FlexibleLinkEstimator`.
         clamp_motion_port: [a_C0, ω, α] of {C0} in {C0} (size 9, e.g. `ClampMotionFromImu`/`FromJoints`), required
             when `config.inertia` is not "none" (the body-force model, docs/math.md section 3.8).
-        name: prefix of the added systems' names (`{name}_estimator`, `{name}_endpoint`, `{name}_gravity_hold`).
+        name: prefix of the added systems' names (`{name}_estimator`, `{name}_endpoint`, `{name}_gravity_hold`;
+            `{name}_sensor` with `fused`).
+        fused: one `FlexibleLinkSensor` instead of the separate systems: one Python update per gauge sample, the
+            estimate of the update's instant (see its docstring for the timing: `strains_port` should read the
+            gauges at the sample instants, as `StrainGaugeArray.strains_now` does; a held port such as
+            `StrainGaugeArray.strains` would be one sample old there).
 
     Raises:
         ValueError: if `flange_frame` is not a frame of the finalised `control_plant`, or the ports' sizes do not
@@ -112,6 +138,32 @@ def AddFlexibleLinkSensing(
             f"AddFlexibleLinkSensing: config.inertia={config.inertia!r} "
             + ("needs clamp_motion_port" if clamp_motion_port is None else "takes no clamp_motion_port")
         )
+    if fused and config.dynamics != "static":
+        raise ValueError(
+            f"AddFlexibleLinkSensing: fused=True with config.dynamics={config.dynamics!r}; the fused sensor is the "
+            "static estimator: use fused=False for the modal observer"
+        )
+    if fused:
+        sensor = builder.AddNamedSystem(
+            f"{name}_sensor",
+            FlexibleLinkSensor(
+                link,
+                control_plant,
+                flange_frame=flange_frame,
+                X_FC0=X_FC0,
+                config=config,
+                saturation_limit=saturation_limit,
+                tare_strains=tare_strains,
+                shape_arc_lengths=shape_arc_lengths,
+            ),
+        )
+        builder.Connect(strains_port, sensor.get_strains_input_port())
+        builder.Connect(arm_position_port, sensor.get_arm_position_input_port())
+        if clamp_motion_port is not None:
+            builder.Connect(clamp_motion_port, sensor.GetInputPort("clamp_motion"))
+        return FlexibleLinkSensing(
+            estimator=sensor, endpoint=sensor, X_FC0=RigidTransform(X_FC0), gravity_hold=None, sensor=sensor
+        )
     endpoint = builder.AddNamedSystem(
         f"{name}_endpoint", FlexibleEndpoint(control_plant, flange_frame=flange_frame, X_FC0=X_FC0)
     )
@@ -120,17 +172,29 @@ def AddFlexibleLinkSensing(
     if config.selfweight == "model":
         gravity_hold = builder.AddNamedSystem(f"{name}_gravity_hold", InitializedZeroOrderHold(config.sample_period, 3))
         builder.Connect(endpoint.GetOutputPort("gravity_C0"), gravity_hold.get_input_port())
-    estimator = FlexibleLinkEstimator.AddToBuilder(
-        builder=builder,
-        link=link,
-        strains_port=strains_port,
-        gravity_C0_port=None if gravity_hold is None else gravity_hold.get_output_port(),
-        config=config,
-        shape_arc_lengths=shape_arc_lengths,
-        tare_strains=tare_strains,
-        saturation_limit=saturation_limit,
-        name=f"{name}_estimator",
-    )
+    if config.dynamics == "modal":  # the static estimate corrected by the modal observer (docs/math.md 3.9)
+        if tare_strains is not None:
+            raise ValueError("AddFlexibleLinkSensing: config.dynamics='modal' takes no tare_strains (selfweight model)")
+        estimator = builder.AddNamedSystem(
+            f"{name}_estimator",
+            DynamicLinkEstimator(
+                link, config=config, shape_arc_lengths=shape_arc_lengths, saturation_limit=saturation_limit
+            ),
+        )
+        builder.Connect(strains_port, estimator.GetInputPort("strains"))
+        builder.Connect(gravity_hold.get_output_port(), estimator.GetInputPort("gravity_C0"))
+    else:
+        estimator = FlexibleLinkEstimator.AddToBuilder(
+            builder=builder,
+            link=link,
+            strains_port=strains_port,
+            gravity_C0_port=None if gravity_hold is None else gravity_hold.get_output_port(),
+            config=config,
+            shape_arc_lengths=shape_arc_lengths,
+            tare_strains=tare_strains,
+            saturation_limit=saturation_limit,
+            name=f"{name}_estimator",
+        )
     if clamp_motion_port is not None:
         builder.Connect(clamp_motion_port, estimator.GetInputPort("clamp_motion"))
     builder.Connect(estimator.GetOutputPort("X_C0Cn"), endpoint.GetInputPort("X_C0Cn"))

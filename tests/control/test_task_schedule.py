@@ -82,3 +82,47 @@ def test_validation_names_the_phase_and_value(phase, message):
 def test_empty_schedule_is_rejected():
     with pytest.raises(ValueError, match="phases is empty"):
         TaskScheduleSource(TaskSchedule())
+
+
+def test_orientation_turns_about_one_axis_with_the_profile():
+    """A phase's rpy_WT turns T from the previous orientation about a fixed axis, timed like the position; the
+    angular velocity is the derivative of the orientation (independent check: finite differences of R)."""
+    from pydrake.math import RollPitchYaw
+
+    yaw = np.radians(20.0)
+    s = TaskSchedule(
+        start_position=[0.0, 0.0, 1.0],
+        rpy_WT=[0.0, 0.0, 0.0],
+        phases=[
+            TaskPhase(name="hold", duration=1.0),
+            TaskPhase(name="pivot", duration=2.0, rpy_WT=[0.0, 0.0, yaw]),
+            TaskPhase(name="after", duration=1.0),
+        ],
+    )
+    R0, w0 = s.orientation(0.5)
+    np.testing.assert_allclose(R0.matrix(), np.eye(3), atol=1e-15)
+    np.testing.assert_allclose(w0, 0.0)
+    R_mid, w_mid = s.orientation(2.0)  # half way through the min-jerk turn: half the angle, 1.875 × mean rate
+    np.testing.assert_allclose(RollPitchYaw(R_mid).vector(), [0, 0, yaw / 2], atol=1e-12)
+    np.testing.assert_allclose(w_mid, [0, 0, 1.875 * yaw / 2.0], atol=1e-12)
+    R_end, w_end = s.orientation(3.5)
+    np.testing.assert_allclose(RollPitchYaw(R_end).vector(), [0, 0, yaw], atol=1e-12)
+    np.testing.assert_allclose(w_end, 0.0)
+    # ω from finite differences: [ω]× = Ṙ Rᵀ (central differences, h = 1e-6 s: error O(h²)).
+    h = 1e-6
+    for t in (1.3, 2.0, 2.7):
+        dR = (s.orientation(t + h)[0].matrix() - s.orientation(t - h)[0].matrix()) / (2 * h)
+        W = dR @ s.orientation(t)[0].matrix().T
+        np.testing.assert_allclose([W[2, 1], W[0, 2], W[1, 0]], s.orientation(t)[1], atol=1e-7)
+    source = TaskScheduleSource(s)
+    context = source.CreateDefaultContext()
+    context.SetTime(2.0)
+    X = source.GetOutputPort("X_WT_desired").Eval(context)
+    np.testing.assert_allclose(X.rotation().matrix(), R_mid.matrix(), atol=1e-15)
+    np.testing.assert_allclose(source.GetOutputPort("V_WT_desired").Eval(context)[:3], w_mid, atol=1e-15)
+
+
+def test_orientation_is_validated():
+    bad = TaskSchedule(phases=[TaskPhase(name="pivot", rpy_WT=[0.0, 0.1])])
+    with pytest.raises(ValueError, match=r"phases\[0\] \('pivot'\): rpy_WT=\[0.0, 0.1\]; expected 3 finite"):
+        bad.validate()

@@ -17,7 +17,7 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from flexdrake.core.params import FlexibleLinkParams
 from flexdrake.sim.simulated_link import AddFlexibleLink, SolveLinkStaticEquilibrium
-from flexdrake.sim.strain_gauges import ChannelFault, GaugeNoiseConfig, StrainGaugeArray
+from flexdrake.sim.strain_gauges import ChannelFault, ChannelSaturation, Dropout, GaugeNoiseConfig, StrainGaugeArray
 
 NUM_STATIONS = 4
 NUM_CHANNELS = 3 * NUM_STATIONS
@@ -167,6 +167,72 @@ def test_stuck_channel_repeats_its_last_reading() -> None:
     assert np.ptp(np.diff(measured[6, stuck])) > 0  # and the neighbouring channel stays live (noisy)
 
 
+def test_saturated_channel_reads_its_rail_from_its_start_time() -> None:
+    # Exact comparisons: the railed reading is the configured constant, the other channels the ideal samples.
+    noise = GaugeNoiseConfig(
+        saturation_limit=2e-3,
+        saturated_channels=[ChannelSaturation(channel=4, start_time=0.0075), ChannelSaturation(channel=9, value=-1e-4)],
+    )
+    t_k, measured, true = _record(noise)
+    _assert_ideal(true, t_k)
+    railed = t_k >= 0.0075
+    assert np.all(measured[4, railed] == 2e-3)  # None: the positive full scale
+    np.testing.assert_array_equal(measured[4, ~railed], true[4, ~railed])
+    assert np.all(measured[9] == -1e-4)  # from t = 0 on, a reading inside the full scale
+    others = ~np.isin(np.arange(NUM_CHANNELS), [4, 9])
+    np.testing.assert_array_equal(measured[others], true[others])
+
+
+def test_dropout_blanks_every_channel_in_its_window() -> None:
+    noise = GaugeNoiseConfig(dropouts=[Dropout(start_time=0.004, end_time=0.009)])
+    t_k, measured, true = _record(noise)
+    _assert_ideal(true, t_k)
+    window = (t_k >= 0.004) & (t_k < 0.009)
+    assert window.sum() == 5
+    assert np.all(np.isnan(measured[:, window]))
+    np.testing.assert_array_equal(measured[:, ~window], true[:, ~window])
+
+
+@pytest.mark.parametrize("noisy", [False, True])
+def test_strains_now_read_at_a_sample_instant_is_that_sample(noisy: bool) -> None:
+    """An update at t_k reading `strains_now` sees the sample of t_k (the read-out of the state at t_k), which
+    `strains` then holds; `strains` read by the same update is still the previous sample."""
+    from pydrake.systems.framework import LeafSystem
+
+    class Reader(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.now = self.DeclareVectorInputPort("now", NUM_CHANNELS)
+            self.held = self.DeclareVectorInputPort("held", NUM_CHANNELS)
+            self.seen_now, self.seen_held = [], []
+            self.DeclarePeriodicUnrestrictedUpdateEvent(PERIOD, 0.0, self._read)
+
+        def _read(self, context, state):
+            self.seen_now.append(self.now.Eval(context).copy())
+            self.seen_held.append(self.held.Eval(context).copy())
+
+    noise = GaugeNoiseConfig(white_noise_stddev=1e-6, seed=3) if noisy else None
+    builder = DiagramBuilder()
+    ramp = PiecewisePolynomial.FirstOrderHold([0.0, 100.0], _state(np.array([0.0, 100.0])))
+    source = builder.AddSystem(TrajectorySource(ramp))
+    gauges = builder.AddSystem(StrainGaugeArray(READOUT, noise=noise, sample_period=PERIOD))
+    reader = builder.AddSystem(Reader())
+    builder.Connect(source.get_output_port(), gauges.GetInputPort("plant_state"))
+    builder.Connect(gauges.GetOutputPort("strains_now"), reader.GetInputPort("now"))
+    builder.Connect(gauges.GetOutputPort("strains"), reader.GetInputPort("held"))
+    simulator = Simulator(builder.Build())
+    context = gauges.GetMyContextFromRoot(simulator.get_context())
+    held = []
+    for k in range(6):
+        simulator.AdvanceTo((k + 0.5) * PERIOD)
+        held.append(gauges.GetOutputPort("strains").Eval(context).copy())
+    # Exact: the same sample computed once (the output's cache) or by the same function of (x(t_k), k).
+    np.testing.assert_array_equal(np.array(reader.seen_now[:6]), np.array(held))
+    np.testing.assert_array_equal(np.array(reader.seen_held[1:6]), np.array(held[:5]))
+    if not noisy:
+        _assert_ideal(np.array(held).T, PERIOD * np.arange(6))
+
+
 def test_config_loads_from_yaml_and_is_not_aliased() -> None:
     config = yaml_load_typed(
         schema=GaugeNoiseConfig,
@@ -207,6 +273,20 @@ def test_config_loads_from_yaml_and_is_not_aliased() -> None:
         ({"seed": -1}, "seed=-1"),
         ({"bias": "2e-6"}, "bias='2e-6' must hold numbers"),
         ({"saturation_limit": True}, "saturation_limit=True"),
+        (
+            {"saturated_channels": [ChannelSaturation(channel=3)]},
+            r"saturated_channels\[0\].value=None; expected a reading \(strain\), or set saturation_limit",
+        ),
+        (
+            {"saturated_channels": [ChannelSaturation(channel=3, value=float("inf"))]},
+            r"saturated_channels\[0\].value=inf; expected a finite reading",
+        ),
+        ({"saturated_channels": [ChannelSaturation(channel=-1, value=1e-3)]}, r"saturated_channels\[0\].channel=-1"),
+        (
+            {"dropouts": [Dropout(start_time=0.5, end_time=0.5)]},
+            r"dropouts\[0\].end_time=0.5; expected a finite time \(s\) > start_time=0.5",
+        ),
+        ({"dropouts": [Dropout(start_time=float("nan"), end_time=1.0)]}, r"dropouts\[0\].start_time=nan"),
     ],
 )
 def test_invalid_configs_are_rejected(change: dict, message: str) -> None:

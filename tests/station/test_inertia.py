@@ -1,5 +1,6 @@
 """The body-force model in the loop: arm_motion (nothing touches the tip, so the true endpoint wrench is zero) with
-the clamp's motion from the IMU (Drake's Accelerometer and Gyroscope at {C0}) or from the joints, against none."""
+the clamp's motion from the IMU (Drake's Accelerometer and Gyroscope at {C0}, with the station's realistic MEMS noise
+and bias, `ImuNoiseConfig.mems()`) or from the joints, against none."""
 
 import numpy as np
 import pytest
@@ -22,7 +23,8 @@ def _phantom_rms(tmp_path, inertia: str) -> float:
 def test_the_clamp_motion_removes_the_phantom_force(tmp_path):
     none, imu, joints = (_phantom_rms(tmp_path, inertia) for inertia in ("none", "imu", "joints"))
     # Measured: 0.61 N RMS of phantom force without the model (the link's 0.4 kg accelerating), 0.14–0.15 N with
-    # it, the 1 µε gauges' own floor at rest (0.14 N, the issue's table).
+    # it (joints, the ideal IMU and the MEMS IMU alike), the 1 µε gauges' own floor at rest (0.14 N, the issue's
+    # table); the bound 0.2 N leaves room for the IMU's noise, not for a missing term.
     assert none > 0.4
     for compensated in (imu, joints):
         assert compensated < 0.2 and compensated < 0.4 * none

@@ -131,10 +131,15 @@ def test_arm_motion_smoke(tmp_path: Path) -> None:
         # The link sags ~2.5 mm under its own weight: the straight-link baseline cannot see it, the gauges can.
         assert ours["position_rms_mm"] < 0.2 < 1.5 < rigid["position_rms_mm"]
         assert ours["orientation_rms_deg"] < 0.2 * rigid["orientation_rms_deg"]
+    # flexdrake's estimate is scored against the truth of its gauge instant (the plant state it was computed from),
+    # which the logged truth leads by one plant step (the logger runs after the step).
     np.testing.assert_allclose(
         log["flexdrake_position_error_mm"],
-        1e3 * np.linalg.norm(log["X_WCn_est"][:, :3] - log["X_WCn_true"][:, :3], axis=1),
+        1e3 * np.linalg.norm(log["X_WCn_est"][:, :3] - log["X_WCn_true_at_gauges"][:, :3], axis=1),
     )
+    moving = (log["t"] > 0.6) & (log["t"] < 0.95)
+    lead = np.linalg.norm(log["X_WCn_true"][moving, :3] - log["X_WCn_true_at_gauges"][moving, :3], axis=1)
+    assert np.all(lead > 0.0)  # the sampled truth is another instant's: the tip moves between the two
 
 
 def _chromium_or_skip():

@@ -115,6 +115,11 @@ CHILD = textwrap.dedent(
     assert rc == 0, out.getvalue()
     assert "paper" in out.getvalue(), out.getvalue()
 
+    from flexdrake.station.suite import SUITE_DIR, load_suite
+
+    assert inside(str(SUITE_DIR), site), SUITE_DIR
+    assert len(load_suite()) >= 9  # the test bench's scenario files ship with the package
+
     from_checkout = sorted(
         name
         for name, module in sys.modules.items()
@@ -172,7 +177,9 @@ def test_the_wheel_installs_and_runs_the_default_station_outside_the_checkout(tm
         names = {n for n in archive.namelist() if not n.split("/")[0].endswith(".dist-info")}
     modules = {f"flexdrake/{p}" for p in _package_files(REPO / "flexdrake") if p.endswith(".py")}
     models = {f"flexdrake/models/{p}" for p in _package_files(REPO / "models")}
-    assert modules <= names, f"missing from the wheel (add the package to pyproject's list): {sorted(modules - names)}"
+    suite = {f"flexdrake/station/suite/{p.name}" for p in (REPO / "flexdrake" / "station" / "suite").glob("*.yaml")}
+    assert suite <= names, f"suite files missing from the wheel: {sorted(suite - names)}"
+    modules |= suite  # the test bench's scenario files ship as package data, f"missing from the wheel (add the package to pyproject's list): {sorted(modules - names)}"
     assert models <= names, f"model files missing from the wheel: {sorted(models - names)}"
     assert names - modules - models == set(), f"unexpected files in the wheel: {sorted(names - modules - models)}"
     assert "flexdrake/models/package.xml" in names

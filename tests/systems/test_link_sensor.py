@@ -75,3 +75,64 @@ def test_the_sensor_refuses_bad_arguments(ur5e, link):
         )
     with pytest.raises(ValueError, match=r"config.order='third'"):
         FlexibleLinkSensor(link, ur5e, flange_frame=flange, X_FC0=X_FC0, config=EstimatorConfig(order="third"))
+
+
+def test_a_dropout_flags_invalid_and_holds_and_a_same_instant_update_sees_the_new_estimate(ur5e, link):
+    """Strains that turn NaN at 5 ms (an acquisition dropout) and return at 9 ms: `valid` is 0 exactly for the
+    dropout's samples and the pose and wrench hold the last valid estimate meanwhile; a discrete update at a gauge
+    instant (a controller) already reads the estimate of that instant (the sensor's update is unrestricted)."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import LeafSystem
+
+    strains = paper_load_solution(link, 1.357).strains().ravel()
+    period = 1e-3
+
+    class Strains(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.DeclareVectorOutputPort("strains", strains.size, self._calc)
+
+        def _calc(self, context, out):
+            k = round(context.get_time() / period)
+            out.SetFromVector(np.full(strains.size, np.nan) if 5 <= k < 9 else strains * (1.0 + 0.01 * k))
+
+    class Reader(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.valid = self.DeclareVectorInputPort("valid", 1)
+            self.F = self.DeclareVectorInputPort("F", 6)
+            self.seen = []
+            self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._read)
+
+        def _read(self, context, discrete_state):
+            self.seen.append((self.valid.Eval(context)[0], self.F.Eval(context).copy()))
+
+    config = EstimatorConfig(selfweight="none", sample_period=period)
+    builder = DiagramBuilder()
+    source = builder.AddSystem(Strains())
+    q = builder.AddSystem(ConstantVectorSource(Q))
+    sensor = builder.AddSystem(
+        FlexibleLinkSensor(link, ur5e, flange_frame=ur5e.GetFrameByName("flange"), X_FC0=X_FC0, config=config)
+    )
+    reader = builder.AddSystem(Reader())
+    builder.Connect(source.get_output_port(), sensor.get_strains_input_port())
+    builder.Connect(q.get_output_port(), sensor.get_arm_position_input_port())
+    builder.Connect(sensor.GetOutputPort("valid"), reader.GetInputPort("valid"))
+    builder.Connect(sensor.GetOutputPort("F_Cno_W_vector"), reader.GetInputPort("F"))
+    simulator = Simulator(builder.Build())
+    simulator.AdvanceTo(11.5 * period)
+    valid = np.array([v for v, _ in reader.seen[:12]])
+    np.testing.assert_array_equal(valid, [1, 1, 1, 1, 1, 0, 0, 0, 0, 1, 1, 1])
+    F = np.array([f for _, f in reader.seen[:12]])
+    assert np.all(np.isfinite(F))
+    for k in range(5, 9):  # held: exactly the last valid sample's wrench (k = 4)
+        np.testing.assert_array_equal(F[k], F[4])
+    # Each instant's wrench is that instant's (the strains scale by 1 + 0.01 k): the reader at t_k sees the core's
+    # estimate of sample k itself, rotated to the world; the same arithmetic in another order, so round-off only.
+    core = sensor._core
+    for k in (3, 9):
+        packed, _ = core.estimate_packed(strains * (1.0 + 0.01 * k))
+        R_WC0 = sensor.GetOutputPort("X_WC0_vector").Eval(sensor.GetMyContextFromRoot(simulator.get_context()))[3:]
+        R_WC0 = R_WC0.reshape(3, 3)
+        expected = np.concatenate([R_WC0 @ packed[18:21], R_WC0 @ packed[21:24]])
+        np.testing.assert_allclose(F[k], expected, rtol=0, atol=1e-10 * np.abs(expected).max())

@@ -1,0 +1,286 @@
+"""The endpoint wrench on a moving arm (issue 12): phantom force with the clamp's motion from none, the joints or the
+IMU, against the targets; and the compensation's cost.
+
+Motion cases: the arm_motion family of `sims/scenarios.yaml` (nothing touches the tip, so the true endpoint wrench
+is zero and every estimated newton is phantom): at rest, the shipped waypoints, the faster waypoints (~21 rad/s²
+peak joint acceleration), a 90° base swing in 1.0 s and in 0.6 s. Each runs with `estimator.inertia` none, joints,
+imu (the station's IMU, `ImuNoiseConfig.mems()`: 150 µg/√Hz, 0.005 °/s/√Hz, mg biases) and, as a diagnostic,
+imu with an ideal IMU; 1 µε gauges. Reported per case and source: flexdrake's RMS and max |force| of F_Cno_W (and
+RMS |moment|) while the arm moves (over the whole run at rest), the wrist F/T baseline's, and flexdrake's RMS
+endpoint position error while moving.
+
+Targets (issue 12's closing note): at ~20 rad/s² phantom force ≤ 0.25 N RMS and ≤ 1/4 of the baseline's; 90°
+base swing in 1 s ≤ 0.3 N RMS, in 0.6 s ≤ 1.5 N RMS; at rest no worse than today (0.14 N RMS / 0.40 N max, read
+to their printed precision: < 0.145 / < 0.405 N); pose ≤ 0.1 mm RMS while moving; the compensation adds ≤ 5 % of
+the plant step to the sensing chain.
+
+Cost: the plant (UR5e + the default link, Gauss N = 5, 1 ms "lagged" steps) under Drake's C++
+InverseDynamicsController through a joint move, then the same with the station's fused sensing at the main job's
+settings (500 Hz, selfweight model, prior, 1 µε) with inertia none, imu and joints. Interleaved, `--repeats`
+times each, timed in 0.1 s slices, best per slice (as `bench_sensing.py`). The compensation's added cost is
+(T_inertia − T_none) / T_plant.
+
+    ./run python -m benchmarks.bench_dynamic_wrench [--cases rest,shipped,...] [--repeats 3] [--no-cost]
+
+Writes benchmarks/results/dynamic_wrench.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses as dc
+import math
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.controllers import InverseDynamicsController
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+
+from benchmarks._common import print_table, write_json
+from flexdrake.core.estimator_config import EstimatorConfig
+from flexdrake.core.params import FlexibleLinkParams
+from flexdrake.sim.imu import ImuNoiseConfig
+from flexdrake.sim.models import UR5E_HOME_Q, AddUr5e
+from flexdrake.sim.simulated_link import AddFlexibleLink
+from flexdrake.sim.strain_gauges import GaugeNoiseConfig
+from flexdrake.station import arm_motion_run as job
+from flexdrake.station.scenario import Scenario, load_scenario
+from flexdrake.station.simulated_sensing import AddSimulatedFlexibleLinkSensing
+
+SCENARIOS = Path(__file__).resolve().parents[1] / "sims" / "scenarios.yaml"
+CASES = {  # key: (label, scenario name in sims/scenarios.yaml)
+    "rest": ("at rest", "arm_motion_rest"),
+    "shipped": ("shipped arm_motion", "arm_motion"),
+    "fast": ("faster waypoints", "arm_motion_fast"),
+    "swing_1s": ("90° base swing in 1.0 s", "arm_motion_swing_1s"),
+    "swing_0p6s": ("90° base swing in 0.6 s", "arm_motion_swing_0p6s"),
+}
+SOURCES = ("none", "joints", "imu", "imu_ideal")
+IDEAL_IMU = ImuNoiseConfig()
+REST_RMS, REST_MAX = 0.145, 0.405  # N: "no worse than 0.14 / 0.40 N", the issue's numbers to their precision
+TARGETS = {"fast": 0.25, "swing_1s": 0.3, "swing_0p6s": 1.5}  # N RMS while moving
+FAST_BASELINE_FRACTION = 0.25
+POSE_RMS_MM = 0.1
+COST_FRACTION = 0.05
+SLICE = 0.1  # s
+
+
+def scenario_for(case: str, source: str, folder: str) -> Scenario:
+    default = load_scenario(data=job.DEFAULT_SCENARIO)
+    scenario = load_scenario(filename=SCENARIOS, scenario_name=CASES[case][1], defaults=default)
+    inertia = "imu" if source.startswith("imu") else source
+    scenario.estimator = dc.replace(scenario.estimator, inertia=inertia)
+    if source == "imu_ideal":
+        scenario.imu = IDEAL_IMU
+    scenario.name = f"{case}_{source}"
+    scenario.output_folder = folder
+    return scenario
+
+
+def peak_joint_acceleration(scenario: Scenario) -> float:
+    """max over joints and time of |q̈| of the commanded trajectory (rad/s²)."""
+    trajectory, (t0, t1) = job.joint_trajectory(scenario)
+    acceleration = trajectory.derivative(2)
+    t = np.linspace(t0, t1, 4001)
+    return float(max(np.max(np.abs(acceleration.value(ti))) for ti in t))
+
+
+def motion_cases(cases: list[str], folder: str) -> list[dict]:
+    rows = []
+    for case in cases:
+        for source in SOURCES:
+            scenario = scenario_for(case, source, folder)
+            start = time.perf_counter()
+            summary = job.run(scenario, quiet=True, record=False)
+            window = "all" if case == "rest" else "moving"
+            f, b = summary["flexdrake"][window], summary["baseline"][window]
+            rows.append(
+                {
+                    "case": case,
+                    "label": CASES[case][0],
+                    "source": source,
+                    "window": window,
+                    "peak_joint_acceleration_rad_s2": peak_joint_acceleration(scenario),
+                    "flexdrake_phantom_force_rms_N": f["phantom_force_rms_N"],
+                    "flexdrake_phantom_force_max_N": f["phantom_force_max_N"],
+                    "flexdrake_phantom_moment_rms_Nm": f["phantom_moment_rms_Nm"],
+                    "baseline_phantom_force_rms_N": b["phantom_force_rms_N"],
+                    "baseline_phantom_force_max_N": b["phantom_force_max_N"],
+                    "flexdrake_position_rms_mm": f["position_rms_mm"],
+                    "real_time_factor": summary["real_time_factor"],
+                    "wall_s": time.perf_counter() - start,
+                }
+            )
+            print(
+                f"{case:>11s} {source:>9s}: phantom {f['phantom_force_rms_N']:.3f} / {f['phantom_force_max_N']:.3f} N"
+                f" (baseline {b['phantom_force_rms_N']:.3f} / {b['phantom_force_max_N']:.3f}), pose "
+                f"{f['position_rms_mm']:.3f} mm, rtf {summary['real_time_factor']:.2f}",
+                flush=True,
+            )
+    return rows
+
+
+def verdicts(rows: list[dict]) -> dict[str, dict[str, bool | None]]:
+    """Per source: each target passed (True), failed (False) or not measured (None)."""
+    by = {(r["case"], r["source"]): r for r in rows}
+    out: dict[str, dict[str, bool | None]] = {}
+    for source in SOURCES:
+        v: dict[str, bool | None] = {}
+        r = by.get(("rest", source))
+        v["rest_no_worse"] = (
+            None
+            if r is None
+            else bool(r["flexdrake_phantom_force_rms_N"] < REST_RMS and r["flexdrake_phantom_force_max_N"] < REST_MAX)
+        )
+        r = by.get(("fast", source))
+        v["fast_rms_le_0.25N"] = None if r is None else bool(r["flexdrake_phantom_force_rms_N"] <= TARGETS["fast"])
+        v["fast_le_quarter_baseline"] = (
+            None
+            if r is None
+            else bool(r["flexdrake_phantom_force_rms_N"] <= FAST_BASELINE_FRACTION * r["baseline_phantom_force_rms_N"])
+        )
+        for case, key in (("swing_1s", "swing_1s_rms_le_0.3N"), ("swing_0p6s", "swing_0p6s_rms_le_1.5N")):
+            r = by.get((case, source))
+            v[key] = None if r is None else bool(r["flexdrake_phantom_force_rms_N"] <= TARGETS[case])
+        moving = [r for r in rows if r["source"] == source and r["case"] != "rest"]
+        v["pose_rms_le_0.1mm_moving"] = (
+            None if not moving else bool(all(r["flexdrake_position_rms_mm"] <= POSE_RMS_MM for r in moving))
+        )
+        out[source] = v
+    return out
+
+
+# ---------------------------------------------------------------------------------------------------- cost
+def _build_cost(inertia: str | None, link: FlexibleLinkParams, duration: float):
+    """The plant under a C++ controller; with `inertia` not None, + the station's fused sensing with that source."""
+    scenario = Scenario()
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlant(scenario.plant_config, builder)
+    arm = AddUr5e(plant)
+    flange = plant.GetFrameByName("flange", arm)
+    model = AddFlexibleLink(plant, link, flange_frame=flange, X_FC0=scenario.link.X_FC0.GetDeterministicValue())
+    plant.Finalize()
+    control_plant = MultibodyPlant(0.0)
+    AddUr5e(control_plant)
+    control_plant.Finalize()
+    w = 12.0  # rad/s, the PID's triple pole (bench_sensing.py)
+    controller = builder.AddSystem(
+        InverseDynamicsController(control_plant, np.full(6, 3 * w**2), np.full(6, w**3), np.full(6, 3 * w), False)
+    )
+    q_end = UR5E_HOME_Q + np.array([0.8, -0.3, 0.4, 0.2, 0.5, 0.6])
+    move = PiecewisePolynomial.CubicShapePreserving([0.0, duration], np.column_stack([UR5E_HOME_Q, q_end]), True)
+    reference = builder.AddSystem(TrajectorySource(move, output_derivative_order=1))
+    builder.Connect(plant.get_state_output_port(arm), controller.get_input_port_estimated_state())
+    builder.Connect(reference.get_output_port(), controller.get_input_port_desired_state())
+    builder.Connect(controller.get_output_port_control(), plant.get_actuation_input_port(arm))
+    if inertia is not None:
+        AddSimulatedFlexibleLinkSensing(
+            builder=builder,
+            plant=plant,
+            control_plant=control_plant,
+            link_model=model,
+            flange_frame=flange,
+            gauges=GaugeNoiseConfig(white_noise_stddev=1e-6),
+            estimator=EstimatorConfig(sample_period=2e-3, inertia=inertia),
+            imu=ImuNoiseConfig.mems(),
+            add_baselines=False,
+            fused=True,
+        )
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(context), arm, UR5E_HOME_Q)
+    return diagram, context, control_plant
+
+
+def _slices(built, duration: float) -> list[float]:
+    diagram, context, _ = built
+    simulator = Simulator(diagram, context.Clone())
+    simulator.Initialize()
+    times = []
+    for k in range(1, math.ceil(duration / SLICE - 1e-9) + 1):
+        start = time.perf_counter()
+        simulator.AdvanceTo(min(k * SLICE, duration))
+        times.append(time.perf_counter() - start)
+    return times
+
+
+def cost(repeats: int, duration: float) -> dict:
+    link = FlexibleLinkParams.paper_link()
+    variants = {"plant": None, "none": "none", "imu": "imu", "joints": "joints"}
+    built = {k: _build_cost(v, link, duration) for k, v in variants.items()}
+    best = {k: None for k in variants}
+    for _ in range(repeats):  # interleaved
+        for k in variants:
+            t = np.array(_slices(built[k], duration))
+            best[k] = t if best[k] is None else np.minimum(best[k], t)
+    steps = round(duration / Scenario().plant_config.time_step)
+    per_step = {k: float(v.sum()) / steps for k, v in best.items()}
+    out = {f"{k}_us_per_step": 1e6 * v for k, v in per_step.items()}
+    for k in ("imu", "joints"):
+        out[f"{k}_added_fraction_of_plant_step"] = (per_step[k] - per_step["none"]) / per_step["plant"]
+        out[f"{k}_added_le_5pct"] = bool(out[f"{k}_added_fraction_of_plant_step"] <= COST_FRACTION)
+    out["sensing_none_fraction_of_plant_step"] = (per_step["none"] - per_step["plant"]) / per_step["plant"]
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--cases", default=",".join(CASES), help=f"comma-separated subset of {list(CASES)}")
+    parser.add_argument("--repeats", type=int, default=3, help="interleaved runs per cost variant; the best counts")
+    parser.add_argument("--cost-duration", type=float, default=1.0, help="simulated seconds per cost run")
+    parser.add_argument("--no-cost", action="store_true", help="skip the cost measurement")
+    args = parser.parse_args()
+    cases = [c for c in args.cases.split(",") if c]
+    unknown = sorted(set(cases) - set(CASES))
+    if unknown:
+        raise SystemExit(f"--cases: unknown {unknown}; expected some of {list(CASES)}")
+    with tempfile.TemporaryDirectory() as folder:
+        rows = motion_cases(cases, folder)
+    print_table(
+        "phantom endpoint force |f| of F_Cno_W while moving (at rest: the whole run); 1 µε gauges",
+        ["case", "peak q̈ (rad/s²)", "source", "RMS (N)", "max (N)", "baseline RMS / max (N)", "pose RMS (mm)"],
+        [
+            [
+                r["label"],
+                f"{r['peak_joint_acceleration_rad_s2']:.1f}",
+                r["source"],
+                f"{r['flexdrake_phantom_force_rms_N']:.3f}",
+                f"{r['flexdrake_phantom_force_max_N']:.3f}",
+                f"{r['baseline_phantom_force_rms_N']:.3f} / {r['baseline_phantom_force_max_N']:.3f}",
+                f"{r['flexdrake_position_rms_mm']:.3f}",
+            ]
+            for r in rows
+        ],
+    )
+    verdict = verdicts(rows)
+    result: dict = {"cases": rows, "targets": verdict}
+    if not args.no_cost:
+        result["cost"] = cost(args.repeats, args.cost_duration)
+        for k in ("imu", "joints"):
+            verdict[k]["cost_added_le_5pct_of_plant_step"] = result["cost"][f"{k}_added_le_5pct"]
+    keys = sorted({k for v in verdict.values() for k in v})
+    print_table(
+        "targets (pass / FAIL / - not measured)",
+        ["target", *SOURCES],
+        [[k, *("-" if verdict[s].get(k) is None else ("pass" if verdict[s][k] else "FAIL") for s in SOURCES)]
+         for k in keys],
+    )  # fmt: skip
+    if "cost" in result:
+        c = result["cost"]
+        print(
+            f"\ncost per 1 ms plant step: plant {c['plant_us_per_step']:.0f} µs; sensing (none) +"
+            f"{100 * c['sensing_none_fraction_of_plant_step']:.1f} %; compensation imu +"
+            f"{100 * c['imu_added_fraction_of_plant_step']:.1f} %, joints +"
+            f"{100 * c['joints_added_fraction_of_plant_step']:.1f} % of the plant step"
+        )
+    write_json("dynamic_wrench", result)
+
+
+if __name__ == "__main__":
+    main()
