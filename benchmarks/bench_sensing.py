@@ -18,7 +18,10 @@ the station wires it; "main job's settings" is 500 Hz, selfweight "model", the a
 
 Reported: wall time per simulated step of each case, the increments, and the ratio (case − plant) / plant.
 Targets (issue 11): the fused chain ≤ 15 % at the main job's settings and ≤ 20 % at 1 kHz ideal gauges, at N = 20
-(the basis of the issue's figures; the N = 5 rows are reported too). Also reported: the numba kernel's first-run
+(the basis of the issue's figures; the N = 5 rows are reported too); ≤ 20 % with the inertial compensation
+(`inertia: imu`: Drake's accelerometer and gyroscope at the clamp, the station's MEMS noise with the main job's
+settings, the clamp-motion source, and the kernel's body-force model), at 1 kHz ideal and at the main job's
+settings. Also reported: the numba kernel's first-run
 compile time (a fresh process with an empty cache) and its load time from the cache (a fresh process).
 
     ./run python -m benchmarks.bench_sensing [--repeats 5] [--duration 2.0] [--slice 0.1]
@@ -48,6 +51,7 @@ from pydrake.trajectories import PiecewisePolynomial
 from benchmarks._common import print_table, write_json
 from flexdrake.core.estimator_config import EstimatorConfig
 from flexdrake.core.params import FlexibleLinkParams
+from flexdrake.sim.imu import ImuNoiseConfig
 from flexdrake.sim.models import UR5E_HOME_Q, AddUr5e
 from flexdrake.sim.simulated_link import AddFlexibleLink
 from flexdrake.sim.strain_gauges import GaugeNoiseConfig, StrainGaugeArray
@@ -63,6 +67,7 @@ Q_END = np.array([0.5, -math.pi / 2, math.pi / 2, 0.0, math.pi / 2, 0.0])  # rad
 BANDWIDTH = 12.0  # rad/s: PID triple pole of the arm controller, well below the link's first mode
 TARGET_RATIO = 0.20  # issue 4: the separate chain at 1 kHz; issue 11: the fused chain at 1 kHz, ideal gauges
 TARGET_MAIN = 0.15  # issue 11: the fused chain at the main job's settings
+TARGET_INERTIA = 0.20  # issue 11: with the inertial compensation (the body-force model, the clamp's motion from an IMU)
 PLANT_CONFIG = Scenario().plant_config  # the sims' plant: 1 ms SAP "lagged" steps, unsampled output ports
 assert PLANT_CONFIG.time_step == TIME_STEP
 
@@ -77,6 +82,7 @@ class Case:
     noise: float = 0.0  # gauge white noise σ (strain)
     prior: float | None = 5.0  # axial_force_prior (N), EstimatorConfig's default
     target: float | None = None  # the issue's target for this row (ratio), None if none
+    inertia: str = "none"  # the body-force model's clamp motion ("imu": the station's MEMS IMU at the clamp)
 
 
 CASES = (
@@ -91,6 +97,9 @@ CASES = (
     Case("fused, 1 kHz ideal, selfweight='model'", 4, "model"),
     Case("fused, main job's settings (500 Hz, model, prior, 1 µε)", 4, "model", 2e-3, noise=1e-6, target=TARGET_MAIN),
     Case("separate, main job's settings", 3, "model", 2e-3, noise=1e-6),
+    Case("fused, 1 kHz ideal, model, inertia 'imu'", 4, "model", inertia="imu", target=TARGET_INERTIA),
+    Case("fused, main job's settings, inertia 'imu' (MEMS IMU)", 4, "model", 2e-3, noise=1e-6, inertia="imu",
+         target=TARGET_INERTIA),
 )  # fmt: skip
 
 
@@ -175,9 +184,11 @@ def build(case: Case, link: FlexibleLinkParams, duration: float, num_segments: i
                 sample_period=case.sample_period,
                 axial_force_prior=case.prior,
                 strain_noise=case.noise or 1e-6,
+                inertia=case.inertia,
             ),
             add_baselines=False,
             fused=case.stage == 4,
+            imu=ImuNoiseConfig.mems(seed=1) if case.noise else None,  # the main job's MEMS part; ideal otherwise
         ).sensing
         ports = [(sensing.endpoint, name) for name in ("X_WCn", "F_Cno_W", "J_WCn")]
         ports.append((sensing.estimator, "valid"))
@@ -266,6 +277,7 @@ def measure(num_segments: int, link: FlexibleLinkParams, args: argparse.Namespac
                 "gauge_noise": case.noise,
                 "axial_force_prior": case.prior,
                 "null_core": case.null_core,
+                "inertia": case.inertia,
                 "us_per_step": per_step[k],
                 "us_per_step_runs": [sum(r) / steps * 1e6 for r in runs[k]],
                 "overhead_ratio": ratio,

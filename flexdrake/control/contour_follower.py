@@ -5,7 +5,10 @@ does not know (inclined, curved). `ContourFollower` sits between the schedule an
 T's z axis is force-controlled and the estimated press is firm, estimates the surface's normal n̂ from the
 estimated contact force and hands the controller a task frame turned onto it:
 
-- normal: the estimated force on the link f = F_Cno_W's force, without its component along the endpoint's actual
+- normal: the estimated force on the link f = F_Cno_W's force, without its component along the link's axis at the
+  endpoint (Cn's x: the gauges see an axial force only through the link's bend, so that component of the estimate
+  is noise of several newtons; following it would pitch the link), and without its component along the endpoint's
+  actual
   direction of motion t̂ (J_WCn · v from the arm's joint velocities, low-passed: a tip sliding on the surface moves
   in its tangent plane, and friction acts along that motion), normalised and low-passed (time constant
   `filter_time_constant`); updated only while the tip slides faster than `min_speed` (at rest the friction's
@@ -18,7 +21,8 @@ estimated contact force and hands the controller a task frame turned onto it:
 
 When T's z is not force-controlled, the press is below `min_normal_force`, or the estimate is invalid, n̂ relaxes
 back to (or holds) the schedule's axis, so free-space motion is the schedule's own. Latency: n̂ is the low-passed
-estimate, `filter_time_constant` behind (50 ms by default) on top of the sensing's own latency.
+estimate, `filter_time_constant` behind (0.5 s by default) on top of the sensing's own latency: the follower suits
+surfaces whose normal turns slowly along the path (the suite's incline and 0.4 m cylinder at 4 cm/s), not edges.
 """
 
 import dataclasses as dc
@@ -40,14 +44,16 @@ class ContourFollowingConfig:
 
     enabled: bool = False
     """Follow the estimated normal (the reference controller adds a `ContourFollower` only when True)."""
-    filter_time_constant: float = 0.05
-    """Low-pass time constant of the estimated normal (s)."""
+    filter_time_constant: float = 0.5
+    """Low-pass time constant of the estimated normal (s). Slow on purpose: the turned task frame changes the force
+    it is estimated from (turning T rolls the link, which moves the tip); at 50 ms the loop fell into stick–slip on
+    the suite's incline (the force swinging 8–14 N), at 0.5 s it follows the incline and the cylinder smoothly."""
     min_normal_force: float = 3.0
     """Estimated press (N) below which the normal is not updated (the estimate's direction is noise)."""
     max_tilt: float = 0.7
     """Largest turn of the force axis away from the schedule's (rad)."""
-    min_speed: float = 0.01
-    """Speed of the endpoint (m/s) below which the normal is held (friction's direction unknown at rest)."""
+    min_speed: float = 0.02
+    """Speed of the endpoint (m/s) below which the normal is held (static friction's direction is unknown)."""
 
     def validate(self, where: str = "ContourFollowingConfig") -> None:
         for key in ("filter_time_constant", "min_normal_force", "max_tilt", "min_speed"):
@@ -56,6 +62,10 @@ class ContourFollowingConfig:
                 raise ValueError(f"{where}: {key}={value!r}; expected a finite positive number")
         if self.max_tilt >= np.pi / 2:
             raise ValueError(f"{where}: max_tilt={self.max_tilt!r}; expected below π/2 rad")
+
+
+_VELOCITY_TIME_CONSTANT = 0.05
+"""s: low-pass of the endpoint's velocity J v (joint velocities are clean; this only smooths the sampling)."""
 
 
 def _tilt(z: np.ndarray, n: np.ndarray) -> RotationMatrix:
@@ -108,6 +118,7 @@ class ContourFollower(LeafSystem):
             raise ValueError(f"ContourFollower: period={period!r}; expected a positive time (s)")
         self._config = config
         self._alpha = period / (config.filter_time_constant + period)
+        self._alpha_v = period / (_VELOCITY_TIME_CONSTANT + period)
         self._X_des = self.DeclareAbstractInputPort("X_WT_desired", Value(RigidTransform()))
         self._V_des = self.DeclareVectorInputPort("V_WT_desired", 6)
         self._F_des = self.DeclareVectorInputPort("F_desired_T", 6)
@@ -143,7 +154,7 @@ class ContourFollower(LeafSystem):
         v_arm = self._arm_state.Eval(context)[self._nv :]
         v_now = (self._J.Eval(context) @ v_arm)[3:]
         v_tip = context.get_discrete_state(self._v_tip).CopyToVector()
-        v_tip = v_tip + self._alpha * (v_now - v_tip)
+        v_tip = v_tip + self._alpha_v * (v_now - v_tip)
         state.set_value(self._v_tip, v_tip)
         target = z  # not pressing: back to the schedule's axis
         if self._selection.Eval(context)[5] > 0.5 and self._valid.Eval(context)[0] > 0.5:
@@ -152,6 +163,11 @@ class ContourFollower(LeafSystem):
             if speed >= cfg.min_speed:  # at rest a slope and friction tilt the force alike
                 t = v_tip / speed
                 f = self._F.Eval(context).translational()
+                axis = self._X_WCn.Eval(context).rotation().col(0)
+                f = f - (f @ axis) * axis  # the poorly observed axial component
+                t = t - (t @ axis) * axis
+                if np.linalg.norm(t) > 1e-9:
+                    t = t / np.linalg.norm(t)
                 f = f - (f @ t) * t  # friction acts along the motion, which is tangent to the surface
                 if np.linalg.norm(f) >= cfg.min_normal_force:
                     target = self._limited(f / np.linalg.norm(f), z)

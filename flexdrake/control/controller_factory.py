@@ -98,7 +98,12 @@ def make_reference_controller(setup: ControllerSetup) -> System:
         return controller
     builder = DiagramBuilder()
     builder.AddNamedSystem("hybrid_controller", controller)
-    follower = builder.AddNamedSystem("contour_follower", ContourFollower(setup.contour, period=setup.control_period))
+    follower = builder.AddNamedSystem(
+        "contour_follower",
+        ContourFollower(
+            setup.contour, period=setup.control_period, num_velocities=setup.control_plant.num_velocities()
+        ),
+    )
     for name in ("X_WT_desired", "V_WT_desired", "F_desired_T", "force_selection"):
         builder.ExportInput(follower.GetInputPort(name), name)
         builder.Connect(follower.GetOutputPort(name), controller.GetInputPort(name))

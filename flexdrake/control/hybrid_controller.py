@@ -28,8 +28,8 @@ it in the `tau` state group; the `actuation` output is that group (zero-order ho
 Drake's C++). An update crosses into Python once: it reads the inputs, takes the arm's kinematics at q from the
 control plant in one pass (the flange's pose and spatial Jacobian, gravity forces, and the mass matrix only when
 `joint_damping_rate` uses it; every point Jacobian it needs is the flange's shifted to that point), and runs the
-law above as one compiled (numba, `cache=True`) kernel, `_control_step`, that writes the state groups in place. The first
-torque is computed at initialisation; the deflection low-pass starts at the first periodic update (see
+law above as one compiled (numba, `cache=True`) kernel, `_control_step`, that writes the state groups in place.
+The first torque is computed at initialisation; the deflection low-pass starts at the first periodic update (see
 `_initialize`). The last term of τ is joint damping scaled by each joint's inertia (`joint_damping_rate` c, M_jj the
 diagonal of the mass matrix).
 """
@@ -108,6 +108,7 @@ class HybridControllerGains:
                 raise ValueError(f"HybridControllerGains: {f.name}={value!r}; expected a finite value >= 0")
 
 
+_ZERO3 = np.zeros(3)
 _ZERO6 = np.zeros(6)
 
 
@@ -184,8 +185,11 @@ def _control_step(
     gains6 (5, 6): K_p, K_i, K_d, D, integral limits; scalars: [filter α, k_f, k_i force, period, hold k_p,
     hold k_d, joint damping rate, null-space damping]."""
     n = q.shape[0]
-    R_WF = X_WF[:, :3]
-    p_WF = X_WF[:, 3]
+    R_WF = X_WF[:, :3].copy()
+    p_WF = X_WF[:, 3].copy()
+    R_FC0, p_FC0 = X_FC0[:, :3].copy(), X_FC0[:, 3].copy()
+    R_CnT, p_CnT_Cn = X_CnT[:, :3].copy(), X_CnT[:, 3].copy()
+    R_WTd, p_WTd = X_WTd[:, :3].copy(), X_WTd[:, 3].copy()
     alpha, kf, ki_force, period = scalars[0], scalars[1], scalars[2], scalars[3]
     hold_kp, hold_kd, damping_rate, null_damping = scalars[4], scalars[5], scalars[6], scalars[7]
     # Gravity: the arm's, and the link's weight at its undeformed centroid through the flange.
@@ -199,7 +203,7 @@ def _control_step(
     for c in range(n):
         if abs(tau_out[c]) >= effort[c] - 1e-9:
             saturated = True
-    R_TdW = X_WTd[:, :3].T.copy()
+    R_TdW = R_WTd.T.copy()
     if not valid:
         if not hold_active[0] > 0.5:
             q_hold[:] = q
@@ -230,14 +234,14 @@ def _control_step(
                 I_f[k] = 0.0
             last_selection[k] = S[k]
         # The pose fed back: the rigid pose plus the low-passed deflection (or the estimate itself).
-        R_Cn = X_WCn[:, :3]
-        p_Cn = X_WCn[:, 3]
+        R_Cn = X_WCn[:, :3].copy()
+        p_Cn = X_WCn[:, 3].copy()
         if alpha >= 1.0:
             R_fb = R_Cn.copy()
             p_fb = p_Cn.copy()
         else:
-            R_WC0 = R_WF @ X_FC0[:, :3]
-            p_rigid = p_WF + R_WF @ (X_FC0[:, 3] + X_FC0[:, :3] @ p_C0Cn_straight)
+            R_WC0 = R_WF @ R_FC0
+            p_rigid = p_WF + R_WF @ (p_FC0 + R_FC0 @ p_C0Cn_straight)
             measured = np.empty(6)
             _rotation_vector(R_Cn @ R_WC0.T, measured[:3])
             measured[3:] = p_Cn - p_rigid
@@ -251,8 +255,8 @@ def _control_step(
             R_fb = R_d @ R_WC0
             p_fb = p_rigid + deflection[3:]
         filter_initialised[0] = 1.0
-        R_WT = R_fb @ X_CnT[:, :3]
-        p_WT = p_fb + R_fb @ X_CnT[:, 3]
+        R_WT = R_fb @ R_CnT
+        p_WT = p_fb + R_fb @ p_CnT_Cn
         p_FT[:] = R_WF.T @ (p_WT - p_WF)  # where T is on the flange body, for pressing on through a hold
         J_Cn = np.empty((6, n))
         if has_J:
@@ -273,8 +277,8 @@ def _control_step(
         V_des = np.empty(6)
         _in_frame(R_TdW, V_des_W, V_des, False)
         e_W = np.empty(6)
-        _rotation_vector(X_WTd[:, :3] @ R_WT.T, e_W[:3])
-        e_W[3:] = X_WTd[:, 3] - p_WT
+        _rotation_vector(R_WTd @ R_WT.T, e_W[:3])
+        e_W[3:] = p_WTd - p_WT
         e_X = np.empty(6)
         _in_frame(R_TdW, e_W, e_X, False)
         # The wrench on the link about T's origin (m_T = m_Cn − p_CnT × f), then the press: its negative.
@@ -419,7 +423,7 @@ class HybridPositionForceController(LeafSystem):
                 "another plant; expected a frame of control_plant"
             )
         self._flange = flange_frame
-        self._X_FC0 = X_FC0
+        self._X_FC0 = RigidTransform(X_FC0)
         # The link's weight, as a force at its undeformed centroid, in the flange frame.
         self._link_weight = 0.0 if link is None else link.mass
         self._p_F_link_centroid = X_FC0 @ np.array([0.0 if link is None else 0.5 * link.length, 0.0, 0.0])
@@ -458,6 +462,43 @@ class HybridPositionForceController(LeafSystem):
         self._p_FT = self.DeclareDiscreteState(3)
         self._deflection = self.DeclareDiscreteState(6)
         self._filter_initialised = self.DeclareDiscreteState(1)
+        self._groups = (
+            self._tau,
+            self._motion_integral,
+            self._force_integral,
+            self._q_hold,
+            self._hold_active,
+            self._last_selection,
+            self._p_FT,
+            self._deflection,
+            self._filter_initialised,
+        )  # `_control_step`'s order
+        self._world = control_plant.world_frame()
+        self._constants = (  # `_control_step`'s constant arguments
+            np.ascontiguousarray(self._X_FC0.GetAsMatrix34()),
+            np.ascontiguousarray(self._X_CnT.GetAsMatrix34()),
+            np.asarray(self._p_F_link_centroid, dtype=float),
+            self._link_weight * np.asarray(self._gravity_W, dtype=float),
+            self._p_C0Cn_straight,
+            np.stack([self._kp, self._ki, self._kd, self._df, self._ilim]),
+            np.array(
+                [
+                    self._filter_alpha,
+                    g.kf,
+                    g.ki_force,
+                    control_period,
+                    g.hold_kp,
+                    g.hold_kd,
+                    g.joint_damping_rate,
+                    g.null_space_damping,
+                ],
+                dtype=float,
+            ),
+            self._effort,
+        )
+        self._no_J = np.zeros((6, n))  # placeholders of the inputs a step does not read
+        self._no_mass = np.zeros(n)
+        self._X_rest = np.asfortranarray(RigidTransform().GetAsMatrix34())  # the layout pydrake returns
         self.DeclarePeriodicDiscreteUpdateEvent(control_period, 0.0, self._update)
         # The first torque is computed at initialisation, so the arm does not drop for one period.
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
@@ -471,45 +512,6 @@ class HybridPositionForceController(LeafSystem):
             limit = actuator.effort_limit()
             limits[actuator.joint().velocity_start()] = limit if np.isfinite(limit) and limit > 0 else np.inf
         return limits
-
-    def _point_jacobian(self, p_WP: np.ndarray) -> np.ndarray:
-        """6 × n spatial Jacobian of the point of the flange body at p_WP (plant context already at q)."""
-        world = self._plant.world_frame()
-        p_FP = self._plant.CalcRelativeTransform(self._plant_context, self._flange, world) @ p_WP
-        return self._plant.CalcJacobianSpatialVelocity(
-            self._plant_context, JacobianWrtVariable.kV, self._flange, p_FP, world, world
-        )
-
-    def _gravity_compensation(self) -> np.ndarray:
-        """Torques that hold the arm (and the link's weight, if known) against gravity at the current q."""
-        tau = -self._plant.CalcGravityGeneralizedForces(self._plant_context)
-        if self._link_weight:
-            J = self._plant.CalcJacobianTranslationalVelocity(
-                self._plant_context,
-                JacobianWrtVariable.kV,
-                self._flange,
-                self._p_F_link_centroid,
-                self._plant.world_frame(),
-                self._plant.world_frame(),
-            )
-            tau -= J.T @ (self._link_weight * self._gravity_W)
-        return tau
-
-    def _filtered_endpoint(
-        self, X_WCn: RigidTransform, deflection: np.ndarray, initialised: bool
-    ) -> tuple[RigidTransform, np.ndarray]:
-        """The pose used for feedback and the new `deflection` [φ (3), p (3)] (plant context already at q)."""
-        if self._filter_alpha >= 1.0:
-            return X_WCn, deflection
-        X_WF = self._plant.CalcRelativeTransform(self._plant_context, self._plant.world_frame(), self._flange)
-        X_WC0 = X_WF @ self._X_FC0
-        p_rigid = X_WC0 @ self._p_C0Cn_straight
-        measured = np.concatenate(
-            [_rotation_vector(X_WCn.rotation() @ X_WC0.rotation().inverse()), X_WCn.translation() - p_rigid]
-        )
-        filtered = measured if not initialised else deflection + self._filter_alpha * (measured - deflection)
-        R = _rotation_from_vector(filtered[:3]) @ X_WC0.rotation()
-        return RigidTransform(R, p_rigid + filtered[3:]), filtered
 
     @property
     def gains(self) -> HybridControllerGains:
@@ -529,25 +531,6 @@ class HybridPositionForceController(LeafSystem):
     def _input_or(self, port, context: Context, default: np.ndarray) -> np.ndarray:
         return port.Eval(context) if port.HasValue(context) else default
 
-    def _hold_press(self, context: Context, v: np.ndarray) -> np.ndarray:
-        """While the estimates are invalid: the force axes' wrench of the last valid update's selection S
-        (`last_selection`), made of the schedule's F_desired plus the frozen `force_integral` and the force damping,
-        applied through the Jacobian of T at its last valid place on the flange (`p_FT`; joint kinematics only, no
-        estimate). Without it the hold would stop pressing and lose contact. Zero where no axis is force-controlled.
-        (plant context at q.)"""
-        xd = context.get_discrete_state()
-        S = xd.value(self._last_selection)
-        if not np.any(S > 0.5):
-            return np.zeros(self._n)
-        world = self._plant.world_frame()
-        J_WT = self._plant.CalcJacobianSpatialVelocity(
-            self._plant_context, JacobianWrtVariable.kV, self._flange, xd.value(self._p_FT), world, world
-        )
-        R_TdW = self._X_WT_desired.Eval(context).rotation().matrix().T
-        I_f = xd.value(self._force_integral)
-        W_f = self._F_desired_T.Eval(context) + I_f - self._df * rotate_wrench(R_TdW, J_WT @ v)
-        return J_WT.T @ rotate_wrench(R_TdW.T, S * W_f)
-
     def _initialize(self, context: Context, discrete_state: DiscreteValues) -> None:
         """`_update` at initialisation, with the deflection filter left uninitialised: every initialisation
         update is computed from the same, not yet initialised context, so sampled inputs (gauge strains, the held
@@ -558,82 +541,41 @@ class HybridPositionForceController(LeafSystem):
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         """One control step. `discrete_state` holds the current state on entry (LeafSystem initialises it from the
-        context; Drake's in/out argument): the groups the step changes are updated in place through
-        `get_mutable_value`, the groups it only reads come from the context (`_hold_press`), and a group it does not
-        touch keeps its value (while invalid: the integrators, `last_selection`, `p_FT` and the filter are frozen)."""
+        context; Drake's in/out argument): `_control_step` updates the groups the step changes in place, and a group
+        it does not touch keeps its value (while invalid: the integrators, `last_selection`, `p_FT` and the filter
+        are frozen). Inputs that the step does not use are not evaluated (the estimates while invalid, the
+        schedule's targets during a hold without force axes)."""
         n = self._n
         state = self._arm_state.Eval(context)
-        q, v = state[:n], state[n:]
-        self._plant.SetPositions(self._plant_context, q)
-        tau_g = self._gravity_compensation()
-        tau_out = discrete_state.get_mutable_value(self._tau)  # the previous update's torque until the end
-        saturated = bool(np.any(np.abs(tau_out) >= self._effort - 1e-9))
-
+        plant, pc = self._plant, self._plant_context
+        plant.SetPositions(pc, state[:n])
+        X_WF = self._flange.CalcPoseInWorld(pc).GetAsMatrix34()
+        J_F = plant.CalcJacobianSpatialVelocity(
+            pc, JacobianWrtVariable.kV, self._flange, _ZERO3, self._world, self._world
+        )
+        gravity = plant.CalcGravityGeneralizedForces(pc)
         valid = self._valid.Eval(context)[0] > 0.5
-        hold_active = discrete_state.get_mutable_value(self._hold_active)
-        if not valid:
-            q_hold = discrete_state.get_mutable_value(self._q_hold)
-            if not hold_active[0] > 0.5:
-                q_hold[:] = q
-            hold_active[0] = 1.0
-            tau = tau_g + self._gains.hold_kp * (q_hold - q) - self._gains.hold_kd * v
-            tau += self._hold_press(context, v)
-        else:
-            hold_active[0] = 0.0
+        xd = discrete_state
+        X_WCn, F_W, J, has_J, V_des, S, mass = self._X_rest, _ZERO6, self._no_J, False, _ZERO6, _ZERO6, self._no_mass
+        if valid:
+            X_WCn = self._X_WCn.Eval(context).GetAsMatrix34()
+            F_W = self._F_Cno_W.Eval(context).get_coeffs()
+            has_J = self._J_WCn.HasValue(context)
+            if has_J:
+                J = np.ascontiguousarray(self._J_WCn.Eval(context), dtype=float)
+            V_des = self._input_or(self._V_WT_desired, context, _ZERO6)
             S = self._input_or(self._selection, context, self._default_selection)
-            S = (S > 0.5).astype(float)
-            I_m = discrete_state.get_mutable_value(self._motion_integral)
-            I_f = discrete_state.get_mutable_value(self._force_integral)
-            last_selection = discrete_state.get_mutable_value(self._last_selection)
-            # An axis switching between motion and force control starts its new integrator from zero.
-            switched = S != last_selection
-            I_m[switched] = 0.0
-            I_f[switched] = 0.0
-            last_selection[:] = S
-            deflection = discrete_state.get_mutable_value(self._deflection)
-            filter_initialised = discrete_state.get_mutable_value(self._filter_initialised)
-            X_WCn_fb, filtered = self._filtered_endpoint(
-                self._X_WCn.Eval(context), deflection, filter_initialised[0] > 0.5
-            )
-            deflection[:] = filtered
-            filter_initialised[0] = 1.0
-            X_WT = X_WCn_fb @ self._X_CnT
-            # Where T is on the flange body, for pressing on through a hold (`_hold_press`).
-            X_WF = self._plant.CalcRelativeTransform(self._plant_context, self._plant.world_frame(), self._flange)
-            discrete_state.set_value(self._p_FT, X_WF.inverse() @ X_WT.translation())
-            X_WTd = self._X_WT_desired.Eval(context)
-            R_TdW = X_WTd.rotation().matrix().T
-            J_WCn = (
-                self._J_WCn.Eval(context)
-                if self._J_WCn.HasValue(context)
-                else self._point_jacobian(self._X_WCn.Eval(context).translation())
-            )
-            # Jacobian of T's origin (a point fixed to the same body as the endpoint): v_T = v_Cn + ω × p_CnT.
-            p_CnT_W = X_WT.translation() - X_WCn_fb.translation()
-            J_WT = J_WCn.copy()
-            J_WT[3:] = J_WCn[3:] - skew(p_CnT_W) @ J_WCn[:3]  # v_T = v_Cn + ω × p_CnT = v_Cn − p_CnT × ω
-            # Everything below in T_desired axes: rotate the [ω; v] and [m; f] halves by R_TdW.
-            V_T = rotate_wrench(R_TdW, J_WT @ v)
-            V_des = rotate_wrench(R_TdW, self._input_or(self._V_WT_desired, context, _ZERO6))
-            e_rot = _rotation_vector(X_WTd.rotation() @ X_WT.rotation().inverse())
-            e_X = rotate_wrench(R_TdW, np.concatenate([e_rot, X_WTd.translation() - X_WT.translation()]))
-            F = self._F_Cno_W.Eval(context)
-            F_on_link_W = F.Shift(p_CnT_W).get_coeffs()  # about T's origin: m_T = m_Cn − p_CnT × f
-            F_press = -rotate_wrench(R_TdW, F_on_link_W)
+            if self._gains.joint_damping_rate:
+                mass = plant.CalcMassMatrix(pc).diagonal().copy()
+            uses_targets = True
+        else:
+            uses_targets = bool(np.any(xd.value(self._last_selection) > 0.5))  # the hold presses on
+        X_WTd, F_des = self._X_rest, _ZERO6
+        if uses_targets:
+            X_WTd = self._X_WT_desired.Eval(context).GetAsMatrix34()
             F_des = self._F_desired_T.Eval(context)
-            e_F = F_des - F_press
-            if not saturated:
-                np.clip(I_m + self._ki * e_X * self._period, -self._ilim, self._ilim, out=I_m)
-                np.clip(I_f + self._gains.ki_force * e_F * self._period, -self._ilim, self._ilim, out=I_f)
-            I_m *= 1.0 - S
-            I_f *= S
-            W_m = self._kp * e_X + I_m + self._kd * (V_des - V_T)
-            W_f = F_des + self._gains.kf * e_F + I_f - self._df * V_T
-            W_W = rotate_wrench(R_TdW.T, S * W_f + (1.0 - S) * W_m)
-            tau = J_WT.T @ W_W + tau_g
-            if self._gains.null_space_damping:
-                # Damping in the null space of J_WTᵀ (empty for a 6-DoF arm away from singularities).
-                N = np.eye(n) - J_WT.T @ np.linalg.solve(J_WT @ J_WT.T + 1e-6 * np.eye(6), J_WT)
-                tau -= N @ (self._gains.null_space_damping * v)
-            tau -= self._gains.joint_damping_rate * self._plant.CalcMassMatrix(self._plant_context).diagonal() * v
-        np.clip(tau, -self._effort, self._effort, out=tau_out)
+        _control_step(
+            state[:n], state[n:], valid, X_WCn, F_W, J, has_J, X_WTd, V_des, F_des, S,
+            X_WF, J_F, gravity, mass, *self._constants,
+            *(xd.get_mutable_value(index) for index in self._groups),
+        )  # fmt: skip

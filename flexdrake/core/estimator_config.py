@@ -82,16 +82,25 @@ class EstimatorConfig:
     modal_damping: str = "proportional"
     """"modal": damping of the higher modes: "proportional" (stiffness-proportional, ζ_k = ζ₁ ω_k/ω₁, as the
     simulated link's joint damping) or "uniform" (ζ_k = ζ₁)."""
-    force_random_walk: float = 100.0
+    force_random_walk: float = 30.0
     """"modal": how fast the filter lets the endpoint wrench change: the random-walk rate of the force (N/√s) with
     wrench_model "random_walk", of its rate (N/s/√s) with "rate"; moments take it × L. Larger follows steps
-    faster and passes more gauge noise (docs/math.md section 3.9)."""
+    faster and passes more gauge noise (docs/math.md section 3.9: 30 keeps the filter's noise at rest below the
+    static estimate's; 100 follows a free tip's force ramp faster, at twice the noise)."""
     wrench_model: str = "rate"
     """"modal": the endpoint wrench's model in the filter: "random_walk" (`force_random_walk` in N/√s) or "rate"
     (a random walk of its rate, `force_random_walk` in N/s/√s: ramps are followed without lag)."""
     modal_acceleration_noise: float = 0.01
     """"modal": white acceleration noise (m/s² per √Hz) spread uniformly along the link, the filter's allowance for
     what its modal model misses (unmodelled loads, the clamp motion's errors)."""
+    modal_contact_force: float | None = 3.0
+    """"modal": the tip is taken as held by a contact while the static estimate's transverse force |(F_y, F_z)|
+    exceeds this (N; released below half of it): after `modal_contact_delay` the output is the static estimate and
+    the filter is held at rest on it, since the free-tip modes of the model do not exist on a tip pinned by a stiff
+    surface (docs/math.md section 3.9). None: the tip is free whatever its load (a payload, an applied force)."""
+    modal_contact_delay: float = 0.006
+    """"modal": how long (s) after the contact gate opens the filter's estimate is still used (the first samples of
+    an impact, which the static read-out sees as the wave's reversed response)."""
 
     def validate(self, where: str = "EstimatorConfig") -> None:
         """Raises ValueError naming `where`.key, the value and what was expected."""
@@ -122,6 +131,12 @@ class EstimatorConfig:
             if not (is_finite_real(value) and value >= 0) or (key != "modal_acceleration_noise" and value == 0):
                 expected = "a finite number >= 0" if key == "modal_acceleration_noise" else "a finite positive number"
                 raise ValueError(f"{where}.{key}={value!r}; expected {expected}")
+        gate = self.modal_contact_force
+        if gate is not None and not (is_finite_real(gate) and gate > 0 and math.isfinite(gate)):
+            raise ValueError(f"{where}.modal_contact_force={gate!r}; expected null or a finite positive number (N)")
+        delay = self.modal_contact_delay
+        if not (is_finite_real(delay) and delay >= 0 and math.isfinite(delay)):
+            raise ValueError(f"{where}.modal_contact_delay={delay!r}; expected a finite number >= 0 (s)")
         if self.inertia != "none" and self.selfweight != "model":
             raise ValueError(
                 f"{where}.inertia={self.inertia!r} needs selfweight='model' (the body-force model), not "

@@ -301,11 +301,35 @@ class ModalWrenchObserver:
     batch (`filter`).
 
     The filter's state is a plain vector (`initial_state`, `step`), so that a Drake system can keep it in its
-    discrete state: [x (n), ν of the previous sample (15), started (1)].
+    discrete state: [x (n), ν of the previous sample (15), in contact (1), samples since the contact gate opened
+    (1), started (1)].
+
+    The contact gate (`contact_force`, docs/math.md section 3.9): the model's modes are those of a free tip. A tip
+    pressed on a stiff surface is pinned (its lowest mode ~4× higher, well damped: 54 Hz, ζ ≈ 13 % on the paper's
+    link in the station), and the free-tip filter, which reads a quick change of the strains as the start of a
+    12.4 Hz ring, lags it. While the static estimate's transverse force exceeds `contact_force` (released below half
+    of it) and `contact_delay_samples` have passed, the output is the static estimate and the filter is held at
+    rest on it (so that it restarts from the static estimate when the tip leaves).
     """
 
-    def __init__(self, model: ModalLinkModel) -> None:
+    def __init__(
+        self, model: ModalLinkModel, *, contact_force: float | None = None, contact_delay_samples: int = 0
+    ) -> None:
+        """Args:
+        model: the link's modal model.
+        contact_force: the contact gate (N, `EstimatorConfig.modal_contact_force`): while the static transverse
+            force exceeds it (released below half of it) the tip is taken as held; None: never.
+        contact_delay_samples: samples after the gate opens during which the filter's estimate is still used
+            (`EstimatorConfig.modal_contact_delay` / T).
+        """
+        if contact_force is not None and not (math.isfinite(contact_force) and contact_force > 0):
+            raise ValueError(f"ModalWrenchObserver: contact_force={contact_force!r}; expected None or a positive N")
+        if contact_delay_samples < 0:
+            raise ValueError(f"ModalWrenchObserver: contact_delay_samples={contact_delay_samples!r}; expected >= 0")
         self.model = model
+        self.contact_force = contact_force
+        """The contact gate's threshold (N), or None."""
+        self.contact_delay_samples = int(contact_delay_samples)
         n, nz = model.num_states, model.H.shape[0]
         # Whitened measurement (R = I): the DARE's scales stay sane (strains ~1e-4, forces ~10).
         Lr = np.linalg.cholesky(model.R)
@@ -334,6 +358,7 @@ class ModalWrenchObserver:
     def from_config(cls, link: FlexibleLinkParams, config: EstimatorConfig) -> ModalWrenchObserver:
         """The observer of `config`'s modal fields and `strain_noise`, at its `sample_period`."""
         config.validate("ModalWrenchObserver: config")
+        delay = round(config.modal_contact_delay / config.sample_period)
         return cls(
             ModalLinkModel.build(
                 link,
@@ -345,13 +370,20 @@ class ModalWrenchObserver:
                 acceleration_noise=config.modal_acceleration_noise,
                 strain_noise=config.strain_noise,
                 wrench_model=config.wrench_model,
-            )
+            ),
+            contact_force=config.modal_contact_force,
+            contact_delay_samples=delay,
         )
 
     @property
     def state_size(self) -> int:
-        """Size of the filter's state vector: n + 15 + 1."""
-        return self._n + NUM_INPUTS + 1
+        """Size of the filter's state vector: n + 15 + 3."""
+        return self._n + NUM_INPUTS + 3
+
+    def in_contact(self, state: np.ndarray) -> bool:
+        """Whether the output of the sample that produced `state` is the static estimate (the contact gate)."""
+        n = self._n + NUM_INPUTS
+        return bool(state[n] > 0.5 and state[n + 1] > self.contact_delay_samples)
 
     @property
     def transverse_std(self) -> np.ndarray:
@@ -379,11 +411,13 @@ class ModalWrenchObserver:
             nu: this sample's input ν (15,) (`motion_input`).
 
         A filter that has not started starts at the first valid sample, at rest (η = f / ω², η̇ = 0, F_t static).
-        The output's F_x (axial, index 3) is the static estimate's; the transverse components are the filter's.
+        The output's F_x (axial, index 3) is the static estimate's; the transverse components are the filter's,
+        or the static estimate's while the contact gate holds (class docstring).
         """
         n = self._n
         new = state.copy()
         x, nu_prev = new[:n], new[n : n + NUM_INPUTS]
+        gate = new[n + NUM_INPUTS : n + NUM_INPUTS + 2]  # [in contact, samples since it opened]
         started = state[-1] > 0.5
         if F_static is None:
             if started:
@@ -404,6 +438,17 @@ class ModalWrenchObserver:
                 x[:] = x_prior + self._gain_static_only @ (z[:nf] - z_pred[:nf])
         nu_prev[:] = nu
         F = np.array(F_static, dtype=float)
+        if self.contact_force is not None:
+            load = math.hypot(F_static[4], F_static[5])
+            if gate[0] < 0.5 and load > self.contact_force:
+                gate[:] = 1.0, 0.0
+            elif gate[0] > 0.5 and load < 0.5 * self.contact_force:
+                gate[:] = 0.0, 0.0
+            if gate[0] > 0.5:
+                gate[1] += 1.0
+                if gate[1] > self.contact_delay_samples:  # held: the static estimate, the filter at rest on it
+                    x[:] = self.model.quasi_static_state(F_static[TRANSVERSE], nu)
+                    return new, F
         F[TRANSVERSE] = x[self._F]
         return new, F
 

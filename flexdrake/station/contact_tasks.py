@@ -259,6 +259,8 @@ def contact_metrics(scenario: Scenario, log: dict, *, effort_limits: np.ndarray 
     - `estimate_vs_true_rms_N`, `estimate_vs_true_max_N`: estimated − true normal force, steady;
     - `estimate_vs_true_vector_rms_N`: |estimated − true force vector|, steady (includes the poorly observed axial
       component and the friction);
+    - `estimate_vs_true_max_while_valid_N`: the largest |estimated − true normal force| over the steady samples the
+      estimate calls valid (a fault must end in a re-fit or `valid` = 0, never in a wrong number);
     - `precontact_phantom_max_N`: the largest |estimated force| before contact (nothing touches the tip);
     - `after_contact_estimate_rms_N`, `after_contact_estimate_max_N`: estimated − true normal force in the
       `IMPACT_WINDOW` after first contact;
@@ -266,7 +268,7 @@ def contact_metrics(scenario: Scenario, log: dict, *, effort_limits: np.ndarray 
       command's largest value there;
     - `contact_losses`: times the contact is lost while pressing; `bounces` the same in the impact window;
     - `settling_time_s`: from first contact until the true normal force last leaves ±5 % of the command (before
-      "release");
+      "release" or the command's next step);
     - `tangential_rms_error_mm`, `tangential_max_error_mm`: horizontal distance of the true tip from the desired
       path while pressing (the path is drawn level, the surface may not be);
     - `effort_saturation_fraction`: fraction of samples with a joint torque at its effort limit;
@@ -283,12 +285,12 @@ def contact_metrics(scenario: Scenario, log: dict, *, effort_limits: np.ndarray 
     err, est_err = a["normal"] - a["commanded"], a["estimate"] - a["normal"]
     before = started & (t < (t[first] - 0.02 if first is not None else t_end))
     out["precontact_phantom_max_N"] = _max(np.linalg.norm(log["F_Cno_W_est"][before, 3:6], axis=1))
+    steps = np.nonzero(np.abs(np.diff(a["commanded"])) > 0.5)[0] + 1
     if first is None:
         pressing = steady = impact = np.zeros_like(t, dtype=bool)
     else:
         pressing = (t >= t[first]) & (t < t_end)
         impact = pressing & (t < t[first] + IMPACT_WINDOW)
-        steps = np.nonzero(np.abs(np.diff(a["commanded"])) > 0.5)[0] + 1
         quiet = ~impact
         for k in steps:
             quiet &= ~((t >= t[k]) & (t < t[k] + IMPACT_WINDOW))
@@ -300,6 +302,8 @@ def contact_metrics(scenario: Scenario, log: dict, *, effort_limits: np.ndarray 
     out["estimate_vs_true_max_N"] = _max(np.abs(est_err[steady]))
     vector = np.linalg.norm(log["F_Cno_W_est"][:, 3:6] - log["contact_force_W"], axis=1)
     out["estimate_vs_true_vector_rms_N"] = _rms(vector[steady])
+    valid = log["valid"][:, 0] > 0.5
+    out["estimate_vs_true_max_while_valid_N"] = _max(np.abs(est_err[steady & valid]))
     out["after_contact_estimate_rms_N"] = _rms(est_err[impact])
     out["after_contact_estimate_max_N"] = _max(np.abs(est_err[impact]))
     out["impact_peak_N"] = _max(a["normal"][impact])
@@ -314,8 +318,11 @@ def contact_metrics(scenario: Scenario, log: dict, *, effort_limits: np.ndarray 
     out["contact_losses"] = losses(pressing) if first is not None else 0
     out["bounces"] = losses(impact) if first is not None else 0
     settling = None
-    if first is not None:
-        outside = np.nonzero(pressing & (np.abs(err) > 0.05 * np.maximum(np.abs(a["commanded"]), 1e-9)))[0]
+    if first is not None:  # within the first contact's command, before any later step of it
+        later = [k for k in steps if t[k] > t[first] + IMPACT_WINDOW]
+        until = t[later[0]] if later else t_end
+        window = pressing & (t < until)
+        outside = np.nonzero(window & (np.abs(err) > 0.05 * np.maximum(np.abs(a["commanded"]), 1e-9)))[0]
         settling = float(t[outside[-1]] - t[first]) if outside.size else 0.0
     out["settling_time_s"] = settling
     tangential = 1e3 * np.linalg.norm(log["X_WCn_true"][:, :2] - log["X_WT_desired"][:, :2], axis=1)

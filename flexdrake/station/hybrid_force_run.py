@@ -287,6 +287,8 @@ def build_controlled_diagram(
         "arm_state": station.GetOutputPort(f"{arm}.state"),
         "actuation": controller.GetOutputPort("actuation"),
     }
+    if controller.HasOutputPort("n_W"):  # the surface normal a ContourFollower follows
+        ports["n_W"] = controller.GetOutputPort("n_W")
     if sensing == "flexdrake":
         ports["strains"] = station.GetOutputPort("gauges.strains")
         # The truth of the plant state flexdrake's estimate was computed from (`sampled_at_gauge_instants`).

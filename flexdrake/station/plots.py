@@ -14,6 +14,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from flexdrake.station.contact_tasks import IMPACT_WINDOW, contact_arrays
+
 COLORS = {"flexdrake": "tab:green", "baseline": "tab:red", "truth": "black", "setpoint": "tab:gray"}
 LABELS = {"flexdrake": "flexdrake (gauges)", "baseline": "baseline (wrist F/T, rigid link)"}
 
@@ -70,10 +72,13 @@ def plot_hybrid_force(
     force = scenario.extra.get("force_setpoint", 10.0)
     sched = scenario.schedule
     names = [p.name for p in sched.phases]
-    # The zoom: the slide, where the summary's force metrics are taken.
+    # The zoom: the slide, where the summary's force metrics are taken; without a slide (the test bench's other
+    # tasks), from the end of the impact window after the first contact to the release.
     k_slide = names.index("slide") if "slide" in names else None
     t_steady = sched.phase_start(k_slide) if k_slide is not None else 0.0
     t_let_go = sched.phase_start(k_slide + 1) if k_slide is not None else sched.duration
+    if k_slide is None and "release" in names:
+        t_let_go = sched.phase_start(names.index("release"))
 
     fig, axes = plt.subplots(
         len(logs), 2, figsize=(13, 3.9 * len(logs)), squeeze=False, gridspec_kw={"width_ratios": [1.45, 1.0]}
@@ -81,9 +86,11 @@ def plot_hybrid_force(
     for row, (name, log) in enumerate(logs.items()):
         t = log["t"]
         end = float(t[-1])
-        commanded = -log["F_desired_T"][:, 5]
-        true = log["contact_force_W"][:, 2]
-        estimate = log["F_Cno_W_est"][:, 5]
+        # Along the true surface normal at the tip (world z on a level table).
+        along = contact_arrays(scenario, log)
+        commanded, true, estimate = along["commanded"], along["normal"], along["estimate"]
+        if k_slide is None and np.any(along["contact"]):
+            t_steady = float(t[np.argmax(along["contact"])]) + IMPACT_WINDOW
         ax = axes[row, 0]
         ax.plot(t, commanded, color=COLORS["setpoint"], ls="--", lw=1.2, label="commanded")
         ax.plot(t, true, color=COLORS["truth"], lw=1.2, label="true contact force")
@@ -130,10 +137,14 @@ def plot_hybrid_force(
                       transform=zoom.transAxes, color="0.4")  # fmt: skip
         zoom.set_ylabel("force error (N)")
         zoom.set_xlabel("time (s)")
-        zoom.set_title("zoom: the force errors while sliding (note the scale)", fontsize=10)
+        zoom.set_title(
+            f"zoom: the force errors {'while sliding' if k_slide is not None else 'while pressing'} (note the scale)",
+            fontsize=10,
+        )
     fig.suptitle(
-        f"{scenario.name}: pressing {force:g} N on the table while sliding; flexdrake's estimates against the "
-        "rigid-link + wrist F/T baseline",
+        f"{scenario.name}: the force pressing the probe onto the surface (along its normal), "
+        + " and ".join(f"{LABELS[name]}'s estimates" for name in logs)
+        + " in the loop",
         fontsize=11,
     )
     fig.text(

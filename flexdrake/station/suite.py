@@ -27,6 +27,7 @@ from __future__ import annotations
 import dataclasses as dc
 import json
 import math
+import os
 import sys
 import tempfile
 import time
@@ -219,7 +220,10 @@ def run_suite(
         from flexdrake.control.controller_factory import load_controller_factory
 
         load_controller_factory(controller)
-    jobs = [(e.name, e.scenario_yaml, sensing, controller, record, list(sys.path)) for e in entries]
+    # The driver's import path, absolute (a worker's working folder is Ray's own), so that a controller module the
+    # driver imports (from PYTHONPATH or the working folder) imports in the workers too.
+    path = [os.path.abspath(p) if p else os.getcwd() for p in sys.path]
+    jobs = [(e.name, e.scenario_yaml, sensing, controller, record, path) for e in entries]
     return run_tasks_on_ray(run_entry, jobs, workers=workers, address=address, quiet=quiet)
 
 

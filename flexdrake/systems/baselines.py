@@ -23,6 +23,7 @@ from pydrake.multibody.tree import Frame
 from pydrake.systems.framework import Context, DiagramBuilder, InputPort, LeafSystem, OutputPort, ValueProducer
 
 from flexdrake.core.params import FlexibleLinkParams
+from flexdrake.core.spatial import skew
 from flexdrake.systems.endpoint import _ArmEndpointKinematics
 
 __all__ = ["RigidLinkBaseline", "WristForceTorqueBaseline"]
@@ -124,6 +125,13 @@ class WristForceTorqueBaseline(LeafSystem):
         self._weight_W = link.mass * g  # N
         self._p_C0Cn = np.array([link.length, 0.0, 0.0])
         self._p_C0Ccm = self._p_C0Cn / 2.0  # the straight link's centre of mass
+        # The statics below are linear: F_env at Cn = −A F_flange − B (R_WC0ᵀ w_W), with A the shift of a wrench from
+        # C0 to Cn ([τ; f] → [τ − p_C0Cn × f; f]) and B = A [[p_C0Ccm]×; I] (the weight at the centre of mass, moved
+        # to C0, then to Cn): one product each, computed once here.
+        shift = np.eye(6)
+        shift[:3, 3:] = -skew(self._p_C0Cn)
+        self._shift = shift
+        self._weight_to_Cn = shift @ np.vstack([skew(self._p_C0Ccm), np.eye(3)])
 
         self._reactions = self.DeclareAbstractInputPort("reaction_forces", AbstractValue.Make([SpatialForce.Zero()]))
         self._X_WC0 = self.DeclareAbstractInputPort("X_WC0", Value(RigidTransform()))
@@ -198,12 +206,9 @@ class WristForceTorqueBaseline(LeafSystem):
                 f"WristForceTorqueBaseline: joint_index={self._index!r} is out of range for the "
                 f"{len(reactions)} entries of reaction_forces"
             )
-        F_flange = reactions[self._index]  # on the link, at C0, in {C0}
-        tau = -F_flange.rotational()
-        f = -F_flange.translational()
+        F_flange = reactions[self._index].get_coeffs()  # on the link, at C0, in {C0}
+        # F_env at C0 = −F_flange [− the weight's wrench at C0]; then τ_Cn = τ_C0 + p_CnC0 × f.
+        F = -(self._shift @ F_flange)
         if self._subtract_weight:
-            weight_C0 = self._X_WC0.Eval(context).rotation().inverse() @ self._weight_W
-            f = f - weight_C0
-            tau = tau - np.cross(self._p_C0Ccm, weight_C0)
-        # Move the moment from C0 to the straight link's endpoint: τ_Cn = τ_C0 + p_CnC0 × f.
-        value.set_value(SpatialForce(tau=tau - np.cross(self._p_C0Cn, f), f=f))
+            F -= self._weight_to_Cn @ (self._X_WC0.Eval(context).rotation().matrix().T @ self._weight_W)
+        value.set_value(SpatialForce(F))

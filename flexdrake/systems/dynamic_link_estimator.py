@@ -15,6 +15,9 @@ gauge instants (the gauges' hold, gravity's hold, the clamp-motion source's stat
 
 Invalid samples: the filter predicts without an update; `valid` is 0 and the outputs hold the last valid estimate.
 A sample with a dropped station but a valid static estimate updates the filter from the static wrench alone.
+
+Contact: while the observer's contact gate holds (`EstimatorConfig.modal_contact_force`: a tip pressed on a surface
+is pinned, and the free-tip modal model does not apply), F_Cno_C0 is the static estimate and `F_Cno_C0_std` its σ.
 """
 
 from __future__ import annotations
@@ -229,13 +232,15 @@ class DynamicLinkEstimator(LeafSystem):
         out.set_value(RigidTransform(RotationMatrix.MakeUnchecked(held[3:12].reshape(3, 3)), held[:3]))
 
     def _calc_std(self, context: Context, out: BasicVector) -> None:
-        held = self._sample.Eval(context).held
+        sample = self._sample.Eval(context)
+        held = sample.held
         if held[_HAS_VALID] == 0.0:
             out.SetFromVector(np.full(6, np.inf))
             return
         eps = held[_STRAINS : _STRAINS + 3 * self._link.num_stations].reshape(-1, 3)
         std = np.sqrt(np.diag(self._core.wrench_covariance(eps)[0]))
-        std[[0, 1, 2, 4, 5]] = self._observer.transverse_std
+        if not self._observer.in_contact(sample.filter_state):  # held by a contact: the static estimate's σ
+            std[[0, 1, 2, 4, 5]] = self._observer.transverse_std
         out.SetFromVector(std)
 
     def _store(self, context: Context, discrete_state: DiscreteValues) -> None:

@@ -31,6 +31,7 @@ from __future__ import annotations
 import dataclasses as dc
 import math
 
+import numba
 import numpy as np
 from pydrake.common.value import AbstractValue, Value
 from pydrake.math import RigidTransform, RotationMatrix
@@ -55,6 +56,34 @@ from flexdrake.systems.link_estimator import (
 )
 
 __all__ = ["FlexibleLinkSensor"]
+
+
+@numba.njit(cache=True)
+def _compose(X_WF, R_FC0, p_FC0, gravity_W, packed, valid, strains, held, X_WCn, F_W, X_WC0, gravity_C0, p_FCn):
+    """The composition of one update on arrays, written in place: a valid `packed` estimate ([p, R row-major,
+    F_Cn, F_C0], 24) is stored in `held` with its strains; then X_WC0 = X_WF·X_FC0, gravity in {C0}, X_WCn =
+    X_WC0·X_C0Cn (held), F_Cno_W = blockdiag(R_WC0, R_WC0)·F_Cno_C0 (held), p_FoCn_F (the Jacobian's point);
+    poses as [p (3); R row-major (9)], X_WF as [R | p] (3, 4)."""
+    if valid:
+        held[:_HAS_VALID] = packed
+        held[_HAS_VALID] = 1.0
+        held[_STRAINS:] = strains
+    R_WC0 = np.empty((3, 3))
+    for r in range(3):
+        for c in range(3):
+            R_WC0[r, c] = X_WF[r, 0] * R_FC0[0, c] + X_WF[r, 1] * R_FC0[1, c] + X_WF[r, 2] * R_FC0[2, c]
+    for r in range(3):
+        X_WC0[r] = X_WF[r, 3] + X_WF[r, 0] * p_FC0[0] + X_WF[r, 1] * p_FC0[1] + X_WF[r, 2] * p_FC0[2]
+        gravity_C0[r] = R_WC0[0, r] * gravity_W[0] + R_WC0[1, r] * gravity_W[1] + R_WC0[2, r] * gravity_W[2]
+        for c in range(3):
+            X_WC0[3 + 3 * r + c] = R_WC0[r, c]
+    for r in range(3):
+        X_WCn[r] = X_WC0[r] + R_WC0[r, 0] * held[0] + R_WC0[r, 1] * held[1] + R_WC0[r, 2] * held[2]
+        p_FCn[r] = p_FC0[r] + R_FC0[r, 0] * held[0] + R_FC0[r, 1] * held[1] + R_FC0[r, 2] * held[2]
+        for c in range(3):
+            X_WCn[3 + 3 * r + c] = R_WC0[r, 0] * held[3 + c] + R_WC0[r, 1] * held[6 + c] + R_WC0[r, 2] * held[9 + c]
+        F_W[r] = R_WC0[r, 0] * held[18] + R_WC0[r, 1] * held[19] + R_WC0[r, 2] * held[20]
+        F_W[3 + r] = R_WC0[r, 0] * held[21] + R_WC0[r, 1] * held[22] + R_WC0[r, 2] * held[23]
 
 
 def _pose(vector: np.ndarray) -> RigidTransform:
@@ -154,6 +183,10 @@ class FlexibleLinkSensor(LeafSystem):
         self._R_FC0 = self._X_FC0.rotation().matrix()
         self._p_FC0 = self._X_FC0.translation()
         self._gravity_W = np.array(control_plant.gravity_field().gravity_vector())
+        self._R_FC0 = np.ascontiguousarray(self._R_FC0)
+        self._p_FC0 = np.ascontiguousarray(self._p_FC0)
+        self._p_FCn = np.zeros(3)  # the Jacobian's point p_FoCn_F of the last update
+        self._no_packed = np.zeros(24)  # `_compose`'s placeholder for an invalid sample
         self._num_stations = link.num_stations
         nv = control_plant.num_velocities()
         self._nv = nv
@@ -251,48 +284,40 @@ class FlexibleLinkSensor(LeafSystem):
     def _update(self, context: Context, state: State) -> None:
         q = self._arm_position.Eval(context)
         self._plant.SetPositions(self._plant_context, q)
-        X_WF = self._flange.CalcPoseInWorld(self._plant_context)
-        R_WF = X_WF.rotation().matrix()
-        R_WC0 = R_WF @ self._R_FC0
-        p_WC0 = X_WF.translation() + R_WF @ self._p_FC0
-        gravity_C0 = R_WC0.T @ self._gravity_W
+        X_WF = self._flange.CalcPoseInWorld(self._plant_context).GetAsMatrix34()
+        # Gravity in {C0} for the estimate (written to its state group below, with the same numbers).
+        gravity_C0 = (X_WF[:, :3] @ self._R_FC0).T @ self._gravity_W if self._model else None
         strains = self._strains.Eval(context)
         motion = None if self._motion is None else self._motion.Eval(context)
-        packed, ratio = self._core.estimate_packed(
-            strains, gravity_C0=gravity_C0 if self._model else None, clamp_motion=motion
-        )
+        packed, ratio = self._core.estimate_packed(strains, gravity_C0=gravity_C0, clamp_motion=motion)
         discrete = state.get_mutable_discrete_state()
-        held = discrete.get_mutable_value(self._held)
-        if packed is not None:
-            held[:_HAS_VALID] = packed
-            held[_HAS_VALID] = 1.0
-            held[_STRAINS:] = strains
-        discrete.get_mutable_value(self._valid)[0] = 0.0 if packed is None else 1.0
-        discrete.get_mutable_value(self._ratio)[0] = ratio
-        discrete.set_value(self._gravity, gravity_C0)
-        p_C0Cn, R_C0Cn = held[_P], held[_R].reshape(3, 3)
+        valid = packed is not None
         X = discrete.get_mutable_value(self._X_WCn)
-        X[:3] = p_WC0 + R_WC0 @ p_C0Cn
-        R_WCn = R_WC0 @ R_C0Cn
-        X[3:] = R_WCn.ravel()
         F = discrete.get_mutable_value(self._F_W)
-        F[:3] = R_WC0 @ held[18:21]
-        F[3:] = R_WC0 @ held[21:24]
-        X0 = discrete.get_mutable_value(self._X_WC0)
-        X0[:3] = p_WC0
-        X0[3:] = R_WC0.ravel()
+        _compose(
+            X_WF,
+            self._R_FC0,
+            self._p_FC0,
+            self._gravity_W,
+            packed if valid else self._no_packed,
+            valid,
+            np.asarray(strains, dtype=float),
+            discrete.get_mutable_value(self._held),
+            X,
+            F,
+            discrete.get_mutable_value(self._X_WC0),
+            discrete.get_mutable_value(self._gravity),
+            self._p_FCn,
+        )
+        discrete.get_mutable_value(self._valid)[0] = 1.0 if valid else 0.0
+        discrete.get_mutable_value(self._ratio)[0] = ratio
         # J of the point Cn fixed to the flange: p_FoCn = X_FC0 p_C0Cn (so v_Cn = v_Fo + ω × p_FoCn).
         J = self._plant.CalcJacobianSpatialVelocity(
-            self._plant_context,
-            JacobianWrtVariable.kV,
-            self._flange,
-            self._R_FC0 @ p_C0Cn + self._p_FC0,
-            self._world,
-            self._world,
+            self._plant_context, JacobianWrtVariable.kV, self._flange, self._p_FCn, self._world, self._world
         )
         discrete.set_value(self._J, J.ravel())
         state.get_mutable_abstract_state(self._X_WCn_value).set_value(
-            RigidTransform(RotationMatrix.MakeUnchecked(R_WCn), X[:3])
+            RigidTransform(RotationMatrix.MakeUnchecked(X[3:].reshape(3, 3)), X[:3])
         )
         state.get_mutable_abstract_state(self._F_W_value).set_value(SpatialForce(F))
         state.get_mutable_abstract_state(self._J_value).set_value(J)

@@ -44,13 +44,13 @@ def test_follows_an_incline_and_ignores_the_friction():
     """A 10° incline about x: the true normal n = (0, −sin θ, cos θ). The force on the link is 10 N along n plus
     2 N of friction against the tip's motion (up the slope, along t = (0, cos θ, sin θ), while the schedule's
     desired velocity is level: the tip's own velocity, J v, tells the tangent); after many filter
-    time constants T's z is n (to 1e-9: the low-pass has converged, 1 s = 20 τ, e^-20 ≈ 2e-9), the path is drawn
+    time constants T's z is n (to 1e-8: the low-pass has converged, 12 s = 24 τ, e^-24 ≈ 4e-11), the path is drawn
     onto the tangent plane through the tip, and the desired velocity lies in it."""
     theta = np.radians(10.0)
     n = np.array([0.0, -np.sin(theta), np.cos(theta)])
     t = np.array([0.0, np.cos(theta), np.sin(theta)])
     follower, context = _follower_context(10.0 * n - 2.0 * t)
-    context = _advance(follower, context, 500)
+    context = _advance(follower, context, 6000)
     X = follower.GetOutputPort("X_WT_desired").Eval(context)
     np.testing.assert_allclose(X.rotation().col(2), n, atol=1e-8)
     np.testing.assert_allclose(follower.GetOutputPort("n_W").Eval(context), n, atol=1e-8)
@@ -80,7 +80,7 @@ def test_the_turn_is_limited():
     """A force 80° from the schedule's axis turns T by max_tilt (0.7 rad) only."""
     follower, context = _follower_context([0.0, -10.0 * np.sin(np.radians(80)), 10.0 * np.cos(np.radians(80))],
                                           v_tip=(0.05, 0.0, 0.0))  # fmt: skip
-    context = _advance(follower, context, 1000)
+    context = _advance(follower, context, 6000)
     z = follower.GetOutputPort("X_WT_desired").Eval(context).rotation().col(2)
     assert np.arccos(z[2]) == pytest.approx(0.7, abs=1e-6)
     assert RollPitchYaw(follower.GetOutputPort("X_WT_desired").Eval(context).rotation()).vector()[0] > 0

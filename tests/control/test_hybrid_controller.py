@@ -5,6 +5,8 @@ import dataclasses as dc
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import MultibodyPlant
@@ -411,3 +413,30 @@ def test_general_geometry_matches_an_independent_computation(plant):
     tau_expected = J_T.T @ np.concatenate([R @ W_T[:3], R @ W_T[3:]]) - plant.CalcGravityGeneralizedForces(context_q)
     assert np.all(np.abs(tau_expected) < 0.9 * c._effort)  # unsaturated, so the law itself is compared
     np.testing.assert_allclose(tau, tau_expected, rtol=1e-10, atol=1e-10)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    axis=st.lists(st.floats(-1.0, 1.0), min_size=3, max_size=3).filter(lambda v: np.linalg.norm(v) > 1e-3),
+    angle=st.one_of(st.floats(0.0, np.pi), st.sampled_from([0.0, 1e-12, 1e-7, np.pi - 1e-9, np.pi])),
+)
+def test_compiled_rotation_vector_is_drakes_angle_axis(axis, angle):
+    """The control kernel's rotation vector (`_rotation_vector`, hand-written for the compiled step) against Drake's
+    `RotationMatrix.ToAngleAxis` (the independent truth; what the controller called before), over every angle up to
+    π (where the axis' sign is a choice: there the two rotations must agree instead). Round-off: 1e-12 rad."""
+    from pydrake.common.eigen_geometry import AngleAxis
+
+    from flexdrake.control.hybrid_controller import _rotation_vector
+
+    u = np.asarray(axis) / np.linalg.norm(axis)
+    R = RotationMatrix(AngleAxis(angle, u))
+    got = np.empty(3)
+    _rotation_vector(R.matrix(), got)
+    reference = R.ToAngleAxis()
+    expected = reference.angle() * reference.axis()
+    if angle < np.pi - 1e-6:
+        np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12)
+    else:
+        back = RotationMatrix(AngleAxis(np.linalg.norm(got), got / np.linalg.norm(got)))
+        np.testing.assert_allclose(back.matrix(), R.matrix(), rtol=0, atol=1e-12)
+        assert np.linalg.norm(got) == pytest.approx(reference.angle(), abs=1e-9)

@@ -68,16 +68,75 @@ def test_the_filter_at_rest_returns_the_exact_rods_load():
     np.testing.assert_allclose(F[:, [1, 2, 4, 5]], np.tile(rod.F_Cno_C0[[1, 2, 4, 5]], (T, 1)), atol=5e-3)
 
 
-def test_step_response_of_the_default_filter():
-    observer = ModalWrenchObserver.from_config(LINK, EstimatorConfig(dynamics="modal"))
+@pytest.mark.parametrize(
+    ("force_random_walk", "half", "ninety", "peak", "peak_at"),
+    [(30.0, 11, 16, 1.525, 29), (100.0, 7, 11, 1.505, 21)],
+)
+def test_step_response_of_the_filter(force_random_walk, half, ninety, peak, peak_at):
+    """In its own model (noise-free, 1 ms samples) the filter (wrench_model "rate") reaches half a unit step at
+    sample `half` and 90 % at `ninety`, overshoots to `peak` at `peak_at` (the price of following ramps without
+    lag), and settles without a steady error: the latencies stated in docs/math.md 3.9 for the default (30) and
+    the faster 100 N/s/√s, measured here."""
+    config = EstimatorConfig(dynamics="modal", force_random_walk=force_random_walk)
+    observer = ModalWrenchObserver.from_config(LINK, config)
     response = observer.step_response(150)
-    # In its own model (noise-free) the default filter (wrench_model "rate") reaches half a unit step at sample 7
-    # and 90 % at sample 11 (1 ms samples), overshoots to 1.505 at sample 21 (the price of following ramps without
-    # lag), and settles without a steady error: the latency stated in docs/math.md 3.9, measured here.
-    assert np.argmax(response >= 0.5) == 7 and np.argmax(response >= 0.9) == 11
-    assert 1.5 < response.max() < 1.51 and np.argmax(response) == 21
+    assert np.argmax(response >= 0.5) == half and np.argmax(response >= 0.9) == ninety
+    assert peak - 0.005 < response.max() < peak + 0.005 and np.argmax(response) == peak_at
     np.testing.assert_allclose(response[-20:], 1.0, atol=0.01)
     assert np.all(np.isfinite(observer.gain)) and np.all(observer.transverse_std > 0)
+
+
+def _rod_sample(force_z: float):
+    """A link at rest under gravity and a tip force F_z (the exact rod): its strains and the static estimate."""
+    config = EstimatorConfig(dynamics="modal")
+    rod = solve_rod(LINK, RodLoad(force=np.array([0.0, 0.0, force_z])), gravity_C0=G, self_weight=True)
+    static = LinkEstimator.from_config(LINK, config).estimate(rod.strains(), gravity_C0=G).F_Cno_C0[0]
+    return rod.strains().ravel(), static
+
+
+def test_contact_gate_hands_over_to_the_static_estimate_and_back():
+    """The contact gate (docs/math.md 3.9): above modal_contact_force (3 N) of static transverse force, after
+    modal_contact_delay (6 ms = 6 samples at 1 ms), the output is the static estimate itself; it stays so down to
+    half the threshold; below it the filter restarts at rest on the last held (static) estimate and settles on the
+    new load as its step response does. The samples are the exact rod's at rest (free: 1 N; pressed: 5 N, then
+    2 N; released: 1 N, a step of −1 N at the release)."""
+    config = EstimatorConfig(dynamics="modal")
+    observer = ModalWrenchObserver.from_config(LINK, config)
+    assert observer.contact_force == 3.0 and observer.contact_delay_samples == 6
+    nu = motion_input(G, None)[0]
+    phases = [(1.0, 50), (5.0, 40), (2.0, 40), (1.0, 300)]
+    state, out, statics, held = observer.initial_state(), [], [], []
+    for force, count in phases:
+        strains, static = _rod_sample(force)
+        for _ in range(count):
+            state, F = observer.step(state, static, strains, nu)
+            out.append(F)
+            statics.append(static)
+            held.append(observer.in_contact(state))
+    out, statics, held = np.array(out), np.array(statics), np.array(held)
+    # Free at 1 N: the filter's own estimate (at rest it is the static one to the model's linearisation).
+    assert not held[:50].any()
+    # Pressed: the gate opens at the first 5 N sample; the filter for 6 samples, then the static estimate exactly.
+    assert not held[50:56].any() and held[56:130].all()
+    np.testing.assert_array_equal(out[56:130], statics[56:130])
+    # Released at 1 N (below 1.5 N): the filter again, from the held 2 N: its first output is the held estimate
+    # corrected by one update (the −1 N step seen through the gain: between the two loads, nearer the held one, as
+    # the unit step response's first samples), then it settles on 1 N (within 5 % in ~66 samples, to 2e-3 N in 300).
+    assert not held[130:].any()
+    assert statics[130, 5] < out[130, 5] < statics[129, 5]
+    np.testing.assert_allclose(out[-20:, [4, 5]], statics[-20:, [4, 5]], atol=2e-3)
+
+
+def test_no_contact_gate_for_a_free_tip():
+    """modal_contact_force None: a 5 N tip load is the filter's (an applied load on a free tip)."""
+    observer = ModalWrenchObserver.from_config(LINK, EstimatorConfig(dynamics="modal", modal_contact_force=None))
+    strains, static = _rod_sample(5.0)
+    state = observer.initial_state()
+    nu = motion_input(G, None)[0]
+    for _ in range(30):
+        state, F = observer.step(state, static, strains, nu)
+        assert not observer.in_contact(state)
+    np.testing.assert_allclose(F[[4, 5]], static[[4, 5]], atol=2e-3)
 
 
 @pytest.mark.parametrize(
@@ -90,6 +149,8 @@ def test_step_response_of_the_default_filter():
         ("force_random_walk", float("inf"), r"EstimatorConfig.force_random_walk=inf; expected a finite positive"),
         ("modal_acceleration_noise", -1.0, r"EstimatorConfig.modal_acceleration_noise=-1.0; expected a finite"),
         ("wrench_model", "walk", r"EstimatorConfig.wrench_model='walk'; expected one of"),
+        ("modal_contact_force", 0.0, r"EstimatorConfig.modal_contact_force=0.0; expected null or a finite positive"),
+        ("modal_contact_delay", -0.001, r"EstimatorConfig.modal_contact_delay=-0.001; expected a finite number >= 0"),
     ],
 )
 def test_configuration_errors_name_key_value_and_expected(key, value, message):

@@ -132,6 +132,12 @@ def weight_teal(image: np.ndarray) -> np.ndarray:
     return (g - r > 0.2) & (b - r > 0.2) & (np.abs(g - b) < 0.15)
 
 
+def surface_brown(image: np.ndarray) -> np.ndarray:
+    """The table's (and every suite surface's) brown (0.55, 0.42, 0.30), lit."""
+    r, g, b = image[..., 0], image[..., 1], image[..., 2]
+    return (r > g) & (g > b) & (r - b > 0.12) & (r - b < 0.45) & (r > 0.25)
+
+
 def count_near(mask: np.ndarray, pixel: np.ndarray, radius: int) -> int:
     """How many pixels of `mask` lie within `radius` (a square) of `pixel` (column, row)."""
     col, row = (int(v) for v in np.rint(pixel[:2]))

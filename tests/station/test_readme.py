@@ -37,6 +37,8 @@ SHIM = textwrap.dedent(
       sim)      exec "$PYTHON" sims/hybrid_force.py "$@" "${short[@]}" ;;
       demo)     exec "$FLEXDRAKE" demo "$@" ;;
       estimate) exec "$FLEXDRAKE" estimate "$@" ;;
+      sweep)    exec "$FLEXDRAKE" sweep "$@" ;;
+      suite)    exec "$FLEXDRAKE" suite "$@" ;;
       python)   script="$1"; shift
                 case "$script" in
                   sims/*) exec "$PYTHON" "$script" "$@" "${short[@]}" ;;
@@ -52,7 +54,8 @@ def test_the_readme_marks_its_examples():
     blocks = readme_blocks()
     assert len(blocks) >= 5
     commands = "\n".join(blocks)
-    for needed in ("--scenario ", "--scenario-name", "link: {file:", "./run estimate", "--meshcat", "screenshot"):
+    for needed in ("--scenario ", "--scenario-name", "link: {file:", "./run estimate", "--meshcat", "screenshot",
+                   "./run suite", "--controller", "./run sweep"):  # fmt: skip
         assert needed in commands, needed
 
 
@@ -78,6 +81,10 @@ def test_the_readme_examples_run(tmp_path):
         if "--meshcat" in block:
             assert "watch the run live at http://localhost:" in done.stderr
     outputs = {p.name for p in (tmp_path / "out").iterdir()}
-    assert {"hybrid_force", "hybrid_force_noisy", "static_load", "arm_motion", "my_press", "my_link_run"} <= outputs
+    assert {"hybrid_force", "hybrid_force_noisy", "static_load", "arm_motion", "my_press", "my_link_run", "suite",
+            "suite_mine", "noise"} <= outputs  # fmt: skip
+    assert (tmp_path / "out" / "suite" / "scorecard.md").is_file() and (
+        tmp_path / "out" / "noise" / "results.csv"
+    ).is_file()
     if has_chromium:
         assert (tmp_path / "shot.png").stat().st_size > 10_000

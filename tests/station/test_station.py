@@ -4,10 +4,11 @@ import dataclasses as dc
 
 import numpy as np
 import pytest
+from pydrake.common.value import Value
 from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import LogVectorOutput
+from pydrake.systems.primitives import LogVectorOutput, ZeroOrderHold
 
 from flexdrake.station import hybrid_force_run
 from flexdrake.station.flexible_arm_station import MakeControlPlant, MakeFlexibleArmStation
@@ -91,21 +92,31 @@ def test_a_short_run_estimates_the_true_endpoint(scenario):
     hold = builder.AddSystem(GravityHold())
     builder.Connect(station.GetOutputPort("ur5e.state"), hold.get_input_port())
     builder.Connect(hold.get_output_port(), station.GetInputPort("ur5e.actuation"))
+    # The estimate holds the gauge instant t_k's pose (the sensor reads the strains and q of the plant state before
+    # the plant's step at t_k: docs/simulation.md section 3); the truth port is computed from the current state, one
+    # or more plant steps later. Compare like with like: the truth sampled at the same instants (a C++ hold of the
+    # same period and offset samples the same pre-step state at t_k).
+    truth_at_gauges = builder.AddSystem(ZeroOrderHold(scenario.estimator.sample_period, Value(RigidTransform())))
+    builder.Connect(station.GetOutputPort("truth.X_WCn"), truth_at_gauges.get_input_port())
     diagram = builder.Build()
     simulator = Simulator(diagram)
     simulator.AdvanceTo(0.05)
     sc = station.GetMyContextFromRoot(simulator.get_context())
-    true = station.GetOutputPort("truth.X_WCn").Eval(sc)
+    true_now = station.GetOutputPort("truth.X_WCn").Eval(sc)
+    true_at_t_k = truth_at_gauges.get_output_port().Eval(truth_at_gauges.GetMyContextFromRoot(simulator.get_context()))
     est = station.GetOutputPort("flexdrake.X_WCn").Eval(sc)
     rigid = station.GetOutputPort("baseline.X_WCn").Eval(sc)
     assert station.GetOutputPort("flexdrake.valid").Eval(sc)[0] == 1.0
     # The estimator's gravity input (selfweight="model"): the plant's gravity, a rotation away.
     assert np.linalg.norm(station.GetOutputPort("flexdrake.gravity_C0").Eval(sc)) == pytest.approx(9.81, rel=1e-12)
-    # The link is sagging and ringing (~2 mm): flexdrake follows it to the gauges' 1 µε noise level
-    # (0.04 mm, docs/math.md) plus one 1 ms sample of lag at ~0.1 m/s; the straight-link baseline misses the sag.
-    sag = np.linalg.norm(true.translation() - rigid.translation())
+    # The link is sagging and ringing (~2 mm); the straight-link baseline (the current q) misses the sag.
+    sag = np.linalg.norm(true_now.translation() - rigid.translation())
     assert sag > 1e-3
-    assert np.linalg.norm(true.translation() - est.translation()) < 0.2e-3
+    # flexdrake follows it to the gauges' 1 µε noise level, σ ≈ 0.04 mm per transverse axis at the tip
+    # (docs/math.md section 3), so the error's norm exceeds 0.2 mm with probability exp(−(0.2/0.04)²/2) ≈ 4e-6
+    # (measured over this run's first 0.1 s: 0.06 mm RMS, at most 0.14 mm). Against the truth after the step (the
+    # earlier comparison) the error was the tip's travel between the instants instead: 0.32 mm RMS.
+    assert np.linalg.norm(true_at_t_k.translation() - est.translation()) < 0.2e-3
 
 
 class CartesianImpedance(LeafSystem):

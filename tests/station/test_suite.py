@@ -18,8 +18,8 @@ from flexdrake.station.contact_tasks import contact_height, contact_metrics, sur
 from flexdrake.station.scenario import load_scenario
 from flexdrake.station.suite import SuiteEntry, check_suite_target, load_suite, score, scorecard_markdown
 
-SUITE_NAMES = ["a_slide", "b_touchdown", "c_ramp_step", "d_contour", "e_axial_slide", "f_compliant", "g_pivot",
-               "h_sensor_faults", "i_noisy_gauges"]  # fmt: skip
+SUITE_NAMES = ["a_slide", "b_touchdown", "c_ramp_step", "d1_incline", "d2_cylinder", "e_axial_slide", "f_compliant",
+               "g_pivot", "h1_dead_and_dropout", "h2_stuck", "h3_saturated", "i_noisy_gauges"]  # fmt: skip
 
 
 def test_the_shipped_suite_loads_and_schedules_every_scenario():
@@ -281,3 +281,73 @@ def test_the_suite_runs_a_users_controller_with_the_baseline_sensing(tmp_path):
     assert not result["pass"] and "error" not in result
     assert result["first_contact_time_s"] is None and "force_rms_error_N" in result["failed"]
     assert not (out / "a_slide" / "recording.html").exists()
+
+
+def test_the_reference_controller_puts_a_contour_follower_in_front_when_asked():
+    """contour.enabled: a Diagram whose inputs are the protocol's names (the follower reads the sensing and the arm
+    state as the controller does); without it, the bare controller."""
+    from flexdrake.control.controller_factory import make_reference_controller
+    from flexdrake.station.flexible_arm_station import MakeControlPlant
+
+    scenario = load_scenario(data=hybrid_force_run.DEFAULT_SCENARIO + "contour: {enabled: true}\n")
+    plant = MakeControlPlant(scenario)
+    controller = make_reference_controller(hybrid_force_run.controller_setup(scenario, plant))
+    names = {controller.get_input_port(k).get_name() for k in range(controller.num_input_ports())}
+    assert names == {"X_WT_desired", "V_WT_desired", "F_desired_T", "force_selection", "X_WCn", "F_Cno_W", "valid",
+                     "arm_state", "J_WCn"}  # fmt: skip
+    assert controller.HasOutputPort("actuation") and controller.HasOutputPort("n_W")
+    scenario.contour.enabled = False
+    bare = make_reference_controller(hybrid_force_run.controller_setup(scenario, MakeControlPlant(scenario)))
+    assert type(bare).__name__ == "HybridPositionForceController"
+
+
+@pytest.mark.slow
+def test_a_suite_recording_shows_the_surface_the_arm_the_ghost_and_the_arrow_in_chromium(tmp_path):
+    """A suite scenario's recording (d2_cylinder: the curved surface) at mid-slide, as headless Chromium renders it
+    where the camera looks: the cylinder under the tip, the arm, the ghost along the link, the force arrow."""
+    from tests.station.meshcat_recording import (
+        arm_blue,
+        arrow_red,
+        count_near,
+        ghost_magenta,
+        project,
+        screenshot_tool,
+        surface_brown,
+    )
+
+    tool = screenshot_tool()
+    if tool.chromium() is None:
+        pytest.skip("Chromium is not installed (Debian package `chromium`); cannot render recording.html")
+    import matplotlib.image
+
+    from flexdrake.station.suite import run_entry
+
+    (entry,) = load_suite(["d2_cylinder"])
+    result = run_entry(entry.name, entry.scenario_yaml, "flexdrake", None, True, [])
+    assert result["status"] == "ok", result.get("traceback")
+    for name, data in result["files"].items():
+        (tmp_path / name).write_bytes(data)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    log = np.load(tmp_path / "log_flexdrake.npz")
+    instant = summary["recording"]["mid_slide_s"]
+    size = (800, 500)
+    shot = tool.screenshot_recording(tmp_path / "recording.html", tmp_path / "shot.png", time=instant, size=size,
+                                     hud=False)  # fmt: skip
+    image = matplotlib.image.imread(shot)[..., :3]
+    recording = summary["run"]["scenario"]["recording"]
+    k = int(np.searchsorted(log["t"], instant))
+    p_tip, f_W = log["X_WCn_true"][k, :3], log["F_Cno_W_est"][k, 3:]
+    assert log["in_contact"][k, 0] == 1.0 and np.linalg.norm(f_W) > 8.0
+    p_flange = p_tip + np.array([1.4, 0.0, 0.0])  # the link runs along world −x from the flange
+
+    def at(p_W):
+        return project(p_W, recording["camera_position"], recording["camera_target"], size)
+
+    for what, colour, p_W, radius, minimum in (
+        ("the cylinder (brown) under the tip", surface_brown, p_tip - [0.0, 0.0, 0.05], 30, 200),
+        ("the arm (blue) at the flange", arm_blue, p_flange, 40, 100),
+        ("the ghost (magenta) along the link", ghost_magenta, 0.5 * (p_flange + p_tip), 25, 40),
+        ("the force arrow (red) from the tip", arrow_red, p_tip + 0.5 * recording["force_scale"] * f_W, 20, 15),
+    ):
+        found = count_near(colour(image), at(p_W), radius)
+        assert found >= minimum, f"{what}: {found} pixels near {at(p_W).round()} (expected >= {minimum})"

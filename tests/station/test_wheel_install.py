@@ -179,7 +179,8 @@ def test_the_wheel_installs_and_runs_the_default_station_outside_the_checkout(tm
     models = {f"flexdrake/models/{p}" for p in _package_files(REPO / "models")}
     suite = {f"flexdrake/station/suite/{p.name}" for p in (REPO / "flexdrake" / "station" / "suite").glob("*.yaml")}
     assert suite <= names, f"suite files missing from the wheel: {sorted(suite - names)}"
-    modules |= suite  # the test bench's scenario files ship as package data, f"missing from the wheel (add the package to pyproject's list): {sorted(modules - names)}"
+    assert modules <= names, f"missing from the wheel (add the package to pyproject's list): {sorted(modules - names)}"
+    modules |= suite  # the test bench's scenario files ship as package data
     assert models <= names, f"model files missing from the wheel: {sorted(models - names)}"
     assert names - modules - models == set(), f"unexpected files in the wheel: {sorted(names - modules - models)}"
     assert "flexdrake/models/package.xml" in names

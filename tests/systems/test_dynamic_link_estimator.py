@@ -13,6 +13,8 @@ from flexdrake.systems.link_estimator import FlexibleLinkEstimator
 from tests.systems.dynamic_rig import run_rig
 
 CONTACT = 0.3  # s: the tip force starts here
+FREE_TIP = EstimatorConfig(modal_contact_force=None)
+"""The rig's tip force is applied to a free tip (no surface holds it): the contact gate is off."""
 
 
 def _ramp(duration: float, force: float = 10.0):
@@ -51,7 +53,7 @@ def test_contact_after_a_force_ramp():
     estimate's 0.96 N (1.9 N max: the link rings at 12.4 Hz after the ramp); before contact the modal filter's
     noise is 0.11 N RMS, 0.28 N max (static 0.075 / 0.18). Bounds: the issue's own targets, and the static
     estimate's ringing kept visible (> 0.6 N), so that the test shows the improvement, not just a pass."""
-    log = run_rig(duration=0.9, force=_ramp(0.1))
+    log = run_rig(duration=0.9, force=_ramp(0.1), config=FREE_TIP)
     after = (log.t >= CONTACT) & (log.t < CONTACT + 0.5)
     before = log.t < CONTACT
     modal, static = _errors(log, log.modal), _errors(log, log.static)
@@ -68,7 +70,7 @@ def test_force_step():
     5.95 N RMS in its first 20 ms), static 5.66 N (12.2 N max); in 0.2–0.5 s after it modal 0.34 N (0.87 N max:
     the ringing the filter's model does not predict, ~4 % of the static estimate's) against static 4.25 N (8.2 N
     max). Bounds: 1.3× the measured modal values, the static ones kept well above them."""
-    log = run_rig(duration=0.9, force=_ramp(0.0))
+    log = run_rig(duration=0.9, force=_ramp(0.0), config=FREE_TIP)
     window = (log.t >= CONTACT) & (log.t < CONTACT + 0.5)
     late = (log.t >= CONTACT + 0.2) & (log.t < CONTACT + 0.5)
     modal, static = _errors(log, log.modal), _errors(log, log.static)

@@ -6,7 +6,7 @@ description: >
 task: ramp_step
 thresholds:
   precontact_phantom_max_N: {max: 0.5}
-  after_contact_estimate_rms_N: {max: 1.0}
+  after_contact_estimate_rms_N: {max: 0.3}
   force_rms_error_N: {max: 0.5}
   estimate_vs_true_rms_N: {max: 0.3}
   contact_losses: {max: 0}

@@ -1,4 +1,4 @@
-# (d) Contour following on a surface the controller does not know: an incline.
+# (d) Contour following on a surface the controller does not know, 1 of 2: an incline.
 description: >
   The table is tilted by 10° about world x, so the 20 cm slide along +y climbs 3.5 cm; the schedule is drawn
   level and presses along world z. The reference controller's ContourFollower turns the press onto the surface
@@ -11,7 +11,7 @@ thresholds:
   contact_losses: {max: 0}
   tangential_rms_error_mm: {max: 5.0}
 scenario:
-  name: d_contour
+  name: d1_incline
   table:
     enabled: true
     X_WT: {translation: [-1.8, -0.133, 0.4115], rotation: !Rpy {deg: [10, 0, 0]}}
