@@ -5,10 +5,12 @@ this process.
 The Ray time is end to end: `ray.init`, the workers' start and imports (pydrake), the runs, `ray.shutdown`. The
 sequential time is the cheaper baseline: the runs in a process that has already imported everything (the
 scenarios are built by `expand` before either is timed). Target: Ray / sequential <= 0.65 (2 workers; ideal 0.5).
-The runs are `--duration` s long (default 10, near the contact task's full schedule): on short runs Ray's start-up
-(a few seconds) dominates and no parallel engine can meet the target.
+The runs are the main job's whole schedule (16.8 s simulated) unless `--duration` shortens them: Ray's fixed cost
+(measured here: `ray.init` ~4 s, the workers' imports ~2.4 s in parallel, `ray.shutdown` ~1.3 s) is then a
+quarter of a run; on runs of a few seconds it dominates and no engine that starts its own workers can meet the
+target.
 
-    ./run python -m benchmarks.bench_sweep [--duration 10] [--workers 2]
+    ./run python -m benchmarks.bench_sweep [--duration S] [--workers 2]
 """
 
 from __future__ import annotations
@@ -24,19 +26,20 @@ TARGET = 0.65
 
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--duration", type=float, default=10.0, help="simulated time of each run (s)")
+    parser.add_argument(
+        "--duration", type=float, default=None, help="simulated time of each run (s; default the whole schedule)"
+    )
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args(argv)
-    sweep = Sweep.from_dict(
-        {
-            "simulation": "hybrid_force",
-            "duration": args.duration,
-            "seeds": [1, 2],
-            "grid": {"gauges.white_noise_stddev": [[1.0e-6], [5.0e-6]]},
-            "baseline": False,
-        },
-        where="bench_sweep",
-    )
+    spec = {
+        "simulation": "hybrid_force",
+        "seeds": [1, 2],
+        "grid": {"gauges.white_noise_stddev": [[1.0e-6], [5.0e-6]]},
+        "baseline": False,
+    }
+    if args.duration is not None:
+        spec["duration"] = args.duration
+    sweep = Sweep.from_dict(spec, where="bench_sweep")
     runs = expand(sweep)
     start = time.perf_counter()
     seq, _ = run_sequential(sweep, runs, quiet=True)
@@ -48,7 +51,8 @@ def main(argv: list[str] | None = None) -> dict:
     ratio = t_ray / t_seq
     passed = ok and ratio <= TARGET
     print_table(
-        f"4-run sweep ({args.duration:g} s each): Ray with {args.workers} workers vs in sequence",
+        f"4-run sweep ({'the whole schedule' if args.duration is None else f'{args.duration:g} s'} each): Ray with "
+        f"{args.workers} workers vs in sequence",
         ["engine", "workers", "wall (s)", "mean run (s)", "ratio"],
         [
             ["sequential", 1, t_seq, sum(r["wall_time_s"] for r in seq) / len(seq), 1.0],

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import typing
 
 from flexdrake.core import cli as core_cli
 
@@ -35,21 +36,32 @@ def _sweep_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _sweep(argv: list[str]) -> int:
-    from flexdrake.station.sweep import sweep_main
-
-    parser = _sweep_parser()
-    args = parser.parse_args(argv)
+def _guarded(parser: argparse.ArgumentParser, run: typing.Callable[[], dict]) -> dict | int:
+    """`run()`'s result, or the exit status after a one-line error (2: bad input or output; 130: Ctrl-C, nothing
+    written)."""
     try:
-        done = sweep_main(
-            args.sweep_file, out=args.output, workers=args.workers, address=args.address, quiet=args.quiet
-        )
+        return run()
     except (ValueError, OSError) as e:
         print(f"{parser.prog}: error: {' '.join(str(e).split())}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"{parser.prog}: interrupted (nothing written)", file=sys.stderr)
         return 130
+
+
+def _sweep(argv: list[str]) -> int:
+    from flexdrake.station.sweep import sweep_main
+
+    parser = _sweep_parser()
+    args = parser.parse_args(argv)
+    done = _guarded(
+        parser,
+        lambda: sweep_main(
+            args.sweep_file, out=args.output, workers=args.workers, address=args.address, quiet=args.quiet
+        ),
+    )
+    if isinstance(done, int):
+        return done
     for name, error in done["failed"]:
         print(f"{name} failed: {error}", file=sys.stderr)
     print(
@@ -103,8 +115,9 @@ def _suite(argv: list[str]) -> int:
     if args.workers < 1:
         parser.error(f"--workers={args.workers}; expected at least 1")
     names = [n.strip() for n in args.scenarios.split(",") if n.strip()] if args.scenarios else None
-    try:
-        card = suite_main(
+    card = _guarded(
+        parser,
+        lambda: suite_main(
             controller=args.controller,
             sensing=args.sensing,
             scenarios=names,
@@ -114,13 +127,10 @@ def _suite(argv: list[str]) -> int:
             record=not args.no_recording,
             quiet=args.quiet,
             directory=args.suite,
-        )
-    except (ValueError, OSError) as e:
-        print(f"{parser.prog}: error: {' '.join(str(e).split())}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"{parser.prog}: interrupted (nothing written)", file=sys.stderr)
-        return 130
+        ),
+    )
+    if isinstance(card, int):
+        return card
     for name, result in card["scenarios"].items():
         verdict = "pass" if result["pass"] else ("ERROR " + result["error"] if "error" in result else "FAIL")
         failed = f" ({', '.join(result['failed'])})" if result.get("failed") else ""

@@ -276,29 +276,31 @@ def _round(x: float, digits: int) -> float:
     return float(f"{x:.{digits}g}")
 
 
+def json_ready(x, *, digits: int | None = SIGNIFICANT_DIGITS):
+    """A copy of `x` for strict JSON: numpy arrays and scalars as lists and numbers, floats rounded to `digits`
+    significant digits (None: unrounded), NaN and ±inf (no value) as None."""
+    if isinstance(x, dict):
+        return {k: json_ready(v, digits=digits) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [json_ready(v, digits=digits) for v in x]
+    if isinstance(x, np.ndarray):
+        return json_ready(x.tolist(), digits=digits)
+    if isinstance(x, np.generic):
+        x = x.item()
+    if isinstance(x, float):
+        if not math.isfinite(x):
+            return None
+        return x if digits is None else _round(x, digits)
+    return x
+
+
 def write_summary(folder: Path, summary: dict, *, record: dict | None = None, digits: int = SIGNIFICANT_DIGITS) -> None:
     """summary.json with sorted keys and plain floats rounded to `digits` significant digits; NaN and ±inf (no
     value) are written as null, so that the file is strict JSON (jq, JSON.parse). `record` (`run_record`) is
     written under "run", its scenario unrounded (exactly as run)."""
-
-    def plain(x, rounded: bool = True):
-        if isinstance(x, dict):
-            return {k: plain(v, rounded) for k, v in x.items()}
-        if isinstance(x, (list, tuple)):
-            return [plain(v, rounded) for v in x]
-        if isinstance(x, np.ndarray):
-            return plain(x.tolist(), rounded)
-        if isinstance(x, np.generic):
-            x = x.item()
-        if isinstance(x, float):
-            if not math.isfinite(x):
-                return None
-            return _round(x, digits) if rounded else x
-        return x
-
-    out = plain(summary)
+    out = json_ready(summary, digits=digits)
     if record is not None:
-        out["run"] = {k: plain(v, rounded=k != "scenario") for k, v in record.items()}
+        out["run"] = {k: json_ready(v, digits=None if k == "scenario" else digits) for k, v in record.items()}
     (folder / "summary.json").write_text(json.dumps(out, indent=2, sort_keys=True, allow_nan=False) + "\n")
 
 

@@ -31,13 +31,12 @@ import os
 import sys
 import tempfile
 import time
-import traceback
 from pathlib import Path
 
 import yaml
 
 from flexdrake.core.atomic_output import atomic_folder
-from flexdrake.station.sweep import run_tasks_on_ray
+from flexdrake.station.sweep import failed_result, run_tasks_on_ray
 
 __all__ = ["SUITE_DIR", "SuiteEntry", "load_suite", "run_suite", "score", "suite_main"]
 
@@ -195,12 +194,7 @@ def run_entry(
         metrics = summary["runs"][sensing]
         return {"status": "ok", "metrics": metrics, "files": files, "wall_time_s": time.perf_counter() - start}
     except Exception as e:  # a failed scenario is a result, not the end of the suite
-        return {
-            "status": "failed",
-            "error": f"{type(e).__name__}: {' '.join(str(e).split())}",
-            "traceback": traceback.format_exc(limit=8),
-            "wall_time_s": time.perf_counter() - start,
-        }
+        return failed_result(e, start)
 
 
 def run_suite(
@@ -296,7 +290,7 @@ def suite_main(
 ) -> dict:
     """`flexdrake suite`: loads, runs, scores and writes the suite (the standard one, or the scenario files in
     `directory`); returns the scorecard."""
-    from flexdrake.station.sweep import _plain
+    from flexdrake.station.run_support import json_ready
 
     started = time.perf_counter()
     if workers < 1:
@@ -317,11 +311,11 @@ def suite_main(
     }
     for entry, result in zip(entries, results, strict=True):
         if result["status"] == "ok":
-            card["scenarios"][entry.name] = _plain(score(entry, result["metrics"]))
+            card["scenarios"][entry.name] = json_ready(score(entry, result["metrics"]))
         else:
             card["scenarios"][entry.name] = {"pass": False, "failed": [], "error": result["error"]}
     card["passed"] = sum(1 for r in card["scenarios"].values() if r["pass"])
-    card["wall_time_s"] = time.perf_counter() - started
+    card["wall_time_s"] = round(time.perf_counter() - started, 1)
     with atomic_folder(out_dir) as folder:
         for entry, result in zip(entries, results, strict=True):
             for relative, data in result.get("files", {}).items():

@@ -315,12 +315,17 @@ def run_one(simulation: str, scenario_yaml: str, record: bool, baseline: bool) -
         summary.pop("output_folder", None)
         return {"status": "ok", "summary": _plain(summary), "wall_time_s": time.perf_counter() - start}
     except Exception as e:  # a failed run is a result, not the end of the sweep
-        return {
-            "status": "failed",
-            "error": f"{type(e).__name__}: {' '.join(str(e).split())}",
-            "traceback": traceback.format_exc(limit=8),
-            "wall_time_s": time.perf_counter() - start,
-        }
+        return failed_result(e, start)
+
+
+def failed_result(error: Exception, start: float) -> dict:
+    """A task's result for an exception (in the worker, inside its `except`): one-line error, short traceback."""
+    return {
+        "status": "failed",
+        "error": f"{type(error).__name__}: {' '.join(str(error).split())}",
+        "traceback": traceback.format_exc(limit=8),
+        "wall_time_s": time.perf_counter() - start,
+    }
 
 
 def _plain(x):

@@ -204,7 +204,7 @@ class JointHold(LeafSystem):
             self._q0 = q.copy()
         self._plant.SetPositions(self._context, q)
         gravity = -self._plant.CalcGravityGeneralizedForces(self._context)
-        out.SetFromVector(gravity + 400.0 * (self._q0 - q) - 40.0 * v)
+        out.SetFromVector(gravity + 3000.0 * (self._q0 - q) - 60.0 * v)  # stiff: the link droops < 5 mm
 
 
 def make_hold(setup):
