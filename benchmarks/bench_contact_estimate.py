@@ -114,8 +114,11 @@ def run(scenes: list[str], configs: list[str], seeds: list[int]) -> list[dict]:
             metrics.update(_extra_metrics(log))
             metrics["wall_time_s"] = result["wall_time_s"]
             rows.append({"scene": scene, "config": config, "seed": int(seed), **metrics})
-            print(f"{name}: after {metrics['after_contact_estimate_rms_N']:.3f} N RMS, phantom "
-                  f"{metrics['precontact_phantom_max_N']:.3f} N ({result['wall_time_s']:.1f} s)", flush=True)
+            print(
+                f"{name}: after {metrics['after_contact_estimate_rms_N']:.3f} N RMS, phantom "
+                f"{metrics['precontact_phantom_max_N']:.3f} N ({result['wall_time_s']:.1f} s)",
+                flush=True,
+            )
     return rows
 
 

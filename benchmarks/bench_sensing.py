@@ -13,8 +13,10 @@ Cases run interleaved, `--repeats` times each. Each run is timed in slices of `-
 cost is the sum over slices of the best time of that slice over the repeats (the same part of the same motion in
 every case, each slice from its least disturbed run: robust to other load on a shared machine).
 
-The fused rows are `FlexibleLinkSensor` (one Python update per gauge sample) fed by the gauges' `strains_now`, as
-the station wires it; "main job's settings" is 500 Hz, selfweight "model", the axial prior, 1 µε gauge noise.
+The fused rows are `FlexibleLinkSensor` (one Python update per gauge sample, one compiled call with the arm's
+kinematics jitted) fed by the gauges' `strains_now`, as the station wires it, read through the vector ports the
+reference controller reads (`X_WCn_vector`, `F_Cno_W_vector`, `J_WCn_vector`, `valid`: C++ slices of its state);
+"main job's settings" is 500 Hz, selfweight "model", the axial prior, 1 µε gauge noise.
 
 Reported: wall time per simulated step of each case, the increments, and the ratio (case − plant) / plant.
 Targets (issue 11): the fused chain ≤ 15 % at the main job's settings and ≤ 20 % at 1 kHz ideal gauges, at N = 20
@@ -190,7 +192,10 @@ def build(case: Case, link: FlexibleLinkParams, duration: float, num_segments: i
             fused=case.stage == 4,
             imu=ImuNoiseConfig.mems(seed=1) if case.noise else None,  # the main job's MEMS part; ideal otherwise
         ).sensing
-        ports = [(sensing.endpoint, name) for name in ("X_WCn", "F_Cno_W", "J_WCn")]
+        if case.stage == 4:  # what the reference controller reads from the fused sensor: its vector ports
+            ports = [(sensing.endpoint, name) for name in ("X_WCn_vector", "F_Cno_W_vector", "J_WCn_vector")]
+        else:
+            ports = [(sensing.endpoint, name) for name in ("X_WCn", "F_Cno_W", "J_WCn")]
         ports.append((sensing.estimator, "valid"))
         if case.null_core:
             _replace_core_by_constant(sensing.estimator, link)
@@ -216,25 +221,43 @@ def run(built: Built, duration: float, slice_duration: float) -> list[float]:
 _COMPILE_PROBE = """
 import time
 import numpy as np
-start = time.perf_counter()
-from flexdrake.core.estimator import LinkEstimator
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
 from flexdrake.core.estimator_config import EstimatorConfig
 from flexdrake.core.params import FlexibleLinkParams
 from flexdrake.core.paper_study import paper_load_solution
+from flexdrake.sim.models import UR5E_HOME_Q, AddUr5e
+plant = MultibodyPlant(0.0)
+AddUr5e(plant)
+plant.Finalize()
 link = FlexibleLinkParams.paper_link()
-core = LinkEstimator.from_config(link, EstimatorConfig(selfweight="model"))
 strains = paper_load_solution(link, 1.357).strains().ravel()
+start = time.perf_counter()
+from flexdrake.systems.link_sensor import FlexibleLinkSensor
+imported = time.perf_counter()
+builder = DiagramBuilder()
+sensor = builder.AddSystem(FlexibleLinkSensor(link, plant, flange_frame=plant.GetFrameByName("flange"),
+    X_FC0=RigidTransform(RotationMatrix.MakeYRotation(-np.pi / 2)), config=EstimatorConfig(selfweight="model")))
+builder.Connect(builder.AddSystem(ConstantVectorSource(strains)).get_output_port(), sensor.get_strains_input_port())
+builder.Connect(builder.AddSystem(ConstantVectorSource(UR5E_HOME_Q)).get_output_port(),
+                sensor.get_arm_position_input_port())
+diagram = builder.Build()
 ready = time.perf_counter()
-core.estimate_packed(strains, gravity_C0=np.array([0.0, 0.0, -9.81]))
+diagram.ExecuteInitializationEvents(diagram.CreateDefaultContext())  # the sensor's first update
 first = time.perf_counter()
-core.estimate_packed(strains, gravity_C0=np.array([0.0, 0.0, -9.81]))
-print(first - ready, time.perf_counter() - first)
+context = diagram.CreateDefaultContext()
+second_start = time.perf_counter()
+diagram.ExecuteInitializationEvents(context)
+print((imported - start) + (first - ready), time.perf_counter() - second_start)
 """
 
 
 def numba_first_call() -> dict:
-    """The compiled kernel's first call in a fresh process: with an empty numba cache (compilation) and with the
-    cache that the first run left (loading), against a second call (s)."""
+    """The fused sensor's first update in a fresh process (importing its module and the compiled kernels' first
+    call: `sensor_step`, `estimate_one`, `flange_kinematics`): with an empty numba cache (compilation) and with the
+    cache that the first run left (loading), against a second update (s)."""
     out = {}
     with tempfile.TemporaryDirectory() as cache:
         env = {**os.environ, "NUMBA_CACHE_DIR": cache}
@@ -304,8 +327,9 @@ def main() -> None:
     numba_times = numba_first_call()
     cases = [c for n in NUM_SEGMENTS for c in measure(n, link, args)]
     print(
-        f"\nnumba kernel, fresh process: first call {numba_times['compile_empty_cache_s']:.2f} s with an empty cache "
-        f"(compilation), {1e3 * numba_times['load_from_cache_s']:.0f} ms from the cache; a warm call "
+        f"\nnumba kernels (the fused sensor's update), fresh process: first call "
+        f"{numba_times['compile_empty_cache_s']:.2f} s with an empty cache (compilation), "
+        f"{1e3 * numba_times['load_from_cache_s']:.0f} ms from the cache; a warm call "
         f"{1e6 * numba_times['warm_call_s']:.0f} µs"
     )
     targets = [c for c in cases if c["target_ratio"] is not None and c["num_segments"] == NUM_SEGMENTS[0]]

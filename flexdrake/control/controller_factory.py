@@ -9,6 +9,11 @@ bench calls it once per run, inside the process that simulates, and wires the re
   [torque; force]), the endpoint's 6 × nv Jacobian in world, 1/0;
 - `X_WC0`, `X_C0Cn`, `F_Cno_Cn`, `F_Cno_C0`, `F_Cno_C0_std`, `residual_ratio`, from flexdrake's sensing only: the
   same estimate in other frames, its σ, its consistency test;
+- `X_WCn_vector`, `F_Cno_W_vector`, `J_WCn_vector`, from flexdrake's (fused, static) sensing only: `X_WCn`,
+  `F_Cno_W`, `J_WCn` as vectors served by C++, [p (3); R row-major (9)], [torque; force], the 6 × nv Jacobian
+  column-major (reading them costs no Python; the reference controller reads them when offered). They are
+  optional (`OPTIONAL_INPUTS`): a controller declaring them must work without them, and the bench leaves them
+  unconnected where its sensing does not offer them (the baseline's, the modal estimator's);
 - `X_WT_desired`, `V_WT_desired`, `F_desired_T`, `force_selection`, `phase`, from the scenario's schedule
   (`TaskScheduleSource`): the task.
 
@@ -40,6 +45,7 @@ from flexdrake.core.params import FlexibleLinkParams
 __all__ = [
     "ARM_INPUTS",
     "FLEXDRAKE_ONLY_INPUTS",
+    "OPTIONAL_INPUTS",
     "SCHEDULE_INPUTS",
     "SENSING_INPUTS",
     "ControllerFactory",
@@ -51,8 +57,20 @@ __all__ = [
 ARM_INPUTS = ("arm_state",)
 SENSING_INPUTS = ("X_WCn", "F_Cno_W", "J_WCn", "valid")
 """The sensing inputs every sensing offers (flexdrake's and the baseline's)."""
-FLEXDRAKE_ONLY_INPUTS = ("X_WC0", "X_C0Cn", "F_Cno_Cn", "F_Cno_C0", "F_Cno_C0_std", "residual_ratio")
-"""Sensing inputs only flexdrake's sensing offers."""
+FLEXDRAKE_ONLY_INPUTS = (
+    "X_WC0",
+    "X_C0Cn",
+    "F_Cno_Cn",
+    "F_Cno_C0",
+    "F_Cno_C0_std",
+    "residual_ratio",
+    "X_WCn_vector",
+    "F_Cno_W_vector",
+    "J_WCn_vector",
+)
+"""Sensing inputs only flexdrake's sensing offers (the `*_vector` ones with the fused, static estimator only)."""
+OPTIONAL_INPUTS = ("X_WCn_vector", "F_Cno_W_vector", "J_WCn_vector")
+"""Inputs left unconnected, not refused, where the sensing does not offer them (their Drake-typed twins are)."""
 SCHEDULE_INPUTS = ("X_WT_desired", "V_WT_desired", "F_desired_T", "force_selection", "phase")
 
 
@@ -110,6 +128,8 @@ def make_reference_controller(setup: ControllerSetup) -> System:
     for name in ("X_WCn", "F_Cno_W", "valid", "arm_state", "J_WCn"):
         builder.ExportInput(controller.GetInputPort(name), name)
         builder.ConnectInput(name, follower.GetInputPort(name))
+    for name in ("X_WCn_vector", "F_Cno_W_vector", "J_WCn_vector"):  # the controller's; the follower reads the above
+        builder.ExportInput(controller.GetInputPort(name), name)
     builder.ExportOutput(controller.GetOutputPort("actuation"), "actuation")
     builder.ExportOutput(follower.GetOutputPort("n_W"), "n_W")
     diagram = builder.Build()

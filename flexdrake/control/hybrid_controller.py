@@ -6,8 +6,9 @@ makes each axis force- or motion-controlled. With S the selection and everything
 
     motion:  W_m = K_p e_X + K_i ∫e_X + K_d (V_desired − V)             (PID on the estimated pose X_WCn)
     force:   W_f = F_desired + k_f (F_desired − F_press) + k_i ∫(F_desired − F_press) − D V
-    τ = J_WTᵀ · [S W_f + (I − S) W_m]  +  τ_gravity(q)  +  N(q) (−d_null v)  −  c M_jj(q) v_j
+    τ = J_WTᵀ · [S W_f + (I − S) W_m]  +  τ_gravity(q)  +  N(q) (−d_null v)  −  c M_jj(q) (v_j − v_ref,j)
                                                                           (per joint j; saturated at effort limits)
+    v_ref = J_WTᵀ (J_WT J_WTᵀ + λ² I)⁻¹ V_WT_desired   (damped least squares, λ = 0.01; 0 when V_WT_desired = 0)
 
 W is the wrench the arm applies **on the environment** through the endpoint (it drives the endpoint in free space
 and presses with it in contact). Sign convention: the estimators output F_Cno_W, the wrench the environment applies
@@ -25,13 +26,20 @@ meanwhile. When `valid` returns, the task-space law resumes from the frozen inte
 
 The controller is a discrete system at `control_period`: each update computes the torque from the inputs and stores
 it in the `tau` state group; the `actuation` output is that group (zero-order hold, as on hardware, served by
-Drake's C++). An update crosses into Python once: it reads the inputs, takes the arm's kinematics at q from the
-control plant in one pass (the flange's pose and spatial Jacobian, gravity forces, and the mass matrix only when
-`joint_damping_rate` uses it; every point Jacobian it needs is the flange's shifted to that point), and runs the
-law above as one compiled (numba, `cache=True`) kernel, `_control_step`, that writes the state groups in place.
+Drake's C++). An update crosses into Python once: it reads the inputs, takes gravity forces and (only when
+`joint_damping_rate` uses it) the mass matrix from the control plant, and runs the law above as one compiled (numba,
+`cache=True`) kernel, `_control_step`, that writes the state groups in place. The flange's pose and spatial
+Jacobian are computed inside that kernel (`flexdrake.core.serial_chain`) when the control plant's path to the flange
+is a serial chain of revolute, prismatic and weld joints, else by Drake (`CalcPoseInWorld`,
+`CalcJacobianSpatialVelocity`); every point Jacobian it needs is the flange's shifted to that point. The estimates
+are read from the vector inputs `X_WCn_vector`, `F_Cno_W_vector`, `J_WCn_vector` when they are connected (the fused
+sensor's C++ outputs: no Python on the sensor's side), else from the Drake-typed `X_WCn`, `F_Cno_W`, `J_WCn`.
 The first torque is computed at initialisation; the deflection low-pass starts at the first periodic update (see
 `_initialize`). The last term of τ is joint damping scaled by each joint's inertia (`joint_damping_rate` c, M_jj the
-diagonal of the mass matrix).
+diagonal of the mass matrix) on the deviation from the joint velocity v_ref that the desired motion V_WT_desired
+asks for: damping v itself opposed the commanded motion (sliding 5 cm/s along the link's axis, the suite's
+e_axial_slide, lagged 17 mm, 7.2 mm RMS), damping v − v_ref does not. While the estimates are invalid (the hold)
+there is no task-space motion to follow and the hold's own damping acts on v.
 """
 
 import dataclasses as dc
@@ -49,6 +57,8 @@ from pydrake.systems.framework import Context, DiscreteStateIndex, DiscreteValue
 
 from flexdrake.core._packed_kernel import _rotation_from_vector
 from flexdrake.core.params import FlexibleLinkParams
+from flexdrake.core.serial_chain import flange_kinematics
+from flexdrake.systems.serial_chain import serial_chain_from_plant
 
 __all__ = ["HybridControllerGains", "HybridPositionForceController"]
 
@@ -85,7 +95,9 @@ class HybridControllerGains:
     null_space_damping: float = 0.0
     """Joint damping in the null space of J_WTᵀ (N·m·s/rad); for redundant arms."""
     joint_damping_rate: float = 30.0
-    """Collocated joint damping τ = −c · diag(M(q)) · v, as a rate c (1/s) on the control plant's joint inertias.
+    """Collocated joint damping τ = −c · diag(M(q)) · (v − v_ref), as a rate c (1/s) on the control plant's joint
+    inertias; v_ref = J_WT⁺ V_WT_desired (damped least squares), the joint velocity of the desired motion, so the
+    damping resists deviations from the commanded motion, not the motion itself.
 
     Task-space damping at an endpoint 1.5 m beyond the wrist maps into large damping on the light wrist joints,
     which a sampled controller cannot apply stably; joint damping scaled by each joint's inertia can."""
@@ -110,6 +122,7 @@ class HybridControllerGains:
 
 _ZERO3 = np.zeros(3)
 _ZERO6 = np.zeros(6)
+_DLS_DAMPING = 1e-2  # λ of v_ref's damped least squares (m or rad per unit of V_WT_desired's entries)
 
 
 @numba.njit(cache=True)
@@ -174,17 +187,27 @@ def _in_frame(R: np.ndarray, x: np.ndarray, out: np.ndarray, transpose: bool) ->
 @numba.njit(cache=True)
 def _control_step(
     q, v, valid, X_WCn, F_W, J_in, has_J, X_WTd, V_des_W, F_des, S_in,
-    X_WF, J_F, generalized_gravity, mass_diagonal,
+    use_chain, X_WF_given, J_F_given, fixed, kinds, axes, position_index, velocity_index,
+    generalized_gravity, mass_diagonal,
     X_FC0, X_CnT, p_F_centroid, weight_W, p_C0Cn_straight, gains6, scalars, effort,
     tau_out, I_m, I_f, q_hold, hold_active, last_selection, p_FT, deflection, filter_initialised,
 ):  # fmt: skip
     """One control step (the class docstring's law) on arrays, writing the state groups in place.
 
-    Poses are [R | p] (3, 4) in world; F_W the wrench on the link [m; f] at Cno, world; J_in (6, n) the endpoint
-    Jacobian if `has_J`; X_WF, J_F the flange's pose and its origin's spatial Jacobian at q;
+    X_WCn is [p (3); R row-major (9)] in world, other poses [R | p] (3, 4); F_W the wrench on the link [m; f] at
+    Cno, world; J_in (6 n,) the endpoint Jacobian column-major if `has_J`; the flange's pose and its origin's
+    spatial Jacobian at q: `flange_kinematics` on the chain (fixed ... velocity_index) if `use_chain`, else
+    X_WF_given (3, 4) and J_F_given (6, n);
     gains6 (5, 6): K_p, K_i, K_d, D, integral limits; scalars: [filter α, k_f, k_i force, period, hold k_p,
     hold k_d, joint damping rate, null-space damping]."""
     n = q.shape[0]
+    X_WF = np.empty((3, 4))
+    J_F = np.empty((6, J_F_given.shape[1]))
+    if use_chain:
+        flange_kinematics(q, fixed, kinds, axes, position_index, velocity_index, X_WF, J_F)
+    else:
+        X_WF[:, :] = X_WF_given
+        J_F[:, :] = J_F_given
     R_WF = X_WF[:, :3].copy()
     p_WF = X_WF[:, 3].copy()
     R_FC0, p_FC0 = X_FC0[:, :3].copy(), X_FC0[:, 3].copy()
@@ -234,8 +257,12 @@ def _control_step(
                 I_f[k] = 0.0
             last_selection[k] = S[k]
         # The pose fed back: the rigid pose plus the low-passed deflection (or the estimate itself).
-        R_Cn = X_WCn[:, :3].copy()
-        p_Cn = X_WCn[:, 3].copy()
+        R_Cn = np.empty((3, 3))
+        p_Cn = np.empty(3)
+        for r in range(3):
+            p_Cn[r] = X_WCn[r]
+            for c in range(3):
+                R_Cn[r, c] = X_WCn[3 + 3 * r + c]
         if alpha >= 1.0:
             R_fb = R_Cn.copy()
             p_fb = p_Cn.copy()
@@ -260,7 +287,9 @@ def _control_step(
         p_FT[:] = R_WF.T @ (p_WT - p_WF)  # where T is on the flange body, for pressing on through a hold
         J_Cn = np.empty((6, n))
         if has_J:
-            J_Cn[:, :] = J_in
+            for c in range(n):
+                for k in range(6):
+                    J_Cn[k, c] = J_in[6 * c + k]
         else:
             _point_jacobian(J_F, p_Cn - p_WF, J_Cn)
         # Jacobian of T's origin (fixed to the endpoint's body): v_T = v_Cn + ω × p_CnT = v_Cn − p_CnT × ω.
@@ -310,8 +339,16 @@ def _control_step(
             N = np.eye(n) - J_T.T @ np.linalg.solve(J_T @ J_T.T + 1e-6 * np.eye(6), J_T)
             tau -= N @ (null_damping * v)
         if damping_rate > 0.0:
+            # On the deviation from v_ref = J_Tᵀ (J_T J_Tᵀ + λ² I)⁻¹ V_WT_desired, the desired motion's joint velocity.
+            v_ref = np.zeros(n)
+            moving = False
+            for k in range(6):
+                if V_des_W[k] != 0.0:
+                    moving = True
+            if moving:
+                v_ref = J_T.T @ np.linalg.solve(J_T @ J_T.T + _DLS_DAMPING**2 * np.eye(6), V_des_W)
             for c in range(n):
-                tau[c] -= damping_rate * mass_diagonal[c] * v[c]
+                tau[c] -= damping_rate * mass_diagonal[c] * (v[c] - v_ref[c])
     for c in range(n):
         tau_out[c] = min(max(tau[c], -effort[c]), effort[c])
 
@@ -332,6 +369,9 @@ class HybridPositionForceController(LeafSystem):
         - V_WT_desired
         - F_desired_T
         - force_selection
+        - X_WCn_vector (optional)
+        - F_Cno_W_vector (optional)
+        - J_WCn_vector (optional)
         output_ports:
         - actuation
 
@@ -352,7 +392,9 @@ class HybridPositionForceController(LeafSystem):
     plant for the point of the flange body at X_WCn's origin); `valid` (1 = the estimates may be used);
     `X_WT_desired` (RigidTransform); `V_WT_desired` (6, [ω; v] of T in world, optional, default zero);
     `F_desired_T` (6, the press wrench [m; f] at T's origin in T_desired axes); `force_selection` (6, 0/1,
-    optional).
+    optional). `X_WCn_vector` ([p (3); R row-major (9)]), `F_Cno_W_vector` ([torque; force]) and `J_WCn_vector`
+    (6·n, column-major): the same estimates as vectors (`FlexibleLinkSensor`'s C++ outputs); each, when connected,
+    is read instead of its Drake-typed twin, which may then be left unconnected.
     Output: `actuation` (n, N·m), saturated at the control plant's effort limits: the `tau` state group.
 
     Discrete state, one Drake group per quantity (read them with `state_group`); wrench-like 6-vectors are in
@@ -449,6 +491,9 @@ class HybridPositionForceController(LeafSystem):
         self._V_WT_desired = self.DeclareVectorInputPort("V_WT_desired", 6)
         self._F_desired_T = self.DeclareVectorInputPort("F_desired_T", 6)
         self._selection = self.DeclareVectorInputPort("force_selection", 6)
+        self._X_WCn_vector = self.DeclareVectorInputPort("X_WCn_vector", 12)
+        self._F_Cno_W_vector = self.DeclareVectorInputPort("F_Cno_W_vector", 6)
+        self._J_WCn_vector = self.DeclareVectorInputPort("J_WCn_vector", 6 * n)
         fc = self._gains.deflection_filter_hz
         self._filter_alpha = 1.0 if (fc == 0 or link is None) else 1.0 - np.exp(-2.0 * np.pi * fc * control_period)
         self._p_C0Cn_straight = np.array([0.0 if link is None else link.length, 0.0, 0.0])
@@ -474,6 +519,16 @@ class HybridPositionForceController(LeafSystem):
             self._filter_initialised,
         )  # `_control_step`'s order
         self._world = control_plant.world_frame()
+        # The flange's kinematics compiled, or Drake's (`_control_step`'s kinematics arguments).
+        self._chain = serial_chain_from_plant(control_plant, flange_frame)
+        self._X_WF = np.zeros((3, 4))
+        self._J_F = np.zeros((6, n))
+        if self._chain is None:
+            chain_arrays = (np.zeros((1, 3, 4)), np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros(0, np.int64),
+                            np.zeros(0, np.int64))  # fmt: skip
+        else:
+            chain_arrays = self._chain.arrays
+        self._kinematics = (self._chain is not None, self._X_WF, self._J_F, *chain_arrays)
         self._constants = (  # `_control_step`'s constant arguments
             np.ascontiguousarray(self._X_FC0.GetAsMatrix34()),
             np.ascontiguousarray(self._X_CnT.GetAsMatrix34()),
@@ -496,9 +551,10 @@ class HybridPositionForceController(LeafSystem):
             ),
             self._effort,
         )
-        self._no_J = np.zeros((6, n))  # placeholders of the inputs a step does not read
+        self._no_J = np.zeros(6 * n)  # placeholders of the inputs a step does not read
         self._no_mass = np.zeros(n)
         self._X_rest = np.asfortranarray(RigidTransform().GetAsMatrix34())  # the layout pydrake returns
+        self._X_rest_vector = np.concatenate([np.zeros(3), np.eye(3).ravel()])
         self.DeclarePeriodicDiscreteUpdateEvent(control_period, 0.0, self._update)
         # The first torque is computed at initialisation, so the arm does not drop for one period.
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
@@ -549,20 +605,30 @@ class HybridPositionForceController(LeafSystem):
         state = self._arm_state.Eval(context)
         plant, pc = self._plant, self._plant_context
         plant.SetPositions(pc, state[:n])
-        X_WF = self._flange.CalcPoseInWorld(pc).GetAsMatrix34()
-        J_F = plant.CalcJacobianSpatialVelocity(
-            pc, JacobianWrtVariable.kV, self._flange, _ZERO3, self._world, self._world
-        )
+        if self._chain is None:
+            self._X_WF[:] = self._flange.CalcPoseInWorld(pc).GetAsMatrix34()
+            self._J_F[:] = plant.CalcJacobianSpatialVelocity(
+                pc, JacobianWrtVariable.kV, self._flange, _ZERO3, self._world, self._world
+            )
         gravity = plant.CalcGravityGeneralizedForces(pc)
         valid = self._valid.Eval(context)[0] > 0.5
         xd = discrete_state
-        X_WCn, F_W, J, has_J, V_des, S, mass = self._X_rest, _ZERO6, self._no_J, False, _ZERO6, _ZERO6, self._no_mass
+        X_WCn, F_W, J, has_J = self._X_rest_vector, _ZERO6, self._no_J, False
+        V_des, S, mass = _ZERO6, _ZERO6, self._no_mass
         if valid:
-            X_WCn = self._X_WCn.Eval(context).GetAsMatrix34()
-            F_W = self._F_Cno_W.Eval(context).get_coeffs()
-            has_J = self._J_WCn.HasValue(context)
-            if has_J:
-                J = np.ascontiguousarray(self._J_WCn.Eval(context), dtype=float)
+            if self._X_WCn_vector.HasValue(context):
+                X_WCn = self._X_WCn_vector.Eval(context)
+            else:
+                X = self._X_WCn.Eval(context)
+                X_WCn = np.concatenate([X.translation(), X.rotation().matrix().ravel()])
+            if self._F_Cno_W_vector.HasValue(context):
+                F_W = self._F_Cno_W_vector.Eval(context)
+            else:
+                F_W = self._F_Cno_W.Eval(context).get_coeffs()
+            if self._J_WCn_vector.HasValue(context):
+                J, has_J = self._J_WCn_vector.Eval(context), True
+            elif self._J_WCn.HasValue(context):
+                J, has_J = np.ravel(np.asarray(self._J_WCn.Eval(context), dtype=float), order="F"), True
             V_des = self._input_or(self._V_WT_desired, context, _ZERO6)
             S = self._input_or(self._selection, context, self._default_selection)
             if self._gains.joint_damping_rate:
@@ -576,6 +642,6 @@ class HybridPositionForceController(LeafSystem):
             F_des = self._F_desired_T.Eval(context)
         _control_step(
             state[:n], state[n:], valid, X_WCn, F_W, J, has_J, X_WTd, V_des, F_des, S,
-            X_WF, J_F, gravity, mass, *self._constants,
+            *self._kinematics, gravity, mass, *self._constants,
             *(xd.get_mutable_value(index) for index in self._groups),
         )  # fmt: skip

@@ -11,6 +11,11 @@ them (the numpy path's pattern matrices) or declared invalid. Anything else (a d
 non-finite tare difference, a bend beyond the series' limit) it hands back to the numpy path (`status` GENERAL).
 `tests/core/test_packed_kernel.py` holds the two equal.
 
+`sensor_step` is the fused sensor's whole update in one call (`flexdrake.systems.link_sensor.FlexibleLinkSensor`):
+the arm's kinematics (`core.serial_chain.flange_kinematics`, or the flange's pose and Jacobian given), gravity in
+{C0}, `estimate_one`, and the composition with the arm (X_WCn, the wrench in the world, J_WCn), written into one
+state vector (`sensor_state_layout`).
+
 Compiled with `cache=True` (the machine code is kept in `__pycache__`, so a process does not recompile); the
 kernels close over no array, as caching requires.
 """
@@ -22,7 +27,19 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["GENERAL", "INVALID", "OK", "estimate_one"]
+from flexdrake.core.serial_chain import flange_kinematics
+
+__all__ = [
+    "ESTIMATE",
+    "GENERAL",
+    "GIVEN",
+    "GRAVITY_ONLY",
+    "INVALID",
+    "OK",
+    "estimate_one",
+    "sensor_state_layout",
+    "sensor_step",
+]
 
 OK, GENERAL, INVALID = 0, 1, 2
 """Kernel status: the packed estimate is valid; the sample needs the numpy path (non-finite or over-range
@@ -344,3 +361,142 @@ def estimate_one(
     if not math.isfinite(total) or out[0] ** 2 + out[1] ** 2 + out[2] ** 2 > limit * limit:
         return INVALID, ratio, series_error
     return OK, ratio, series_error
+
+
+GIVEN, ESTIMATE, GRAVITY_ONLY = 0, 1, 2
+"""`sensor_step`'s `estimate` argument."""
+
+SENSOR_SLOTS = (
+    ("X_WCn", 12),
+    ("F_Cno_W", 6),
+    ("J_WCn", None),  # 6 n_v
+    ("valid", 1),
+    ("residual_ratio", 1),
+    ("gravity_C0", 3),
+    ("X_WC0", 12),
+    ("X_C0Cn", 12),
+    ("F_Cno_Cn", 6),
+    ("F_Cno_C0", 6),
+    ("has_valid", 1),
+    ("strains", None),  # 3 N_e
+)
+"""The fused sensor's state vector, in order (`sensor_state_layout`)."""
+
+
+def sensor_state_layout(num_velocities: int, num_stations: int) -> dict[str, slice]:
+    """{name: slice} of `sensor_step`'s state vector: `X_WCn` [p_WCno (3, m); R_WCn row-major (9)], `F_Cno_W` (6,
+    [torque; force], on the link at Cno, world), `J_WCn` (6 n_v: the 6 × n_v Jacobian of the point Cn fixed to the
+    flange, rows [ω; v], world, column-major), `valid` (1/0), `residual_ratio`, `gravity_C0` (3, m/s²), `X_WC0`
+    (12, as X_WCn), then the held estimate (the layout of `flexdrake.systems.link_estimator`'s packed state):
+    `X_C0Cn` (12), `F_Cno_Cn` (6), `F_Cno_C0` (6), `has_valid` (1 once a valid estimate is held) and `strains` (3
+    N_e, those of the held estimate). The held estimate is `X_C0Cn`'s start onwards."""
+    out, start = {}, 0
+    for name, size in SENSOR_SLOTS:
+        size = size if size is not None else (6 * num_velocities if name == "J_WCn" else 3 * num_stations)
+        out[name] = slice(start, start + size)
+        start += size
+    return out
+
+
+@numba.njit(cache=True)
+def sensor_step(
+    q, strains, motion, use_chain, X_WF_given, J_F_given, fixed, kinds, axes, position_index, velocity_index,
+    X_FC0, gravity_W, estimate, given_packed, given_valid, given_ratio, tare,
+    mode, saturation, fit_T, reconstruction, sizes, chi2_table, strain_noise, test_consistency, isolation_T,
+    isolation_ok, theta_map, series_power, series_coef, series_limit, forms_W, forms_const, integ_W, integ_const,
+    arm, mass_per_length, inv_ce, scale, axial_weight, length, reach, motion_W, motion_const, motion_weights,
+    state,
+):  # fmt: skip
+    """The fused sensor's update on arrays, written into `state` (`sensor_state_layout`); returns (status, ratio).
+
+    1. The flange's pose X_WF and its origin's spatial Jacobian J_F at q: `flange_kinematics` on the chain (fixed,
+       kinds, axes, position_index, velocity_index) if `use_chain`, else X_WF_given (3, 4) and J_F_given (6, n_v).
+    2. X_WC0 = X_WF · X_FC0 (X_FC0 as [R | p] (3, 4)); gravity in {C0}, R_WC0ᵀ gravity_W.
+    3. `estimate` 1 (`ESTIMATE`): `estimate_one` on the strains (gravity in {C0} from 2., `tare`, the clamp's
+       `motion` (9,) or empty, the constants `mode` ... `motion_weights` in its order); a GENERAL status returns at
+       once, with only `gravity_C0` written (the caller then takes the numpy path and calls again with `GIVEN`).
+       `estimate` 2 (`GRAVITY_ONLY`): returns GENERAL at once likewise (for a caller without a kernel, order
+       "exact", to read gravity in {C0} first). `estimate` 0 (`GIVEN`): the given estimate, `given_packed` (24,) if
+       `given_valid`, with `given_ratio`.
+    4. A valid estimate is held (with its strains); X_WCn = X_WC0 · X_C0Cn and F_Cno_W = blockdiag(R_WC0, R_WC0)
+       F_Cno_C0 from the held one (an invalid sample composes the last valid estimate with the current q); J_WCn:
+       J_F shifted to the point Cn fixed to the flange (v_Cn = v_Fo + ω × p_FoCn), column-major; `valid`,
+       `residual_ratio`.
+    """
+    nv = J_F_given.shape[1]
+    n3 = strains.shape[0]
+    o_F = 12
+    o_J = 18
+    o_valid = o_J + 6 * nv
+    o_ratio = o_valid + 1
+    o_g = o_ratio + 1
+    o_WC0 = o_g + 3
+    o_held = o_WC0 + 12
+    X_WF = np.empty((3, 4))
+    J_F = np.empty((6, nv))
+    if use_chain:
+        flange_kinematics(q, fixed, kinds, axes, position_index, velocity_index, X_WF, J_F)
+    else:
+        X_WF[:, :] = X_WF_given
+        J_F[:, :] = J_F_given
+    R_WC0 = np.empty((3, 3))
+    for r in range(3):
+        for c in range(3):
+            R_WC0[r, c] = X_WF[r, 0] * X_FC0[0, c] + X_WF[r, 1] * X_FC0[1, c] + X_WF[r, 2] * X_FC0[2, c]
+    gravity_C0 = np.empty(3)
+    for r in range(3):
+        gravity_C0[r] = R_WC0[0, r] * gravity_W[0] + R_WC0[1, r] * gravity_W[1] + R_WC0[2, r] * gravity_W[2]
+        state[o_g + r] = gravity_C0[r]
+    status = OK
+    if estimate == GRAVITY_ONLY:
+        return GENERAL, 0.0
+    if estimate == ESTIMATE:
+        packed = np.empty(24)
+        status, ratio, _ = estimate_one(
+            strains, gravity_C0, tare, motion, mode, saturation, fit_T, reconstruction, sizes, chi2_table,
+            strain_noise, test_consistency, isolation_T, isolation_ok, theta_map, series_power, series_coef,
+            series_limit, forms_W, forms_const, integ_W, integ_const, arm, mass_per_length, inv_ce, scale,
+            axial_weight, length, reach, motion_W, motion_const, motion_weights, packed,
+        )  # fmt: skip
+        if status == GENERAL:
+            return status, ratio
+        valid = status == OK
+    else:
+        packed = given_packed
+        valid = given_valid
+        ratio = given_ratio
+        status = OK if valid else INVALID
+    held = state[o_held:]
+    if valid:
+        for k in range(24):
+            held[k] = packed[k]
+        held[24] = 1.0
+        for j in range(n3):
+            held[25 + j] = strains[j]
+    # X_WC0, X_WCn = X_WC0 · X_C0Cn, F_Cno_W; p_FoCn_F = p_FC0 + R_FC0 p_C0Cn (the Jacobian's point).
+    p_FCn = np.empty(3)
+    for r in range(3):
+        p = X_WF[r, 3] + X_WF[r, 0] * X_FC0[0, 3] + X_WF[r, 1] * X_FC0[1, 3] + X_WF[r, 2] * X_FC0[2, 3]
+        state[o_WC0 + r] = p
+        for c in range(3):
+            state[o_WC0 + 3 + 3 * r + c] = R_WC0[r, c]
+        state[r] = p + R_WC0[r, 0] * held[0] + R_WC0[r, 1] * held[1] + R_WC0[r, 2] * held[2]
+        p_FCn[r] = X_FC0[r, 3] + X_FC0[r, 0] * held[0] + X_FC0[r, 1] * held[1] + X_FC0[r, 2] * held[2]
+        for c in range(3):
+            state[3 + 3 * r + c] = R_WC0[r, 0] * held[3 + c] + R_WC0[r, 1] * held[6 + c] + R_WC0[r, 2] * held[9 + c]
+        state[o_F + r] = R_WC0[r, 0] * held[18] + R_WC0[r, 1] * held[19] + R_WC0[r, 2] * held[20]
+        state[o_F + 3 + r] = R_WC0[r, 0] * held[21] + R_WC0[r, 1] * held[22] + R_WC0[r, 2] * held[23]
+    # J of Cn fixed to the flange: J_ω alike, J_v(Cn) = J_v(Fo) − [r]× J_ω, r = R_WF p_FoCn_F; column-major.
+    r0 = X_WF[0, 0] * p_FCn[0] + X_WF[0, 1] * p_FCn[1] + X_WF[0, 2] * p_FCn[2]
+    r1 = X_WF[1, 0] * p_FCn[0] + X_WF[1, 1] * p_FCn[1] + X_WF[1, 2] * p_FCn[2]
+    r2 = X_WF[2, 0] * p_FCn[0] + X_WF[2, 1] * p_FCn[1] + X_WF[2, 2] * p_FCn[2]
+    for c in range(nv):
+        w0, w1, w2 = J_F[0, c], J_F[1, c], J_F[2, c]
+        o = o_J + 6 * c
+        state[o], state[o + 1], state[o + 2] = w0, w1, w2
+        state[o + 3] = J_F[3, c] - (r1 * w2 - r2 * w1)
+        state[o + 4] = J_F[4, c] - (r2 * w0 - r0 * w2)
+        state[o + 5] = J_F[5, c] - (r0 * w1 - r1 * w0)
+    state[o_valid] = 1.0 if valid else 0.0
+    state[o_ratio] = ratio
+    return status, ratio

@@ -400,6 +400,7 @@ class ModalWrenchObserver:
         F_static: np.ndarray | None,
         strains: np.ndarray,
         nu: np.ndarray,
+        F_contact: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray | None]:
         """One sample: (the new state, F_Cno_C0 (6,) or None while the filter has not started).
 
@@ -409,6 +410,9 @@ class ModalWrenchObserver:
                 estimate is invalid (then the filter predicts only, and returns None for the wrench).
             strains: this sample's strains (3 N_e,); a non-finite one leaves the residual out of the update.
             nu: this sample's input ν (15,) (`motion_input`).
+            F_contact: the static estimate to output while the contact gate holds (6,); default F_static. The Drake
+                system passes the estimate without the clamp's motion: a tip held by a surface does not move with
+                the clamp, so the rigid body-force model of the motion (docs/math.md 3.8) does not apply there.
 
         A filter that has not started starts at the first valid sample, at rest (η = f / ω², η̇ = 0, F_t static).
         The output's F_x (axial, index 3) is the static estimate's; the transverse components are the filter's,
@@ -447,8 +451,9 @@ class ModalWrenchObserver:
             if gate[0] > 0.5:
                 gate[1] += 1.0
                 if gate[1] > self.contact_delay_samples:  # held: the static estimate, the filter at rest on it
-                    x[:] = self.model.quasi_static_state(F_static[TRANSVERSE], nu)
-                    return new, F
+                    held = F if F_contact is None else np.array(F_contact, dtype=float)
+                    x[:] = self.model.quasi_static_state(held[TRANSVERSE], nu)
+                    return new, held
         F[TRANSVERSE] = x[self._F]
         return new, F
 

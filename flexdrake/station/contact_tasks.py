@@ -248,6 +248,12 @@ IMPACT_WINDOW = 0.5
 `after_contact_*`) and which the steady metrics leave out."""
 
 
+IMPACT_SKIP = 0.02
+"""s: the impact's first instants, left out of `after_impact_estimate_rms_N`: the gauges see a contact-force change
+only as the link responds (a quarter period of its first mode, ~20 ms), so no causal estimate can follow it there
+(docs/math.md section 3.9: an exact estimate two gauge samples late already scores 0.54 N RMS over the window)."""
+
+
 def contact_metrics(scenario: Scenario, log: dict, *, effort_limits: np.ndarray | None = None) -> dict:
     """The test bench's metrics of one contact run (N, mm, s; None where a run has no such window).
 
@@ -263,7 +269,8 @@ def contact_metrics(scenario: Scenario, log: dict, *, effort_limits: np.ndarray 
       estimate calls valid (a fault must end in a re-fit or `valid` = 0, never in a wrong number);
     - `precontact_phantom_max_N`: the largest |estimated force| before contact (nothing touches the tip);
     - `after_contact_estimate_rms_N`, `after_contact_estimate_max_N`: estimated − true normal force in the
-      `IMPACT_WINDOW` after first contact;
+      `IMPACT_WINDOW` after first contact; `after_impact_estimate_rms_N` the same from `IMPACT_SKIP` after it on
+      (the impact's first milliseconds, which no estimator fed by the gauges can follow, left out);
     - `impact_peak_N`: the largest true normal force in that window; `impact_overshoot_N`: its excess over the
       command's largest value there;
     - `contact_losses`: times the contact is lost while pressing; `bounces` the same in the impact window;
@@ -306,6 +313,8 @@ def contact_metrics(scenario: Scenario, log: dict, *, effort_limits: np.ndarray 
     out["estimate_vs_true_max_while_valid_N"] = _max(np.abs(est_err[steady & valid]))
     out["after_contact_estimate_rms_N"] = _rms(est_err[impact])
     out["after_contact_estimate_max_N"] = _max(np.abs(est_err[impact]))
+    settled = impact & (t >= (t[first] if first is not None else 0.0) + IMPACT_SKIP)
+    out["after_impact_estimate_rms_N"] = _rms(est_err[settled])
     out["impact_peak_N"] = _max(a["normal"][impact])
     out["impact_overshoot_N"] = (
         None if not np.any(impact) else float(np.max(a["normal"][impact]) - np.max(a["commanded"][impact]))

@@ -12,12 +12,16 @@ controller, named `{instance}.{port}`:
 | `flexdrake.F_Cno_C0_std` | out | σ of each F_Cno_C0 component for the gauges' noise (F_x: poorly observed) |
 | `flexdrake.residual_ratio` | out | the readings' consistency test (> 1: re-fitted without a station, or `valid` 0) |
 | `flexdrake.gravity_C0` | out | gravity in {C0} as the estimator uses it (held at the gauge instants for "model") |
+| `flexdrake.X_WCn_vector`, `.F_Cno_W_vector`, `.J_WCn_vector` | out | the same as vectors, served by C++ (below) |
+| `flexdrake.X_WC0_vector`, `.X_C0Cn_vector`, `.F_Cno_Cn_vector`, `.F_Cno_C0_vector` | out | likewise, other frames |
 | `baseline.X_WCn`, `.F_Cno_W`, `.J_WCn`, `.valid` | out | rigid-link kinematics + wrist force/torque sensor |
 | `gauges.strains`, `gauges.strains_true` | out | gauge readings, with and without non-idealities |
 | `truth.X_WCn`, `truth.contact_force_W`, `truth.in_contact` | out | simulation truth, for evaluation only |
 | `plant.state`, `plant.contact_results`, `plant.body_poses`, `plant.reaction_forces` | out | the plant's own |
 | `loads.mass` | out | the weight hanging on the extension bar now (kg), with `scenario.loads` |
 
+The `*_vector` ports are the fused sensor's state, sliced in C++ (present when `estimator.dynamics` is "static"):
+poses as [p (3, m); R row-major (9)], wrenches as [torque; force], J_WCn as the 6 × nv matrix column-major.
 `truth.contact_force_W` is the force the table applies on the probe (world, N). `baseline.valid` is constant 1.
 `estimates` ("both", the default; "flexdrake"; "baseline") chooses which sensing is built: a run that reads one
 does not pay for the other (the `flexdrake.*` and `gauges.*` ports, or the `baseline.*` ports, are then absent).
@@ -369,6 +373,10 @@ def MakeFlexibleArmStation(scenario: Scenario, meshcat: Meshcat | None = None, *
         for port in ("X_WCn", "F_Cno_W", "J_WCn", "X_WC0", "X_C0Cn", "F_Cno_Cn", "F_Cno_C0", "shape_C0", "valid",
                      "F_Cno_C0_std", "residual_ratio", "gravity_C0"):  # fmt: skip
             builder.ExportOutput(sensing.sensing.GetOutputPort(port), f"flexdrake.{port}")
+        if sensing.sensing.sensor is not None:  # the fused sensor's vector forms, C++ slices of its state
+            for port in ("X_WCn_vector", "F_Cno_W_vector", "J_WCn_vector", "X_WC0_vector", "X_C0Cn_vector",
+                         "F_Cno_Cn_vector", "F_Cno_C0_vector"):  # fmt: skip
+                builder.ExportOutput(sensing.sensing.sensor.GetOutputPort(port), f"flexdrake.{port}")
         builder.ExportOutput(sensing.gauges.GetOutputPort("strains"), "gauges.strains")
         builder.ExportOutput(sensing.gauges.GetOutputPort("strains_true"), "gauges.strains_true")
     if sensing.rigid_baseline is not None:

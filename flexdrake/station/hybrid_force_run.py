@@ -25,6 +25,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from flexdrake.control.controller_factory import (
     FLEXDRAKE_ONLY_INPUTS,
+    OPTIONAL_INPUTS,
     SCHEDULE_INPUTS,
     SENSING_INPUTS,
     ControllerFactory,
@@ -57,7 +58,7 @@ from flexdrake.station.run_support import (
     write_summary,
 )
 from flexdrake.station.scenario import Scenario, load_scenario
-from flexdrake.systems.primitives import PoseToVector, SpatialForceToVector
+from flexdrake.systems.primitives import PoseToVector, SpatialForceToVector, pose_logs_as_xyz_rpy
 
 LOG_PERIOD = 4e-3  # s (250 Hz: plots and metrics; the controller and gauges run at 500 Hz)
 
@@ -234,10 +235,15 @@ def connect_controller(builder: DiagramBuilder, station, schedule, controller, *
     arm = scenario.arm.name
     offered = {"arm_state": station.GetOutputPort(f"{arm}.state")}
     names = SENSING_INPUTS + (FLEXDRAKE_ONLY_INPUTS if sensing == "flexdrake" else ())
-    offered |= {name: station.GetOutputPort(f"{sensing}.{name}") for name in names}
+    # (The vector forms exist with the fused sensor only: offered when the station has them.)
+    offered |= {
+        name: station.GetOutputPort(f"{sensing}.{name}") for name in names if station.HasOutputPort(f"{sensing}.{name}")
+    }
     offered |= {name: schedule.GetOutputPort(name) for name in SCHEDULE_INPUTS}
     for k in range(controller.num_input_ports()):
         port = controller.get_input_port(k)
+        if port.get_name() in OPTIONAL_INPUTS and port.get_name() not in offered:
+            continue  # e.g. the vector forms, which only the fused sensor offers
         if port.get_name() not in offered:
             raise ValueError(
                 f"controller {controller.get_name()!r}: input port {port.get_name()!r} is not offered to controllers "
@@ -276,10 +282,17 @@ def build_controlled_diagram(
         builder.Connect(port, converter.get_input_port())
         return converter.get_output_port()
 
+    def estimate(name, convert):
+        """The sensing's vector form, logged as it is (C++; a pose's [p; R] rows become [xyz, rpy] after the run,
+        `simulate`), or its Drake-typed port through a converter when it has no vector form."""
+        if station.HasOutputPort(f"{sensing}.{name}_vector"):
+            return station.GetOutputPort(f"{sensing}.{name}_vector")
+        return convert(station.GetOutputPort(f"{sensing}.{name}"))
+
     ports = {
         "X_WCn_true": pose(station.GetOutputPort("truth.X_WCn")),
-        "X_WCn_est": pose(station.GetOutputPort(f"{sensing}.X_WCn")),
-        "F_Cno_W_est": wrench(station.GetOutputPort(f"{sensing}.F_Cno_W")),
+        "X_WCn_est": estimate("X_WCn", pose),
+        "F_Cno_W_est": estimate("F_Cno_W", wrench),
         "X_WT_desired": pose(schedule.GetOutputPort("X_WT_desired")),
         "F_desired_T": schedule.GetOutputPort("F_desired_T"),
         "phase": schedule.GetOutputPort("phase"),
@@ -293,7 +306,7 @@ def build_controlled_diagram(
         ports["strains"] = station.GetOutputPort("gauges.strains")
         # The truth of the plant state flexdrake's estimate was computed from (`sampled_at_gauge_instants`).
         ports["X_WCn_true_at_gauges"] = sampled_at_gauge_instants(
-            builder, ports["X_WCn_true"], scenario.estimator.sample_period
+            builder, ports["X_WCn_true"], scenario.estimator.sample_period, log_period=LOG_PERIOD
         )
     if scenario.link.probe_radius is not None:
         ports["contact_force_W"] = station.GetOutputPort("truth.contact_force_W")
@@ -333,7 +346,7 @@ def simulate(
         fps=1.0 / scenario.visualization.publish_period,
         live=live,
     )
-    return collect_logs(loggers, simulator.get_context()), rtf
+    return pose_logs_as_xyz_rpy(collect_logs(loggers, simulator.get_context()), ("X_WCn_est",)), rtf
 
 
 def hybrid_force_metrics(scenario: Scenario, log: dict) -> dict:

@@ -44,7 +44,7 @@ from flexdrake.station.run_support import (
     write_summary,
 )
 from flexdrake.station.scenario import Scenario
-from flexdrake.systems.primitives import PoseToVector, SpatialForceToVector
+from flexdrake.systems.primitives import PoseToVector, SpatialForceToVector, pose_logs_as_xyz_rpy
 
 __all__ = [
     "LOG_PERIOD",
@@ -141,6 +141,8 @@ def build_joint_space_diagram(
     `F_Cno_C0_est`, `F_Cno_W_est`, `F_Cno_W_baseline`; `strains`, `gravity_C0` (the estimator's, m/s²),
     `strains_true`, `valid`, `arm_state`,
     `q_desired` ([q_d; v_d]), `actuation` (after saturation), and `load_mass` (kg) when the scenario hangs weights.
+    flexdrake's estimates are logged from the fused sensor's vector ports (no Python per log sample); the poses among
+    them are recorded as [p; R] and converted to the layout above when `simulate_run` collects the logs.
     """
     builder = DiagramBuilder()
     station = builder.AddNamedSystem("station", MakeFlexibleArmStation(scenario, meshcat))
@@ -177,15 +179,22 @@ def build_joint_space_diagram(
         builder.Connect(station.GetOutputPort(port_name), converter.get_input_port())
         return converter.get_output_port()
 
+    def estimate(system, port_name: str) -> OutputPort:
+        """flexdrake's vector form, logged as it is (C++; poses as [p; R] rows, made [xyz, rpy] after the run by
+        `simulate_run`), or the Drake-typed port through `system` (the modal estimator has no vector forms)."""
+        if station.HasOutputPort(f"{port_name}_vector"):
+            return station.GetOutputPort(f"{port_name}_vector")
+        return converted(system, port_name)
+
     ports = {
         "X_WCn_true": converted(PoseToVector(), "truth.X_WCn"),
-        "X_WCn_est": converted(PoseToVector(), "flexdrake.X_WCn"),
+        "X_WCn_est": estimate(PoseToVector(), "flexdrake.X_WCn"),
         "X_WCn_baseline": converted(PoseToVector(), "baseline.X_WCn"),
-        "X_WC0": converted(PoseToVector(), "flexdrake.X_WC0"),
-        "X_C0Cn_est": converted(PoseToVector(), "flexdrake.X_C0Cn"),
-        "F_Cno_Cn_est": converted(SpatialForceToVector(), "flexdrake.F_Cno_Cn"),
-        "F_Cno_C0_est": converted(SpatialForceToVector(), "flexdrake.F_Cno_C0"),
-        "F_Cno_W_est": converted(SpatialForceToVector(), "flexdrake.F_Cno_W"),
+        "X_WC0": estimate(PoseToVector(), "flexdrake.X_WC0"),
+        "X_C0Cn_est": estimate(PoseToVector(), "flexdrake.X_C0Cn"),
+        "F_Cno_Cn_est": estimate(SpatialForceToVector(), "flexdrake.F_Cno_Cn"),
+        "F_Cno_C0_est": estimate(SpatialForceToVector(), "flexdrake.F_Cno_C0"),
+        "F_Cno_W_est": estimate(SpatialForceToVector(), "flexdrake.F_Cno_W"),
         "F_Cno_W_baseline": converted(SpatialForceToVector(), "baseline.F_Cno_W"),
         "strains": station.GetOutputPort("gauges.strains"),
         "gravity_C0": station.GetOutputPort("flexdrake.gravity_C0"),
@@ -199,7 +208,7 @@ def build_joint_space_diagram(
         ports["load_mass"] = station.GetOutputPort("loads.mass")
     # The truth of the plant state flexdrake's estimate was computed from (`sampled_at_gauge_instants`).
     ports["X_WCn_true_at_gauges"] = sampled_at_gauge_instants(
-        builder, ports["X_WCn_true"], scenario.estimator.sample_period
+        builder, ports["X_WCn_true"], scenario.estimator.sample_period, log_period=log_period
     )
     loggers = log_vector_ports(builder, ports, log_period)
     diagram = builder.Build()
@@ -259,7 +268,8 @@ def simulate_run(
         fps=1.0 / scenario.visualization.publish_period,
         live=live,
     )
-    return collect_logs(run.loggers, simulator.get_context()), rtf
+    logs = collect_logs(run.loggers, simulator.get_context())
+    return pose_logs_as_xyz_rpy(logs, ("X_WCn_est", "X_WC0", "X_C0Cn_est")), rtf
 
 
 def gravity_W(run: JointSpaceRun) -> np.ndarray:

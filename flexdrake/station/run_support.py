@@ -211,13 +211,20 @@ def log_vector_ports(builder: DiagramBuilder, ports: dict[str, OutputPort], peri
     return {name: LogVectorOutput(port, builder, publish_period=period) for name, port in ports.items()}
 
 
-def sampled_at_gauge_instants(builder: DiagramBuilder, port: OutputPort, period: float) -> OutputPort:
+def sampled_at_gauge_instants(
+    builder: DiagramBuilder, port: OutputPort, period: float, *, log_period: float | None = None
+) -> OutputPort:
     """`port` (a vector) sampled at the gauges' instants k·period from the plant state of that instant.
 
     Why: flexdrake's estimate at t_k is computed from the plant state x_k, before the plant's step at t_k; a logger
     at t_k runs after the step and sees x_(k+1) (docs/simulation.md, "what is read at one instant"). The truth to
     score the estimate by is the truth of x_k: a discrete hold samples it before the step, as the sensor does.
-    (Estimates computed on demand, the baselines', are scored against the truth read directly.)"""
+    (Estimates computed on demand, the baselines', are scored against the truth read directly.) With `log_period`
+    a whole multiple of `period`, the hold samples at the log's instants only (every one a gauge instant), so the
+    truth is computed no more often than it is logged."""
+    steps = None if log_period is None else log_period / period
+    if steps is not None and steps >= 1.0 and abs(steps - round(steps)) < 1e-9:
+        period = log_period
     hold = builder.AddSystem(InitializedZeroOrderHold(period, port.size()))
     builder.Connect(port, hold.get_input_port())
     return hold.get_output_port()

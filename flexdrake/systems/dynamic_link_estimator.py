@@ -17,7 +17,9 @@ Invalid samples: the filter predicts without an update; `valid` is 0 and the out
 A sample with a dropped station but a valid static estimate updates the filter from the static wrench alone.
 
 Contact: while the observer's contact gate holds (`EstimatorConfig.modal_contact_force`: a tip pressed on a surface
-is pinned, and the free-tip modal model does not apply), F_Cno_C0 is the static estimate and `F_Cno_C0_std` its σ.
+is pinned, and the free-tip modal model does not apply), F_Cno_C0 is the static estimate and `F_Cno_C0_std` its σ;
+with a clamp motion (inertia "imu", "joints") the static estimate without it (the held tip does not move rigidly
+with the clamp; `F_Cno_C0_static` stays the one with it).
 """
 
 from __future__ import annotations
@@ -216,7 +218,13 @@ class DynamicLinkEstimator(LeafSystem):
         packed, ratio = self._core.estimate_packed(strains, gravity_C0=gravity, clamp_motion=motion)
         nu = motion_input(gravity, motion)[0]
         F_static = None if packed is None else packed[_F_C0]
-        new_state, F = self._observer.step(state, F_static, strains, nu)
+        F_contact = None
+        if motion is not None and packed is not None and self._observer.contact_force is not None:
+            # While the contact gate holds, the static estimate without the clamp's motion (the held tip does not
+            # move with the clamp): the compiled kernel's gravity-only path.
+            still, _ = self._core.estimate_packed(strains, gravity_C0=gravity)
+            F_contact = None if still is None else still[_F_C0]
+        new_state, F = self._observer.step(state, F_static, strains, nu, F_contact)
         if packed is None or F is None:
             held = np.array(context.get_discrete_state(self._held).get_value())
             result = _Sample(held, new_state, False, ratio)

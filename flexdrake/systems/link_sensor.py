@@ -1,14 +1,24 @@
 """The lean sensing chain: estimate and world composition in one periodic update, every output held in state.
 
 `FlexibleLinkSensor` does what `FlexibleLinkEstimator` followed by `FlexibleEndpoint` do (the same core estimator,
-`LinkEstimator.estimate_packed`, whose common case is one compiled kernel; the same control-plant kinematics), but
-crosses into Python once per gauge sample: its periodic update reads the strains and q, estimates, composes
-X_WCn = X_WF(q) · X_FC0 · X_C0Cn, the wrench in the world and J_WCn, and stores them in its state. Every output a
-controller or a logger reads each sample is that state, served by Drake's C++ (`DeclareStateOutputPort`): the
-Drake-typed `X_WCn`, `F_Cno_W`, `J_WCn` are abstract state, their vector forms and `valid`, `residual_ratio`,
-`gravity_C0` discrete state. The rarely read `X_WC0`, `X_C0Cn`, `F_Cno_Cn`, `F_Cno_C0` are built from the state
-when evaluated (cached: once per sample at most); `shape_C0` and `F_Cno_C0_std` are computed only when evaluated
-(display and error bars).
+the same equations of the arm's kinematics), but crosses into Python once per gauge sample, and that crossing makes
+one compiled call: its periodic update reads the strains, q (and the clamp's motion) and hands them to
+`flexdrake.core._packed_kernel.sensor_step`, which computes the flange's pose and Jacobian (the jitted
+`core.serial_chain` of the control plant's serial chain; Drake's `CalcPoseInWorld` and `CalcJacobianSpatialVelocity`
+for plants that are not a serial chain of revolute and prismatic joints), the estimate (`estimate_one`, the core's
+kernel), X_WCn = X_WF(q) · X_FC0 · X_C0Cn, the wrench in the world and J_WCn, and writes them into ONE discrete
+state vector (`flexdrake.core._packed_kernel.sensor_state_layout`). Samples the kernel hands back (dropped or
+over-range readings, a bend beyond the series' limit, order "exact") go through the numpy estimator
+(`LinkEstimator.estimate_packed`) and the same composition.
+
+The outputs. The system is a Diagram: the state vector goes through a C++ `Demultiplexer` to the vector output ports
+(`X_WCn_vector`, `F_Cno_W_vector`, `J_WCn_vector`, `valid`, `residual_ratio`, `gravity_C0`, `X_WC0_vector`,
+`X_C0Cn_vector`, `F_Cno_Cn_vector`, `F_Cno_C0_vector`), so a controller or a logger reading them costs no Python.
+The Drake-typed outputs (`X_WCn` RigidTransform, `F_Cno_W` SpatialForce, `J_WCn` 6 × n_v ndarray, `X_WC0`,
+`X_C0Cn`, `F_Cno_Cn`, `F_Cno_C0`), for users and controllers that read Drake types, are built by a Python leaf from
+the state vector when evaluated (cached: once per sample at most); `shape_C0` and `F_Cno_C0_std` likewise (display
+and error bars). (Measured, docs/simulation.md section 3: one state vector and a Demultiplexer cost 9.7 µs per
+update against 17.3 µs for twelve state groups with a state output port each.)
 
 Timing (docs/simulation.md, "Update order at one instant"). The update is an *unrestricted* update at t_k = offset
 + k · sample_period: Drake applies it before the discrete updates of the same instant, which therefore see its
@@ -31,59 +41,36 @@ from __future__ import annotations
 import dataclasses as dc
 import math
 
-import numba
 import numpy as np
 from pydrake.common.value import AbstractValue, Value
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, JacobianWrtVariable
-from pydrake.systems.framework import BasicVector, Context, InputPort, LeafSystem, State
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder, InputPort, LeafSystem, State
+from pydrake.systems.primitives import Demultiplexer
 
+from flexdrake.core import _packed_kernel
 from flexdrake.core.estimator import LinkEstimator
 from flexdrake.core.estimator_config import EstimatorConfig
 from flexdrake.core.params import FlexibleLinkParams
-from flexdrake.systems.link_estimator import (
-    _F_C0,
-    _F_CN,
-    _HAS_VALID,
-    _NUM_SHAPE_POINTS,
-    _P,
-    _R,
-    _STRAINS,
-    shape_poses,
-    wrench_std,
-)
+from flexdrake.systems.link_estimator import _NUM_SHAPE_POINTS, shape_poses, wrench_std
+from flexdrake.systems.serial_chain import serial_chain_from_plant
 
 __all__ = ["FlexibleLinkSensor"]
 
-
-@numba.njit(cache=True)
-def _compose(X_WF, R_FC0, p_FC0, gravity_W, packed, valid, strains, held, X_WCn, F_W, X_WC0, gravity_C0, p_FCn):
-    """The composition of one update on arrays, written in place: a valid `packed` estimate ([p, R row-major,
-    F_Cn, F_C0], 24) is stored in `held` with its strains; then X_WC0 = X_WF·X_FC0, gravity in {C0}, X_WCn =
-    X_WC0·X_C0Cn (held), F_Cno_W = blockdiag(R_WC0, R_WC0)·F_Cno_C0 (held), p_FoCn_F (the Jacobian's point);
-    poses as [p (3); R row-major (9)], X_WF as [R | p] (3, 4)."""
-    if valid:
-        held[:_HAS_VALID] = packed
-        held[_HAS_VALID] = 1.0
-        held[_STRAINS:] = strains
-    R_WC0 = np.empty((3, 3))
-    for r in range(3):
-        for c in range(3):
-            R_WC0[r, c] = X_WF[r, 0] * R_FC0[0, c] + X_WF[r, 1] * R_FC0[1, c] + X_WF[r, 2] * R_FC0[2, c]
-    for r in range(3):
-        X_WC0[r] = X_WF[r, 3] + X_WF[r, 0] * p_FC0[0] + X_WF[r, 1] * p_FC0[1] + X_WF[r, 2] * p_FC0[2]
-        gravity_C0[r] = R_WC0[0, r] * gravity_W[0] + R_WC0[1, r] * gravity_W[1] + R_WC0[2, r] * gravity_W[2]
-        for c in range(3):
-            X_WC0[3 + 3 * r + c] = R_WC0[r, c]
-    for r in range(3):
-        X_WCn[r] = X_WC0[r] + R_WC0[r, 0] * held[0] + R_WC0[r, 1] * held[1] + R_WC0[r, 2] * held[2]
-        p_FCn[r] = p_FC0[r] + R_FC0[r, 0] * held[0] + R_FC0[r, 1] * held[1] + R_FC0[r, 2] * held[2]
-        for c in range(3):
-            X_WCn[3 + 3 * r + c] = R_WC0[r, 0] * held[3 + c] + R_WC0[r, 1] * held[6 + c] + R_WC0[r, 2] * held[9 + c]
-        F_W[r] = R_WC0[r, 0] * held[18] + R_WC0[r, 1] * held[19] + R_WC0[r, 2] * held[20]
-        F_W[3 + r] = R_WC0[r, 0] * held[21] + R_WC0[r, 1] * held[22] + R_WC0[r, 2] * held[23]
+_VECTOR_PORTS = {  # output port name: the state vector's slot (`sensor_state_layout`)
+    "X_WCn_vector": "X_WCn",
+    "F_Cno_W_vector": "F_Cno_W",
+    "J_WCn_vector": "J_WCn",
+    "valid": "valid",
+    "residual_ratio": "residual_ratio",
+    "gravity_C0": "gravity_C0",
+    "X_WC0_vector": "X_WC0",
+    "X_C0Cn_vector": "X_C0Cn",
+    "F_Cno_Cn_vector": "F_Cno_Cn",
+    "F_Cno_C0_vector": "F_Cno_C0",
+}
 
 
 def _pose(vector: np.ndarray) -> RigidTransform:
@@ -91,7 +78,133 @@ def _pose(vector: np.ndarray) -> RigidTransform:
     return RigidTransform(RotationMatrix.MakeUnchecked(vector[3:12].reshape(3, 3)), vector[:3])
 
 
-class FlexibleLinkSensor(LeafSystem):
+class _SensorUpdate(LeafSystem):
+    """The sensor's one update per gauge sample and its state vector (`FlexibleLinkSensor`)."""
+
+    def __init__(self, link, control_plant, flange_frame, X_FC0, config, offset, core, jit_kinematics) -> None:
+        super().__init__()
+        self._core = core
+        self._config = config
+        self._plant = control_plant
+        self._plant_context = control_plant.CreateDefaultContext()
+        self._flange = flange_frame
+        self._world = control_plant.world_frame()
+        nv = control_plant.num_velocities()
+        self.layout = _packed_kernel.sensor_state_layout(nv, link.num_stations)
+        self._chain = serial_chain_from_plant(control_plant, flange_frame) if jit_kinematics else None
+        self._model = config.selfweight == "model"
+        self._strains = self.DeclareVectorInputPort("strains", 3 * link.num_stations)
+        self._arm_position = self.DeclareVectorInputPort("arm_position", control_plant.num_positions())
+        self._motion = None if config.inertia == "none" else self.DeclareVectorInputPort("clamp_motion", 9)
+        L = self.layout
+        initial = np.zeros(L["strains"].stop)
+        identity = np.concatenate([np.zeros(3), np.eye(3).ravel()])
+        initial[L["X_WCn"]] = identity
+        initial[L["X_WC0"]] = identity
+        initial[L["X_C0Cn"]] = np.concatenate([[link.length, 0.0, 0.0], np.eye(3).ravel()])
+        self._state = self.DeclareDiscreteState(initial)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(config.sample_period, float(offset), self._update)
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._update)
+        self.DeclareStateOutputPort("state", self._state)
+        # `sensor_step`'s arguments after (q, strains, motion) and before the state, in its order.
+        chain = self._chain
+        if chain is None:
+            chain_arrays = (np.zeros((1, 3, 4)), np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros(0, np.int64),
+                            np.zeros(0, np.int64))  # fmt: skip
+        else:
+            chain_arrays = chain.arrays
+        self._X_WF = np.zeros((3, 4))  # the flange's pose and Jacobian, when Drake computes them
+        self._J_F = np.zeros((6, nv))
+        if core.selfweight == "tare" and core._tare is None:
+            raise ValueError("FlexibleLinkSensor: selfweight='tare' needs tare_strains")
+        tare = core._no_tare if core._tare is None else np.ascontiguousarray(core._tare.reshape(-1))
+        self._estimates = core._kernel_constants is not None  # the series orders; "exact" is the numpy path's
+        constants = core._kernel_constants
+        if constants is None:  # placeholders of the right types (never evaluated: `estimate` is False)
+            constants = LinkEstimator.from_config(link, dc.replace(config, order="second"))._kernel_constants
+        quadrature = core._no_motion_constants if self._motion is None else core._kernel_motion_constants()
+        self._X_FC0 = np.ascontiguousarray(RigidTransform(X_FC0).GetAsMatrix34())
+        self._gravity_W = np.array(control_plant.gravity_field().gravity_vector(), dtype=float)
+        self._head = (chain is not None, self._X_WF, self._J_F, *chain_arrays, self._X_FC0, self._gravity_W)
+        self._no_packed = np.zeros(24)
+        self._tail = (tare, *constants, *quadrature)
+
+    @property
+    def uses_jit_kinematics(self) -> bool:
+        return self._chain is not None
+
+    def _update(self, context: Context, state: State) -> None:
+        q = self._arm_position.Eval(context)
+        if self._chain is None:  # Drake's kinematics (not a serial chain of revolute and prismatic joints)
+            self._plant.SetPositions(self._plant_context, q)
+            self._X_WF[:] = self._flange.CalcPoseInWorld(self._plant_context).GetAsMatrix34()
+            self._J_F[:] = self._plant.CalcJacobianSpatialVelocity(
+                self._plant_context, JacobianWrtVariable.kV, self._flange, np.zeros(3), self._world, self._world
+            )
+        strains = self._strains.Eval(context)
+        motion = self._core._no_motion if self._motion is None else self._motion.Eval(context)
+        out = state.get_mutable_discrete_state().get_mutable_value(self._state)
+        step = _packed_kernel.ESTIMATE if self._estimates else _packed_kernel.GRAVITY_ONLY
+        status, _ = _packed_kernel.sensor_step(
+            q, strains, motion, *self._head, step, self._no_packed, False, 0.0, *self._tail, out
+        )
+        if status == _packed_kernel.GENERAL:  # the numpy path, then the same composition
+            packed, ratio = self._core.estimate_packed(
+                strains,
+                gravity_C0=out[self.layout["gravity_C0"]].copy() if self._model else None,
+                clamp_motion=None if self._motion is None else motion,
+            )
+            valid = packed is not None
+            given = packed if valid else self._no_packed
+            _packed_kernel.sensor_step(
+                q, strains, motion, *self._head, _packed_kernel.GIVEN, given, valid, ratio, *self._tail, out
+            )
+
+
+class _DrakeTypedOutputs(LeafSystem):
+    """The Drake-typed outputs of `FlexibleLinkSensor`, built from its state vector when evaluated."""
+
+    def __init__(self, layout: dict[str, slice], nv: int, core: LinkEstimator, shape_s: np.ndarray) -> None:
+        super().__init__()
+        self._layout = layout
+        self._core = core
+        self._shape_s = shape_s
+        self._held = slice(layout["X_C0Cn"].start, None)
+        self._state = self.DeclareVectorInputPort("state", layout["strains"].stop)
+        on = {self._state.ticket()}
+        L = layout
+
+        def declare(name, model, convert):
+            def calc(context: Context, out: AbstractValue) -> None:
+                out.set_value(convert(self._state.Eval(context)))
+
+            self.DeclareAbstractOutputPort(name, model, calc, prerequisites_of_calc=on)
+
+        declare("X_WCn", lambda: Value(RigidTransform()), lambda x: _pose(x[L["X_WCn"]]))
+        declare("F_Cno_W", lambda: Value(SpatialForce.Zero()), lambda x: SpatialForce(x[L["F_Cno_W"]]))
+        declare(
+            "J_WCn",
+            lambda: AbstractValue.Make(np.zeros((6, nv))),
+            lambda x: np.ascontiguousarray(x[L["J_WCn"]].reshape(nv, 6).T),
+        )
+        declare("X_WC0", lambda: Value(RigidTransform()), lambda x: _pose(x[L["X_WC0"]]))
+        declare("X_C0Cn", lambda: Value(RigidTransform()), lambda x: _pose(x[L["X_C0Cn"]]))
+        declare("F_Cno_Cn", lambda: Value(SpatialForce.Zero()), lambda x: SpatialForce(x[L["F_Cno_Cn"]]))
+        declare("F_Cno_C0", lambda: Value(SpatialForce.Zero()), lambda x: SpatialForce(x[L["F_Cno_C0"]]))
+        declare(
+            "shape_C0",
+            lambda: AbstractValue.Make([RigidTransform()] * self._shape_s.size),
+            lambda x: shape_poses(self._core, x[self._held], self._shape_s),
+        )
+        self.DeclareVectorOutputPort(
+            "F_Cno_C0_std",
+            6,
+            lambda context, out: out.SetFromVector(wrench_std(self._core, self._state.Eval(context)[self._held])),
+            prerequisites_of_calc=on,
+        )
+
+
+class FlexibleLinkSensor(Diagram):
     """Endpoint pose, wrench and Jacobian in the world from the gauge strains and the arm's q, in one update.
 
     .. pydrake_system::
@@ -112,6 +225,10 @@ class FlexibleLinkSensor(LeafSystem):
         - F_Cno_W_vector
         - J_WCn_vector
         - X_WC0_vector
+        - X_C0Cn_vector
+        - F_Cno_Cn_vector
+        - F_Cno_C0_vector
+        - state
         - X_WC0
         - X_C0Cn
         - F_Cno_Cn
@@ -120,15 +237,18 @@ class FlexibleLinkSensor(LeafSystem):
         - F_Cno_C0_std
 
     Ports (wrenches: applied by the environment on the link at the endpoint origin Cno, moment about Cno, Drake's
-    [torque; force] order; poses as vectors: [p (3, m); R row-major (9)]):
+    [torque; force] order):
     - `strains`: [ε_α, ε_y, ε_z] per station, size 3·N_e, the reading of the update's instant (module docstring);
       `arm_position`: q of `control_plant`; `clamp_motion`: [a_C0, ω, α] in {C0} (size 9), as on
       `FlexibleLinkEstimator`.
     - `X_WCn`, `F_Cno_W`, `J_WCn`, `X_WC0`, `X_C0Cn`, `F_Cno_Cn`, `F_Cno_C0`, `shape_C0`, `F_Cno_C0_std`,
       `residual_ratio`, `valid`, `gravity_C0`: as on `FlexibleLinkEstimator` and `FlexibleEndpoint` (J_WCn rows
-      [ω; v], shape (6, n_v), for the point Cn fixed to the flange at the current deflection).
-    - `X_WCn`, `F_Cno_W`, `J_WCn`, `X_WCn_vector` (12), `F_Cno_W_vector` (6), `J_WCn_vector` (6·n_v, row-major),
-      `X_WC0_vector` (12), `valid`, `residual_ratio`, `gravity_C0`: the state itself, served without Python.
+      [ω; v], shape (6, n_v), for the point Cn fixed to the flange at the current deflection). The Drake-typed
+      ones are computed from the state when evaluated (module docstring).
+    - The vector forms, served by C++ from the state vector: poses `X_WCn_vector`, `X_WC0_vector`, `X_C0Cn_vector`
+      as [p (3, m); R row-major (9)]; wrenches `F_Cno_W_vector`, `F_Cno_Cn_vector`, `F_Cno_C0_vector` as
+      [torque; force] (6); `J_WCn_vector` the 6 × n_v Jacobian column-major (6·n_v: column c, the velocity v_c,
+      at [6c, 6c + 6), rows [ω; v]); `state` the whole state vector (`sensor_state_layout`, `state_layout`).
     """
 
     def __init__(
@@ -143,6 +263,7 @@ class FlexibleLinkSensor(LeafSystem):
         saturation_limit: float | None = None,
         tare_strains: np.ndarray | None = None,
         shape_arc_lengths: np.ndarray | None = None,
+        jit_kinematics: bool = True,
     ) -> None:
         """Args:
         link: the link and its gauge stations.
@@ -152,6 +273,9 @@ class FlexibleLinkSensor(LeafSystem):
         offset: time of the first update (s; then every sample period): 0, the gauges' instants, for a
             `strains` input that reads the gauges at the update's instant (module docstring).
         saturation_limit, tare_strains, shape_arc_lengths: see `FlexibleLinkEstimator`.
+        jit_kinematics: the arm's kinematics compiled (`core.serial_chain`) when the path from the world to the
+            flange is a serial chain of revolute, prismatic and weld joints; False, or any other plant: Drake's
+            (`CalcPoseInWorld`, `CalcJacobianSpatialVelocity`, from Python: ~2 crossings more per sample).
         """
         super().__init__()
         config = EstimatorConfig() if config is None else config
@@ -174,84 +298,33 @@ class FlexibleLinkSensor(LeafSystem):
         shape = np.linspace(0.0, link.length, _NUM_SHAPE_POINTS) if shape_arc_lengths is None else shape_arc_lengths
         self._shape_s = np.asarray(shape, dtype=float).ravel()
         self._core.shape(np.zeros((link.num_stations, 3)), self._shape_s)  # builds (and checks) the evaluator
-        self._model = config.selfweight == "model"
-        self._plant = control_plant
-        self._plant_context = control_plant.CreateDefaultContext()
-        self._flange = flange_frame
-        self._world = control_plant.world_frame()
-        self._X_FC0 = RigidTransform(X_FC0)
-        self._R_FC0 = self._X_FC0.rotation().matrix()
-        self._p_FC0 = self._X_FC0.translation()
-        self._gravity_W = np.array(control_plant.gravity_field().gravity_vector())
-        self._R_FC0 = np.ascontiguousarray(self._R_FC0)
-        self._p_FC0 = np.ascontiguousarray(self._p_FC0)
-        self._p_FCn = np.zeros(3)  # the Jacobian's point p_FoCn_F of the last update
-        self._no_packed = np.zeros(24)  # `_compose`'s placeholder for an invalid sample
-        self._num_stations = link.num_stations
         nv = control_plant.num_velocities()
-        self._nv = nv
-
-        self._strains = self.DeclareVectorInputPort("strains", 3 * link.num_stations)
-        self._arm_position = self.DeclareVectorInputPort("arm_position", control_plant.num_positions())
-        self._motion = None if config.inertia == "none" else self.DeclareVectorInputPort("clamp_motion", 9)
-        held = np.zeros(_STRAINS + 3 * link.num_stations)
-        held[_P] = [link.length, 0.0, 0.0]
-        held[_R] = np.eye(3).ravel()
-        identity = np.concatenate([np.zeros(3), np.eye(3).ravel()])
-        self._held = self.DeclareDiscreteState(held)
-        self._valid = self.DeclareDiscreteState(1)
-        self._ratio = self.DeclareDiscreteState(1)
-        self._gravity = self.DeclareDiscreteState(3)
-        self._X_WCn = self.DeclareDiscreteState(identity)
-        self._F_W = self.DeclareDiscreteState(6)
-        self._J = self.DeclareDiscreteState(6 * nv)
-        self._X_WC0 = self.DeclareDiscreteState(identity)
-        self._X_WCn_value = self.DeclareAbstractState(Value(RigidTransform()))
-        self._F_W_value = self.DeclareAbstractState(Value(SpatialForce.Zero()))
-        self._J_value = self.DeclareAbstractState(AbstractValue.Make(np.zeros((6, nv))))
-        self.DeclarePeriodicUnrestrictedUpdateEvent(config.sample_period, float(offset), self._update)
-        self.DeclareInitializationUnrestrictedUpdateEvent(self._update)
-
-        for name, index in (
-            ("X_WCn", self._X_WCn_value),
-            ("F_Cno_W", self._F_W_value),
-            ("J_WCn", self._J_value),
-            ("valid", self._valid),
-            ("residual_ratio", self._ratio),
-            ("gravity_C0", self._gravity),
-            ("X_WCn_vector", self._X_WCn),
-            ("F_Cno_W_vector", self._F_W),
-            ("J_WCn_vector", self._J),
-            ("X_WC0_vector", self._X_WC0),
-        ):
-            self.DeclareStateOutputPort(name, index)
-        on = {self.discrete_state_ticket(self._held)}
-        world = {self.discrete_state_ticket(self._X_WC0)}
-        self.DeclareAbstractOutputPort(
-            "X_WC0", lambda: Value(RigidTransform()), self._output(self._X_WC0, _pose), prerequisites_of_calc=world
+        builder = DiagramBuilder()
+        update = builder.AddNamedSystem(
+            "update",
+            _SensorUpdate(link, control_plant, flange_frame, X_FC0, config, offset, self._core, jit_kinematics),
         )
-        self.DeclareAbstractOutputPort(
-            "X_C0Cn", lambda: Value(RigidTransform()), self._output(self._held, _pose), prerequisites_of_calc=on
+        self._update = update
+        layout = update.layout
+        names = [name for name, _ in _packed_kernel.SENSOR_SLOTS]
+        split = builder.AddNamedSystem(
+            "split", Demultiplexer([layout[name].stop - layout[name].start for name in names])
         )
-        self.DeclareAbstractOutputPort(
-            "F_Cno_Cn",
-            lambda: Value(SpatialForce.Zero()),
-            self._output(self._held, lambda v: SpatialForce(v[_F_CN])),
-            prerequisites_of_calc=on,
-        )
-        self.DeclareAbstractOutputPort(
-            "F_Cno_C0",
-            lambda: Value(SpatialForce.Zero()),
-            self._output(self._held, lambda v: SpatialForce(v[_F_C0])),
-            prerequisites_of_calc=on,
-        )
-        self.DeclareAbstractOutputPort(
-            "shape_C0",
-            lambda: AbstractValue.Make([RigidTransform()] * self._shape_s.size),
-            self._calc_shape,
-            prerequisites_of_calc=on,
-        )
-        self.DeclareVectorOutputPort("F_Cno_C0_std", 6, self._calc_std, prerequisites_of_calc=on)
+        typed = builder.AddNamedSystem("drake_typed", _DrakeTypedOutputs(layout, nv, self._core, self._shape_s))
+        builder.Connect(update.GetOutputPort("state"), split.get_input_port())
+        builder.Connect(update.GetOutputPort("state"), typed.GetInputPort("state"))
+        builder.ExportInput(update.GetInputPort("strains"), "strains")
+        builder.ExportInput(update.GetInputPort("arm_position"), "arm_position")
+        if config.inertia != "none":
+            builder.ExportInput(update.GetInputPort("clamp_motion"), "clamp_motion")
+        for name in ("X_WCn", "F_Cno_W", "J_WCn"):
+            builder.ExportOutput(typed.GetOutputPort(name), name)
+        for port, slot in _VECTOR_PORTS.items():
+            builder.ExportOutput(split.get_output_port(names.index(slot)), port)
+        builder.ExportOutput(update.GetOutputPort("state"), "state")
+        for name in ("X_WC0", "X_C0Cn", "F_Cno_Cn", "F_Cno_C0", "shape_C0", "F_Cno_C0_std"):
+            builder.ExportOutput(typed.GetOutputPort(name), name)
+        builder.BuildInto(self)
 
     # ------------------------------------------------------------------ properties
     @property
@@ -268,62 +341,18 @@ class FlexibleLinkSensor(LeafSystem):
         """Arc lengths of the `shape_C0` poses (m), shape (S,)."""
         return self._shape_s.copy()
 
+    @property
+    def state_layout(self) -> dict[str, slice]:
+        """{name: slice} of the `state` output (`flexdrake.core._packed_kernel.sensor_state_layout`)."""
+        return dict(self._update.layout)
+
+    @property
+    def uses_jit_kinematics(self) -> bool:
+        """True if the arm's kinematics are the compiled serial chain's, False if Drake's."""
+        return self._update.uses_jit_kinematics
+
     def get_strains_input_port(self) -> InputPort:
-        return self._strains
+        return self.GetInputPort("strains")
 
     def get_arm_position_input_port(self) -> InputPort:
-        return self._arm_position
-
-    # ------------------------------------------------------------------ computation
-    def _output(self, index, convert):
-        def calc(context: Context, out: AbstractValue) -> None:
-            out.set_value(convert(context.get_discrete_state(index).value()))
-
-        return calc
-
-    def _update(self, context: Context, state: State) -> None:
-        q = self._arm_position.Eval(context)
-        self._plant.SetPositions(self._plant_context, q)
-        X_WF = self._flange.CalcPoseInWorld(self._plant_context).GetAsMatrix34()
-        # Gravity in {C0} for the estimate (written to its state group below, with the same numbers).
-        gravity_C0 = (X_WF[:, :3] @ self._R_FC0).T @ self._gravity_W if self._model else None
-        strains = self._strains.Eval(context)
-        motion = None if self._motion is None else self._motion.Eval(context)
-        packed, ratio = self._core.estimate_packed(strains, gravity_C0=gravity_C0, clamp_motion=motion)
-        discrete = state.get_mutable_discrete_state()
-        valid = packed is not None
-        X = discrete.get_mutable_value(self._X_WCn)
-        F = discrete.get_mutable_value(self._F_W)
-        _compose(
-            X_WF,
-            self._R_FC0,
-            self._p_FC0,
-            self._gravity_W,
-            packed if valid else self._no_packed,
-            valid,
-            np.asarray(strains, dtype=float),
-            discrete.get_mutable_value(self._held),
-            X,
-            F,
-            discrete.get_mutable_value(self._X_WC0),
-            discrete.get_mutable_value(self._gravity),
-            self._p_FCn,
-        )
-        discrete.get_mutable_value(self._valid)[0] = 1.0 if valid else 0.0
-        discrete.get_mutable_value(self._ratio)[0] = ratio
-        # J of the point Cn fixed to the flange: p_FoCn = X_FC0 p_C0Cn (so v_Cn = v_Fo + ω × p_FoCn).
-        J = self._plant.CalcJacobianSpatialVelocity(
-            self._plant_context, JacobianWrtVariable.kV, self._flange, self._p_FCn, self._world, self._world
-        )
-        discrete.set_value(self._J, J.ravel())
-        state.get_mutable_abstract_state(self._X_WCn_value).set_value(
-            RigidTransform(RotationMatrix.MakeUnchecked(X[3:].reshape(3, 3)), X[:3])
-        )
-        state.get_mutable_abstract_state(self._F_W_value).set_value(SpatialForce(F))
-        state.get_mutable_abstract_state(self._J_value).set_value(J)
-
-    def _calc_shape(self, context: Context, value: AbstractValue) -> None:
-        value.set_value(shape_poses(self._core, context.get_discrete_state(self._held).value(), self._shape_s))
-
-    def _calc_std(self, context: Context, out: BasicVector) -> None:
-        out.SetFromVector(wrench_std(self._core, context.get_discrete_state(self._held).value()))
+        return self.GetInputPort("arm_position")

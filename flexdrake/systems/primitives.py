@@ -4,18 +4,26 @@
   until their first sample). Built from C++ primitives, so it costs no Python per step: a Python leaf runs once,
   at initialisation.
 - `PoseToVector`, `SpatialForceToVector`: abstract-to-vector converters for logging.
+- `xyz_rpy_from_pose_vectors`, `pose_logs_as_xyz_rpy`: logged [p; R row-major] rows (the fused sensor's `*_vector`
+  ports, logged without a converter) to `PoseToVector`'s [x, y, z, roll, pitch, yaw], after the run.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from pydrake.common.value import Value
-from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.math import SpatialForce
 from pydrake.systems.framework import BasicVector, Context, Diagram, DiagramBuilder, LeafSystem, State
 from pydrake.systems.primitives import Adder, PassThrough, ZeroOrderHold
 
-__all__ = ["InitializedZeroOrderHold", "PoseToVector", "SpatialForceToVector"]
+__all__ = [
+    "InitializedZeroOrderHold",
+    "PoseToVector",
+    "SpatialForceToVector",
+    "pose_logs_as_xyz_rpy",
+    "xyz_rpy_from_pose_vectors",
+]
 
 
 class _InitialOffset(LeafSystem):
@@ -132,3 +140,26 @@ class SpatialForceToVector(LeafSystem):
             lambda c, out: out.SetFromVector(port.Eval(c).get_coeffs()),
             prerequisites_of_calc={port.ticket()},
         )
+
+
+def xyz_rpy_from_pose_vectors(poses: np.ndarray) -> np.ndarray:
+    """(T, 6) [x, y, z, roll, pitch, yaw] rows, `PoseToVector`'s layout (Drake's `RollPitchYaw`), from (T, 12)
+    [p (3); R row-major (9)] rows: a logged vector port converted after the run instead of by a Python converter
+    at every log sample."""
+    poses = np.asarray(poses, dtype=float)
+    if poses.ndim != 2 or poses.shape[1] != 12:
+        raise ValueError(f"xyz_rpy_from_pose_vectors: poses have shape {poses.shape}; expected (T, 12)")
+    out = np.empty((poses.shape[0], 6))
+    out[:, :3] = poses[:, :3]
+    for k, row in enumerate(poses):
+        out[k, 3:] = RollPitchYaw(RotationMatrix.MakeUnchecked(row[3:].reshape(3, 3))).vector()
+    return out
+
+
+def pose_logs_as_xyz_rpy(logs: dict[str, np.ndarray], names: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """`logs` ({name: (T, size)}) with each of `names` that has 12 columns ([p; R row-major], a logged vector port)
+    as [x, y, z, roll, pitch, yaw] (`xyz_rpy_from_pose_vectors`); the other entries as they are."""
+    return {
+        name: xyz_rpy_from_pose_vectors(value) if name in names and np.shape(value)[-1] == 12 else value
+        for name, value in logs.items()
+    }

@@ -30,6 +30,9 @@ PORTS_IN = [
     "V_WT_desired",
     "F_desired_T",
     "force_selection",
+    "X_WCn_vector",
+    "F_Cno_W_vector",
+    "J_WCn_vector",
 ]
 
 
@@ -132,6 +135,62 @@ def test_joint_damping_is_scaled_by_inertia(plant):
     tau = _step(c, context)
     _, _, tau_g, M = _kinematics(plant, Q0)
     np.testing.assert_allclose(tau, tau_g - gains.joint_damping_rate * M.diagonal() * v, rtol=1e-9, atol=1e-9)
+
+
+def test_joint_damping_acts_on_the_deviation_from_the_desired_motion(plant):
+    """At a constant commanded velocity V_WT_desired the damping torque is −c M_jj (v − v_ref), v_ref the damped
+    least-squares joint velocity of that motion (computed here with numpy from Drake's Jacobian): it vanishes when
+    the arm moves at v_ref, and v_ref does make T move at V_WT_desired (to the damping's λ² = 1e-4 over the
+    Jacobian's squared singular values)."""
+    gains = HybridControllerGains(
+        deflection_filter_hz=0.0, kp_translation=0.0, kp_rotation=0.0, ki_translation=0.0, ki_rotation=0.0,
+        kd_translation=0.0, kd_rotation=0.0,
+    )  # fmt: skip
+    c = _controller(plant, gains=gains)
+    _, J, tau_g, M = _kinematics(plant, Q0)
+    V_des = np.array([0.0, 0.02, -0.01, 0.05, 0.01, 0.0])  # [ω; v] of T (= Cn here) in world: sliding 5 cm/s
+    v_ref = J.T @ np.linalg.solve(J @ J.T + 1e-4 * np.eye(6), V_des)
+    np.testing.assert_allclose(J @ v_ref, V_des, rtol=0, atol=1e-4 / np.linalg.svd(J, compute_uv=False)[-1] ** 2)
+
+    def torque(v):
+        context = c.CreateDefaultContext()
+        _fix(c, context, plant, v=v)
+        c.GetInputPort("V_WT_desired").FixValue(context, V_des)
+        return _step(c, context)
+
+    np.testing.assert_allclose(torque(v_ref), tau_g, rtol=0, atol=1e-9)  # moving as commanded: no damping torque
+    v = v_ref + np.array([0.1, -0.2, 0.05, 0.3, -0.1, 0.2])
+    np.testing.assert_allclose(
+        torque(v), tau_g - gains.joint_damping_rate * M.diagonal() * (v - v_ref), rtol=1e-9, atol=1e-9
+    )
+
+
+def test_the_vector_inputs_equal_the_drake_typed_ones(plant):
+    """X_WCn_vector ([p; R row-major]), F_Cno_W_vector ([torque; force]) and J_WCn_vector (column-major), when
+    connected, stand for the Drake-typed inputs: the same torque, bit for bit."""
+    rng = np.random.default_rng(3)
+    X, J, _, _ = _kinematics(plant, Q0)
+    X = RigidTransform(RollPitchYaw(0.01, -0.02, 0.03), [0.002, -0.001, 0.003]) @ X  # a deflected estimate
+    F = SpatialForce(rng.normal(size=3), rng.normal(size=3))
+    X_des = RigidTransform(X.rotation(), X.translation() + [0.004, -0.01, 0.006])
+    v = 0.05 * rng.standard_normal(6)
+    torques = []
+    for vectors in (False, True):
+        c = _controller(plant)
+        context = c.CreateDefaultContext()
+        _fix(c, context, plant, v=v, X_WCn=X, F=F, X_des=X_des, S=[0, 0, 0, 0, 0, 1])
+        c.GetInputPort("V_WT_desired").FixValue(context, [0.0, 0.0, 0.01, 0.02, 0.0, 0.0])
+        if vectors:  # the Drake-typed twins hold values the controller must not read
+            c.GetInputPort("X_WCn").FixValue(context, RigidTransform())
+            c.GetInputPort("F_Cno_W").FixValue(context, SpatialForce.Zero())
+            c.GetInputPort("J_WCn").FixValue(context, np.zeros((6, 6)))
+            c.GetInputPort("X_WCn_vector").FixValue(
+                context, np.concatenate([X.translation(), X.rotation().matrix().ravel()])
+            )
+            c.GetInputPort("F_Cno_W_vector").FixValue(context, F.get_coeffs())
+            c.GetInputPort("J_WCn_vector").FixValue(context, J.ravel(order="F"))
+        torques.append(_step(c, context))
+    np.testing.assert_array_equal(torques[1], torques[0])
 
 
 def test_saturation_and_anti_windup(plant):

@@ -294,7 +294,7 @@ def test_the_reference_controller_puts_a_contour_follower_in_front_when_asked():
     controller = make_reference_controller(hybrid_force_run.controller_setup(scenario, plant))
     names = {controller.get_input_port(k).get_name() for k in range(controller.num_input_ports())}
     assert names == {"X_WT_desired", "V_WT_desired", "F_desired_T", "force_selection", "X_WCn", "F_Cno_W", "valid",
-                     "arm_state", "J_WCn"}  # fmt: skip
+                     "arm_state", "J_WCn", "X_WCn_vector", "F_Cno_W_vector", "J_WCn_vector"}  # fmt: skip
     assert controller.HasOutputPort("actuation") and controller.HasOutputPort("n_W")
     scenario.contour.enabled = False
     bare = make_reference_controller(hybrid_force_run.controller_setup(scenario, MakeControlPlant(scenario)))

@@ -18,15 +18,30 @@ X_FC0 = RigidTransform(RotationMatrix.MakeYRotation(-np.pi / 2), [0.0, 0.0, 0.02
 Q = np.array(UR5E_HOME_Q) + 0.3
 
 
-@pytest.mark.parametrize("selfweight", ["none", "model"])
-def test_the_sensor_equals_the_separate_chain(ur5e, link, selfweight):
-    config = EstimatorConfig(selfweight=selfweight)
+@pytest.mark.parametrize(
+    "selfweight, order, jit_kinematics, dropped, inertia",
+    [
+        ("none", "second", True, False, "none"),
+        ("model", "second", True, False, "none"),
+        ("model", "second", False, False, "none"),  # Drake's kinematics (the fallback for other plants)
+        ("model", "second", True, True, "none"),  # a dropped reading: the kernel hands the sample to numpy
+        ("model", "exact", True, False, "none"),  # no kernel: the numpy path, then the compiled composition
+        ("model", "second", True, False, "joints"),  # a moving clamp: the body-force model in the kernel
+    ],
+)
+def test_the_sensor_equals_the_separate_chain(ur5e, link, selfweight, order, jit_kinematics, dropped, inertia):
+    config = EstimatorConfig(selfweight=selfweight, order=order, inertia=inertia)
     strains = paper_load_solution(link, 1.357).strains().ravel()
+    if dropped:
+        strains[4] = np.nan
     builder = DiagramBuilder()
     source = builder.AddSystem(ConstantVectorSource(strains))
     q = builder.AddSystem(ConstantVectorSource(Q))
     flange = ur5e.GetFrameByName("flange")
-    sensor = builder.AddSystem(FlexibleLinkSensor(link, ur5e, flange_frame=flange, X_FC0=X_FC0, config=config))
+    sensor = builder.AddSystem(
+        FlexibleLinkSensor(link, ur5e, flange_frame=flange, X_FC0=X_FC0, config=config, jit_kinematics=jit_kinematics)
+    )
+    assert sensor.uses_jit_kinematics == jit_kinematics
     builder.Connect(source.get_output_port(), sensor.get_strains_input_port())
     builder.Connect(q.get_output_port(), sensor.get_arm_position_input_port())
     endpoint = builder.AddSystem(FlexibleEndpoint(ur5e, flange_frame=flange, X_FC0=X_FC0))
@@ -40,6 +55,10 @@ def test_the_sensor_equals_the_separate_chain(ur5e, link, selfweight):
     )
     for name in ("X_C0Cn", "F_Cno_C0"):
         builder.Connect(estimator.GetOutputPort(name), endpoint.GetInputPort(name))
+    if inertia != "none":  # [a_C0, ω, α] in {C0}: a clamp accelerating and turning
+        motion = builder.AddSystem(ConstantVectorSource([0.4, -1.1, 0.3, 0.5, -0.2, 0.8, 2.0, 1.0, -3.0]))
+        builder.Connect(motion.get_output_port(), sensor.GetInputPort("clamp_motion"))
+        builder.Connect(motion.get_output_port(), estimator.GetInputPort("clamp_motion"))
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     diagram.ExecuteInitializationEvents(context)  # the sensor estimates at initialisation too
@@ -59,12 +78,21 @@ def test_the_sensor_equals_the_separate_chain(ur5e, link, selfweight):
                             ("F_Cno_C0_std", estimator, xc), ("residual_ratio", estimator, xc),
                             ("gravity_C0", endpoint, ec), ("valid", estimator, xc)]:  # fmt: skip
         np.testing.assert_allclose(out(sensor, sc, name), out(system, c, name), rtol=0, atol=1e-10, err_msg=name)
-    # The vector forms are the state: [p; R row-major], [torque; force], J row-major.
-    X = out(sensor, sc, "X_WCn")
-    np.testing.assert_array_equal(
-        sensor.GetOutputPort("X_WCn_vector").Eval(sc), np.concatenate([X[:3, 3], X[:3, :3].ravel()])
-    )
-    np.testing.assert_array_equal(sensor.GetOutputPort("J_WCn_vector").Eval(sc), out(sensor, sc, "J_WCn").ravel())
+    assert out(sensor, sc, "valid")[0] == 1.0
+    # The vector forms are the state, and the Drake-typed outputs are built from it: poses [p; R row-major],
+    # wrenches [torque; force], J column-major; and the state's slots are the vector ports.
+    state = sensor.GetOutputPort("state").Eval(sc)
+    for name in ("X_WCn", "X_WC0", "X_C0Cn"):
+        X = out(sensor, sc, name)
+        vector = sensor.GetOutputPort(f"{name}_vector").Eval(sc)
+        np.testing.assert_array_equal(vector, np.concatenate([X[:3, 3], X[:3, :3].ravel()]), err_msg=name)
+        np.testing.assert_array_equal(vector, state[sensor.state_layout[name]], err_msg=name)
+    for name in ("F_Cno_W", "F_Cno_Cn", "F_Cno_C0"):
+        vector = sensor.GetOutputPort(f"{name}_vector").Eval(sc)
+        np.testing.assert_array_equal(vector, out(sensor, sc, name), err_msg=name)
+        np.testing.assert_array_equal(vector, state[sensor.state_layout[name]], err_msg=name)
+    J = out(sensor, sc, "J_WCn")
+    np.testing.assert_array_equal(sensor.GetOutputPort("J_WCn_vector").Eval(sc), J.ravel(order="F"))
 
 
 def test_the_sensor_refuses_bad_arguments(ur5e, link):

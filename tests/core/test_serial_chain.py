@@ -1,0 +1,113 @@
+"""`core.serial_chain` (the compiled forward kinematics and flange Jacobian) equals Drake's own kinematics
+(`CalcRelativeTransform`, `CalcJacobianSpatialVelocity`) on the shipped UR5e and on a chain with prismatic joints,
+offset joint frames, welds and an off-path branch; `systems.serial_chain_from_plant` refuses what is not a serial
+chain."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import (
+    BallRpyJoint,
+    FixedOffsetFrame,
+    JacobianWrtVariable,
+    PrismaticJoint,
+    RevoluteJoint,
+    SpatialInertia,
+    UnitInertia,
+    WeldJoint,
+)
+
+from flexdrake.systems.serial_chain import serial_chain_from_plant
+
+# Both sides compose the same few transforms in double precision (|q| ≤ 2π, lengths ≤ 1 m): a few ulps of 1.
+TOLERANCE = 1e-12
+
+
+def _pose(rng: np.random.Generator) -> RigidTransform:
+    return RigidTransform(RollPitchYaw(rng.uniform(-np.pi, np.pi, 3)), rng.uniform(-0.5, 0.5, 3))
+
+
+def _mixed_chain():
+    """world ─weld(offset)─ b0 ─revolute─ b1 ─prismatic─ b2 ─weld─ b3 ─revolute─ b4 ─prismatic─ b5, plus a branch
+    world ─revolute─ branch_body (its velocity is off the path), joint frames at random offsets in both bodies,
+    random axes; the target an offset frame on b5."""
+    rng = np.random.default_rng(7)
+    plant = MultibodyPlant(0.0)
+    inertia = SpatialInertia(1.0, np.zeros(3), UnitInertia.SolidSphere(0.1))
+    branch = plant.AddRigidBody("branch_body", inertia)
+    plant.AddJoint(RevoluteJoint("branch", plant.world_frame(), branch.body_frame(), [0.0, 0.0, 1.0]))
+    bodies = [plant.AddRigidBody(f"b{k}", inertia) for k in range(6)]
+    kinds = ["weld", "revolute", "prismatic", "weld", "revolute", "prismatic"]
+    parent = plant.world_body()
+    for k, (body, kind) in enumerate(zip(bodies, kinds, strict=True)):
+        frame_p = plant.AddFrame(FixedOffsetFrame(f"p{k}", parent.body_frame(), _pose(rng)))
+        frame_c = plant.AddFrame(FixedOffsetFrame(f"c{k}", body.body_frame(), _pose(rng)))
+        axis = rng.normal(size=3)
+        if kind == "weld":
+            plant.AddJoint(WeldJoint(f"j{k}", frame_p, frame_c, _pose(rng)))
+        elif kind == "revolute":
+            plant.AddJoint(RevoluteJoint(f"j{k}", frame_p, frame_c, axis))
+        else:
+            plant.AddJoint(PrismaticJoint(f"j{k}", frame_p, frame_c, axis))
+        parent = body
+    target = plant.AddFrame(FixedOffsetFrame("target", bodies[-1].body_frame(), _pose(rng)))
+    plant.Finalize()
+    return plant, target
+
+
+def _check(plant, frame, q):
+    chain = serial_chain_from_plant(plant, frame)
+    assert chain is not None
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    X_WF, J_F = chain.kinematics(q)
+    X = plant.CalcRelativeTransform(context, plant.world_frame(), frame).GetAsMatrix34()
+    J = plant.CalcJacobianSpatialVelocity(
+        context, JacobianWrtVariable.kV, frame, np.zeros(3), plant.world_frame(), plant.world_frame()
+    )
+    np.testing.assert_allclose(X_WF, X, rtol=0, atol=TOLERANCE)
+    np.testing.assert_allclose(J_F, J, rtol=0, atol=TOLERANCE)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(-2 * np.pi, 2 * np.pi), min_size=6, max_size=6))
+def test_the_ur5e_flange_equals_drakes_kinematics(ur5e, q):
+    _check(ur5e, ur5e.GetFrameByName("flange"), np.array(q))
+
+
+_MIXED = _mixed_chain()
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(-2 * np.pi, 2 * np.pi), min_size=5, max_size=5))
+def test_a_chain_with_prismatic_joints_welds_and_a_branch_equals_drakes_kinematics(q):
+    plant, target = _MIXED
+    q = np.array(q)
+    q[[2, 4]] *= 0.1  # the prismatic joints: ±0.6 m
+    _check(plant, target, q)
+    chain = serial_chain_from_plant(plant, target)
+    assert chain.kinds.size == 4  # the welds are folded into the fixed poses
+    assert not np.any(chain.kinematics(q)[1][:, plant.GetJointByName("branch").velocity_start()])
+
+
+def test_what_is_not_a_serial_chain_is_refused(ur5e):
+    inertia = SpatialInertia(1.0, np.zeros(3), UnitInertia.SolidSphere(0.1))
+    floating = MultibodyPlant(0.0)
+    body = floating.AddRigidBody("free", inertia)
+    floating.Finalize()
+    assert serial_chain_from_plant(floating, body.body_frame()) is None  # a floating base
+    ball = MultibodyPlant(0.0)
+    body = ball.AddRigidBody("ball", inertia)
+    ball.AddJoint(BallRpyJoint("ball", ball.world_frame(), body.body_frame()))
+    ball.Finalize()
+    assert serial_chain_from_plant(ball, body.body_frame()) is None
+    assert serial_chain_from_plant(ball, ur5e.GetFrameByName("flange")) is None  # another plant's frame
+
+
+def test_the_chain_refuses_bad_arrays(ur5e):
+    chain = serial_chain_from_plant(ur5e, ur5e.GetFrameByName("flange"))
+    with pytest.raises(ValueError, match=r"q has shape \(5,\); expected \(6,\)"):
+        chain.kinematics(np.zeros(5))
