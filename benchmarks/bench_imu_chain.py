@@ -14,7 +14,10 @@ unsampled output ports), driven by Drake's C++ InverseDynamicsController through
 - `after`: + today's chain, as `station.simulated_sensing._add_clamp_motion` wires it: `sim.imu.ImuNoise` and
   `systems.clamp_motion.ClampMotionFromImu`, Diagrams of C++ primitives, and the same pre-filter;
 - `noise_before` / `noise_after`, `motion_before` / `motion_after`: `sensors` + one part alone (the noise, read by
-  two C++ holds; the clamp motion on the ideal readings, read by one), to split the chain's cost.
+  two C++ holds; the clamp motion on the ideal readings, read by one), to split the chain's cost;
+- `noise_random_source`: the noise as Drake's `RandomSource` → `Multiplexer` → `AffineSystem` → `Demultiplexer`,
+  the alternative not taken (its default context is seeded by a per-process construction counter, not by the
+  scenario's seed: `sim.imu`'s docstring), for its cost.
 
 The chains' output `clamp_motion` is read by a C++ `ZeroOrderHold` at the gauges' period (the consumer's one read
 per sample) and `gravity_C0` is a constant. The station's MEMS IMU (`ImuNoiseConfig.mems()`), 500 Hz (the main
@@ -34,11 +37,21 @@ import math
 import time
 
 import numpy as np
+from pydrake.common import RandomDistribution
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import BasicVector, Context, DiagramBuilder, DiscreteValues, LeafSystem
-from pydrake.systems.primitives import ConstantVectorSource, LinearSystem, TrajectorySource, ZeroOrderHold
+from pydrake.systems.primitives import (
+    AffineSystem,
+    ConstantVectorSource,
+    Demultiplexer,
+    LinearSystem,
+    Multiplexer,
+    RandomSource,
+    TrajectorySource,
+    ZeroOrderHold,
+)
 from pydrake.systems.sensors import Accelerometer, Gyroscope
 from pydrake.trajectories import PiecewisePolynomial
 
@@ -53,7 +66,17 @@ from flexdrake.systems.clamp_motion import ClampMotionFromImu
 
 PERIOD = 2e-3  # s, the main job's gauges
 SLICE = 0.1  # s
-VARIANTS = ("plant", "sensors", "noise_before", "noise_after", "motion_before", "motion_after", "before", "after")
+VARIANTS = (
+    "plant",
+    "sensors",
+    "noise_before",
+    "noise_after",
+    "noise_random_source",
+    "motion_before",
+    "motion_after",
+    "before",
+    "after",
+)
 TARGET = 0.05  # of the plant step
 
 
@@ -163,6 +186,23 @@ def build(variant: str, duration: float):
             for name in ("specific_force", "angular_velocity"):
                 hold = builder.AddSystem(ZeroOrderHold(PERIOD, 3))
                 builder.Connect(noise.GetOutputPort(name), hold.get_input_port())
+        elif variant == "noise_random_source":  # the alternative not taken: Drake's RandomSource (module docstring)
+            source = builder.AddSystem(RandomSource(RandomDistribution.kGaussian, 6, PERIOD))
+            inputs = builder.AddSystem(Multiplexer([3, 3, 6]))
+            builder.Connect(m, inputs.get_input_port(0))
+            builder.Connect(omega, inputs.get_input_port(1))
+            builder.Connect(source.get_output_port(), inputs.get_input_port(2))
+            reference = ImuNoise(ImuNoiseConfig.mems(), sample_period=PERIOD)
+            D = np.hstack([np.eye(6), np.diag(reference.noise_stddev)])
+            readings = builder.AddSystem(
+                AffineSystem(np.zeros((0, 0)), np.zeros((0, 12)), np.zeros(0), np.zeros((6, 0)), D, reference.bias)
+            )
+            builder.Connect(inputs.get_output_port(), readings.get_input_port())
+            outputs = builder.AddSystem(Demultiplexer([3, 3]))
+            builder.Connect(readings.get_output_port(), outputs.get_input_port())
+            for k in range(2):
+                hold = builder.AddSystem(ZeroOrderHold(PERIOD, 3))
+                builder.Connect(outputs.get_output_port(k), hold.get_input_port())
         elif variant.startswith("motion_"):  # the clamp motion alone, on the ideal readings
             python = variant == "motion_before"
             motion = builder.AddSystem(
@@ -231,6 +271,7 @@ def measure(repeats: int, duration: float) -> dict:
     for part in ("noise", "motion"):  # each part alone, over the sensors (the readers of its outputs included)
         for v in ("before", "after"):
             out[f"{part}_{v}_ms_per_simulated_s"] = ms[f"{part}_{v}"] - ms["sensors"]
+    out["noise_random_source_ms_per_simulated_s"] = ms["noise_random_source"] - ms["sensors"]
     out["after_over_before_chain"] = (ms["after"] - plant) / (ms["before"] - plant)
     out["after_chain_le_5pct_of_plant"] = bool(out["after_chain_fraction_of_plant"] <= TARGET)
     return out
@@ -259,7 +300,10 @@ def main() -> None:
         ["part", "before (Python)", "after (C++)", "after / before"],
         [[part, f"{r[f'{part}_before_ms_per_simulated_s']:.1f}", f"{r[f'{part}_after_ms_per_simulated_s']:.1f}",
           f"{r[f'{part}_after_ms_per_simulated_s'] / r[f'{part}_before_ms_per_simulated_s']:.2f}"]
-         for part in ("noise", "motion")],
+         for part in ("noise", "motion")]
+        + [["noise by Drake's RandomSource (not taken: unseeded default contexts)", "",
+            f"{r['noise_random_source_ms_per_simulated_s']:.1f}",
+            f"{r['noise_random_source_ms_per_simulated_s'] / r['noise_before_ms_per_simulated_s']:.2f}"]],
     )  # fmt: skip
     print(
         f"\nafter / before (chain): {r['after_over_before_chain']:.2f}; per 2 ms sample: before "

@@ -23,6 +23,7 @@ import os
 import time
 
 import numpy as np
+from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlant
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.controllers import PidController
@@ -30,6 +31,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from benchmarks._common import print_table, write_json
+from flexdrake.sim.models import AddTable
 from flexdrake.sim.simulated_link import AddFlexibleLink
 from flexdrake.station import hybrid_force_run
 from flexdrake.station.flexible_arm_station import _add_arm
@@ -39,8 +41,10 @@ TARGET = 0.30
 BANDWIDTH = 12.0  # rad/s
 
 
-def bare_plant(scenario, q_rest: np.ndarray) -> Simulator:
-    """The scenario's arm and link, held at rest by a C++ PidController, no table, no sensing."""
+def bare_plant(scenario, q_rest: np.ndarray, *, scene: bool = False) -> Simulator:
+    """The scenario's arm and link, held at rest by a C++ PidController, no sensing; no table (the issue's bare
+    plant), or with `scene` the main job's table and the probe's contact geometry (held above the table: no
+    contact), the floor of any loop over the main job's scene."""
     builder = DiagramBuilder()
     plant, _ = AddMultibodyPlant(scenario.plant_config, builder)
     arm = _add_arm(plant, scenario)
@@ -53,7 +57,11 @@ def bare_plant(scenario, q_rest: np.ndarray) -> Simulator:
         num_segments=scenario.link.num_segments,
         joint_placement=scenario.link.joint_placement,
         damping_ratio=scenario.link.damping_ratio or 0.03,
+        probe_radius=scenario.link.probe_radius if scene else None,
     )
+    if scene:
+        X_WS = scenario.table.X_WT.GetDeterministicValue()
+        AddTable(plant, X_WT=X_WS @ RigidTransform([0.0, 0.0, -0.025]))
     plant.Finalize()
     context = plant.CreateDefaultContext()
     plant.SetPositions(context, q_rest)
@@ -102,6 +110,9 @@ def main() -> None:
     q_rest, _ = hybrid_force_run.rest_state(scenario)
     cases = {
         "bare plant (C++ PID hold, no contact, no sensing)": lambda: bare_plant(scenario, q_rest),
+        "the scene alone (+ table and probe geometry, no contact; information)": lambda: bare_plant(
+            scenario, q_rest, scene=True
+        ),
         "flexdrake run (main job)": lambda: controlled(scenario, "flexdrake", q_rest),
         "baseline run (main job)": lambda: controlled(scenario, "baseline", q_rest),
     }
@@ -136,7 +147,7 @@ def main() -> None:
             "duration": duration,
             "repeats": args.repeats,
             "cases": out,
-            "target_met": out[1]["target_met"],
+            "target_met": next(c["target_met"] for c in out if c["target"] is not None),
         },
     )
 

@@ -15,7 +15,7 @@ bench calls it once per run, inside the process that simulates, and wires the re
   optional (`OPTIONAL_INPUTS`): a controller declaring them must work without them, and the bench leaves them
   unconnected where its sensing does not offer them (the baseline's, the modal estimator's);
 - `X_WT_desired`, `V_WT_desired`, `F_desired_T`, `force_selection`, `phase`, from the scenario's schedule
-  (`TaskScheduleSource`): the task.
+  (`TaskScheduleSource`): the task; `X_WT_desired_vector` the same pose as [p; R row-major] (C++, optional).
 
 Its output port `actuation` (nv joint torques, N·m) drives the arm. The controller may declare any subset of these
 inputs and no others (an unknown input name is an error naming it); the simulation's truth (`truth.*`) is never
@@ -69,9 +69,9 @@ FLEXDRAKE_ONLY_INPUTS = (
     "J_WCn_vector",
 )
 """Sensing inputs only flexdrake's sensing offers (the `*_vector` ones with the fused, static estimator only)."""
-OPTIONAL_INPUTS = ("X_WCn_vector", "F_Cno_W_vector", "J_WCn_vector")
+OPTIONAL_INPUTS = ("X_WCn_vector", "F_Cno_W_vector", "J_WCn_vector", "X_WT_desired_vector")
 """Inputs left unconnected, not refused, where the sensing does not offer them (their Drake-typed twins are)."""
-SCHEDULE_INPUTS = ("X_WT_desired", "V_WT_desired", "F_desired_T", "force_selection", "phase")
+SCHEDULE_INPUTS = ("X_WT_desired", "V_WT_desired", "F_desired_T", "force_selection", "phase", "X_WT_desired_vector")
 
 
 @dc.dataclass(frozen=True)

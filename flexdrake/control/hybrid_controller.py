@@ -372,6 +372,7 @@ class HybridPositionForceController(LeafSystem):
         - X_WCn_vector (optional)
         - F_Cno_W_vector (optional)
         - J_WCn_vector (optional)
+        - X_WT_desired_vector (optional)
         output_ports:
         - actuation
 
@@ -394,7 +395,8 @@ class HybridPositionForceController(LeafSystem):
     `F_desired_T` (6, the press wrench [m; f] at T's origin in T_desired axes); `force_selection` (6, 0/1,
     optional). `X_WCn_vector` ([p (3); R row-major (9)]), `F_Cno_W_vector` ([torque; force]) and `J_WCn_vector`
     (6·n, column-major): the same estimates as vectors (`FlexibleLinkSensor`'s C++ outputs); each, when connected,
-    is read instead of its Drake-typed twin, which may then be left unconnected.
+    is read instead of its Drake-typed twin, which may then be left unconnected; likewise `X_WT_desired_vector`
+    ([p (3); R row-major (9)], `TaskScheduleSource`'s C++ output) for `X_WT_desired`.
     Output: `actuation` (n, N·m), saturated at the control plant's effort limits: the `tau` state group.
 
     Discrete state, one Drake group per quantity (read them with `state_group`); wrench-like 6-vectors are in
@@ -494,6 +496,7 @@ class HybridPositionForceController(LeafSystem):
         self._X_WCn_vector = self.DeclareVectorInputPort("X_WCn_vector", 12)
         self._F_Cno_W_vector = self.DeclareVectorInputPort("F_Cno_W_vector", 6)
         self._J_WCn_vector = self.DeclareVectorInputPort("J_WCn_vector", 6 * n)
+        self._X_WT_desired_vector = self.DeclareVectorInputPort("X_WT_desired_vector", 12)
         fc = self._gains.deflection_filter_hz
         self._filter_alpha = 1.0 if (fc == 0 or link is None) else 1.0 - np.exp(-2.0 * np.pi * fc * control_period)
         self._p_C0Cn_straight = np.array([0.0 if link is None else link.length, 0.0, 0.0])
@@ -638,7 +641,11 @@ class HybridPositionForceController(LeafSystem):
             uses_targets = bool(np.any(xd.value(self._last_selection) > 0.5))  # the hold presses on
         X_WTd, F_des = self._X_rest, _ZERO6
         if uses_targets:
-            X_WTd = self._X_WT_desired.Eval(context).GetAsMatrix34()
+            if self._X_WT_desired_vector.HasValue(context):
+                X = self._X_WT_desired_vector.Eval(context)
+                X_WTd = np.column_stack([X[3:12].reshape(3, 3), X[:3]])  # [R | p], as GetAsMatrix34
+            else:
+                X_WTd = self._X_WT_desired.Eval(context).GetAsMatrix34()
             F_des = self._F_desired_T.Eval(context)
         _control_step(
             state[:n], state[n:], valid, X_WCn, F_W, J, has_J, X_WTd, V_des, F_des, S,

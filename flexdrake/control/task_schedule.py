@@ -5,8 +5,9 @@ task-frame origin to `position` (world, m) with a smooth (minimum-jerk) profile 
 press wrench to `wrench_T` over `force_ramp`, and selects which axes are force-controlled. The orientation of T
 is the start pose's unless a phase gives `rpy_WT`: then it turns from the previous orientation to that one about a
 fixed axis, with the phase's profile (a pivot about T's origin when the position is kept, e.g. reorienting the arm
-while the tip stays in contact). `TaskScheduleSource` evaluates it at the context time; its outputs match the inputs
-of `HybridPositionForceController`.
+while the tip stays in contact). `TaskScheduleSource` evaluates it at the context time, its vector outputs in C++
+(the schedule is an exact piecewise polynomial of time); its outputs match the inputs of
+`HybridPositionForceController`.
 """
 
 import dataclasses as dc
@@ -15,9 +16,12 @@ import numpy as np
 from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.common.value import AbstractValue, Value
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
-from pydrake.systems.framework import BasicVector, Context, LeafSystem, ValueProducer
+from pydrake.polynomial import Polynomial
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder, LeafSystem, ValueProducer
+from pydrake.systems.primitives import Demultiplexer, TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
 
-__all__ = ["TaskPhase", "TaskSchedule", "TaskScheduleSource"]
+__all__ = ["TaskPhase", "TaskSchedule", "TaskScheduleSource", "schedule_trajectory"]
 
 
 @dc.dataclass
@@ -145,7 +149,132 @@ class TaskSchedule:
         return R, np.zeros(3)
 
 
-class TaskScheduleSource(LeafSystem):
+# Rows of the schedule's trajectory: [ω_WT (3), v_WT (3), F_desired_T (6), force_selection (6), phase (1), p_WT (3),
+# ϑ (1): the angle turned so far in the phase about its fixed axis].
+_ROWS = 23
+_SPLIT = [6, 6, 6, 1, 4]  # V_WT_desired, F_desired_T, force_selection, phase, [p_WT; ϑ]
+_HOLD = 1.0  # s: the constant segment after the schedule's end (a PiecewisePolynomial holds its end value beyond)
+
+
+def _shifted(coefficients: np.ndarray, delta: float) -> np.ndarray:
+    """Ascending coefficients of q(u) = c(δ + u), c given by ascending `coefficients`."""
+    composed = np.polynomial.Polynomial(coefficients)(np.polynomial.Polynomial([delta, 1.0]))
+    return np.pad(composed.coef, (0, max(0, len(coefficients) - len(composed.coef))))
+
+
+def _profile_coefficients(phase: TaskPhase) -> tuple[np.ndarray, np.ndarray]:
+    """Ascending coefficients in the phase's local time u = t − t0 of s(u) and ds/dt (u), `TaskSchedule._profile`."""
+    d = phase.duration
+    if phase.profile == "linear":
+        return np.array([0.0, 1.0 / d]), np.array([1.0 / d])
+    s = np.array([0.0, 0.0, 0.0, 10.0 / d**3, -15.0 / d**4, 6.0 / d**5])  # 10τ³ − 15τ⁴ + 6τ⁵
+    return s, np.polynomial.polynomial.polyder(s)
+
+
+class _PhaseOrientation:
+    """A phase's start orientation R_k, its turn's axis (in R_k's axes) and angle (`TaskSchedule.orientation`)."""
+
+    def __init__(self, R: RotationMatrix, target: RotationMatrix) -> None:
+        turn = (R.inverse() @ target).ToAngleAxis()
+        self.R, self.axis, self.angle = R, turn.axis(), turn.angle()
+        self.axis_W = R.matrix() @ self.axis
+
+
+def schedule_trajectory(schedule: TaskSchedule) -> tuple[PiecewisePolynomial, list[_PhaseOrientation]]:
+    """The schedule as an exact piecewise polynomial of time (rows `_ROWS`) and each phase's orientation data.
+
+    Breaks at every phase start and at the end of every force ramp shorter than its phase; within a segment the
+    position is the phase's quintic (min-jerk) or line, v its derivative, ω = ṡ θ (R_k u_k), ϑ = s θ, the wrench
+    linear (ramp) or constant, the selection and phase index constant; one constant segment from the end on. A
+    break belongs to the segment that starts there, as in `TaskSchedule.evaluate` (t < t0 + duration)."""
+    p = np.asarray(schedule.start_position, dtype=float)
+    wrench = np.zeros(6)
+    R = RollPitchYaw(schedule.rpy_WT).ToRotationMatrix()
+    breaks: list[float] = []
+    segments: list[np.ndarray] = []
+    orientations: list[_PhaseOrientation] = []
+    t0 = 0.0
+    for k, phase in enumerate(schedule.phases):
+        target = p if phase.position is None else np.asarray(phase.position, dtype=float)
+        w_target = np.asarray(phase.wrench_T, dtype=float)
+        R_target = R if phase.rpy_WT is None else RollPitchYaw(phase.rpy_WT).ToRotationMatrix()
+        turn = _PhaseOrientation(R, R_target)
+        orientations.append(turn)
+        s, ds = _profile_coefficients(phase)
+        ramp = phase.force_ramp
+        starts = [0.0] + ([ramp] if 0.0 < ramp < phase.duration else [])
+        for delta in starts:
+            rows = [np.zeros(1)] * _ROWS
+            s_k, ds_k = _shifted(s, delta), _shifted(ds, delta)
+            for i in range(3):
+                rows[i] = ds_k * turn.angle * turn.axis_W[i]
+                rows[3 + i] = ds_k * (target[i] - p[i])
+                rows[19 + i] = np.concatenate([[p[i]], np.zeros(len(s_k) - 1)]) + s_k * (target[i] - p[i])
+            for i in range(6):
+                if ramp > 0.0 and delta == 0.0:  # the ramp, linear from the previous phase's wrench
+                    rows[6 + i] = np.array([wrench[i], (w_target[i] - wrench[i]) / ramp])
+                else:
+                    rows[6 + i] = np.array([w_target[i]])
+                rows[12 + i] = np.array([float(phase.force_axes[i])])
+            rows[18] = np.array([float(k)])
+            rows[22] = s_k * turn.angle
+            breaks.append(t0 + delta)
+            segments.append(_polynomial_column(rows))
+        p, wrench, R, t0 = target, w_target, R_target, t0 + phase.duration
+    last = schedule.phases[-1]
+    rows = [np.zeros(1)] * 6 + [np.array([w]) for w in wrench]
+    rows += [np.array([float(a)]) for a in last.force_axes] + [np.array([float(len(schedule.phases) - 1)])]
+    rows += [np.array([v]) for v in p] + [np.array([orientations[-1].angle])]
+    breaks += [t0, t0 + _HOLD]
+    segments.append(_polynomial_column(rows))
+    return PiecewisePolynomial(segments, breaks), orientations
+
+
+def _polynomial_column(rows: list[np.ndarray]) -> np.ndarray:
+    column = np.empty((len(rows), 1), dtype=object)
+    for i, c in enumerate(rows):
+        column[i, 0] = Polynomial(np.asarray(c, dtype=float))
+    return column
+
+
+class _TaskPose(LeafSystem):
+    """X_WT_desired from the schedule trajectory's row: p_WT and R_WT = R_k · exp(ϑ u_k), k the phase."""
+
+    def __init__(self, orientations: list[_PhaseOrientation]) -> None:
+        super().__init__()
+        self._orientations = orientations
+        self._input = self.DeclareVectorInputPort("schedule", _ROWS)
+        self._cache = self.DeclareCacheEntry(
+            "pose",
+            ValueProducer(allocate=lambda: AbstractValue.Make(RigidTransform()), calc=self._calc_pose),
+            prerequisites_of_calc={self._input.ticket()},
+        )
+        pose = {self._cache.ticket()}
+        self.DeclareAbstractOutputPort(
+            "X_WT_desired",
+            lambda: Value(RigidTransform()),
+            lambda c, out: out.set_value(self._cache.Eval(c)),
+            prerequisites_of_calc=pose,
+        )
+        self.DeclareVectorOutputPort(
+            "X_WT_desired_vector",
+            12,
+            lambda c, out: out.SetFromVector(_pose_vector(self._cache.Eval(c))),
+            prerequisites_of_calc=pose,
+        )
+
+    def _calc_pose(self, context: Context, value: AbstractValue) -> None:
+        y = self._input.Eval(context)
+        turn = self._orientations[round(y[18])]
+        R = turn.R @ RotationMatrix(AngleAxis(y[22], turn.axis))
+        value.set_value(RigidTransform(R, y[19:22]))
+
+
+def _pose_vector(X: RigidTransform) -> np.ndarray:
+    return np.concatenate([X.translation(), X.rotation().matrix().ravel()])
+
+
+class TaskScheduleSource(Diagram):
     """Desired task-frame pose, velocity, press wrench and force selection from a `TaskSchedule`.
 
     .. pydrake_system::
@@ -157,6 +286,21 @@ class TaskScheduleSource(LeafSystem):
         - F_desired_T
         - force_selection
         - phase
+        - X_WT_desired_vector
+
+    `X_WT_desired` (RigidTransform), `V_WT_desired` ([ω; v] of T in world, 6), `F_desired_T` ([m; f] in T, 6),
+    `force_selection` (6, 1 for a force-controlled axis), `phase` (the running phase's index) and
+    `X_WT_desired_vector` ([p_WT; R_WT row-major], 12): `TaskSchedule.evaluate` and `orientation` at the context's
+    time, at any time (nothing is held or sampled: a reader between control instants sees the schedule of its
+    own instant; at the last phase's end instant itself, `evaluate`'s τ = (t − t0)/d can round to just below 1 and
+    keep that phase's feed-forward velocity for that one instant, where this source is already at rest).
+
+    Inside: `trajectory`, a C++ `TrajectorySource` of the schedule as an exact piecewise polynomial
+    (`schedule_trajectory`: min-jerk positions are quintics, linear slides and force ramps lines, selections and
+    the phase constants; the orientation as ϑ, the angle turned about the phase's fixed axis, polynomial too) →
+    `outputs` (`Demultiplexer`): the vector ports, in C++; `pose` (a Python LeafSystem: R_WT = R_k · exp(ϑ u_k),
+    which is not polynomial, and the abstract RigidTransform), one cache entry per time read, for the two pose
+    ports.
     """
 
     def __init__(self, schedule: TaskSchedule) -> None:
@@ -165,46 +309,19 @@ class TaskScheduleSource(LeafSystem):
             raise ValueError("TaskScheduleSource: schedule.phases is empty; expected at least one phase")
         schedule.validate()
         self._schedule = schedule
-        # One evaluation per time serves all four outputs.
-        self._cache = self.DeclareCacheEntry(
-            "setpoints",
-            ValueProducer(
-                allocate=lambda: AbstractValue.Make((np.zeros(3), np.zeros(3), np.zeros(6), np.zeros(6), None, None)),
-                calc=lambda c, value: value.set_value(
-                    self._schedule.evaluate(c.get_time()) + self._schedule.orientation(c.get_time())
-                ),
-            ),
-            prerequisites_of_calc={self.time_ticket()},
-        )
-        time = {self._cache.ticket()}
-        self.DeclareAbstractOutputPort(
-            "X_WT_desired",
-            lambda: Value(RigidTransform()),
-            lambda c, out: out.set_value(RigidTransform(self._eval(c)[4], self._eval(c)[0])),
-            prerequisites_of_calc=time,
-        )
-        self.DeclareVectorOutputPort(
-            "V_WT_desired",
-            6,
-            lambda c, out: out.SetFromVector(np.concatenate([self._eval(c)[5], self._eval(c)[1]])),
-            prerequisites_of_calc=time,
-        )
-        self.DeclareVectorOutputPort(
-            "F_desired_T", 6, lambda c, out: out.SetFromVector(self._eval(c)[2]), prerequisites_of_calc=time
-        )
-        self.DeclareVectorOutputPort(
-            "force_selection", 6, lambda c, out: out.SetFromVector(self._eval(c)[3]), prerequisites_of_calc=time
-        )
-        self.DeclareVectorOutputPort(
-            "phase",
-            BasicVector(1),
-            lambda c, out: out.SetAtIndex(0, schedule.phase_at(c.get_time())),
-            prerequisites_of_calc={self.time_ticket()},
-        )
+        trajectory, orientations = schedule_trajectory(schedule)
+        builder = DiagramBuilder()
+        source = builder.AddNamedSystem("trajectory", TrajectorySource(trajectory, 0, True))
+        outputs = builder.AddNamedSystem("outputs", Demultiplexer(_SPLIT))
+        pose = builder.AddNamedSystem("pose", _TaskPose(orientations))
+        builder.Connect(source.get_output_port(), outputs.get_input_port())
+        builder.Connect(source.get_output_port(), pose.get_input_port())
+        builder.ExportOutput(pose.GetOutputPort("X_WT_desired"), "X_WT_desired")
+        for i, name in enumerate(("V_WT_desired", "F_desired_T", "force_selection", "phase")):
+            builder.ExportOutput(outputs.get_output_port(i), name)
+        builder.ExportOutput(pose.GetOutputPort("X_WT_desired_vector"), "X_WT_desired_vector")
+        builder.BuildInto(self)
 
     @property
     def schedule(self) -> TaskSchedule:
         return self._schedule
-
-    def _eval(self, context: Context) -> tuple:
-        return self._cache.Eval(context)

@@ -3,10 +3,32 @@ accelerometer and the gyroscope.
 
 Drake's `Accelerometer` and `Gyroscope` (pydrake.systems.sensors) are ideal sensors. `ImuNoise` sits after them and
 adds, to each axis of each, a constant bias and white noise of a given noise density (the number a data sheet
-gives). The noise of sample k (the sample interval [k·T, (k+1)·T) that the context time falls in, T the
-`sample_period`) is a pure function of (seed, k), as the gauges' noise is (`flexdrake.sim.strain_gauges`): the same
-seed gives the same readings, and re-evaluating a context gives the same result. The IMU's streams are drawn
-from their own seed sequence, independent of the gauges' for the same seed.
+gives). It is a Diagram of Drake's C++ primitives, so a simulation pays no Python per sample for it.
+
+**The noise stream.** Each of the six axes has its own L'Ecuyer MRG32k3a generator (P. L'Ecuyer, "Good parameters
+and implementations for combined multiple recursive random number generators", Operations Research 47(1), 1999:
+two order-3 recurrences modulo m1 = 2³² − 209 and m2 = 2³² − 22853, period ≈ 2¹⁹¹, designed to be computed
+exactly in double precision), built from a discrete `LinearSystem` (the recurrences' linear combinations and the
+shift of the state, every `sample_period`) and a `WrapToSystem` (the reductions modulo m1, m2) in a loop. The
+arithmetic is exact: every product and sum is an integer below 2⁵³, and Drake's wrap, v − m·floor(v/m), floors a
+quotient below 2²¹ in magnitude whose rounding error (≤ 2⁻³³) is smaller than the distance 1/m ≥ 2⁻³² of any
+non-integer quotient from an integer. Each output z = (x1 − x2) mod m1 (an integer; the same `WrapToSystem`),
+u = z / (m1 + 1), becomes a standard normal through a piecewise-linear inverse normal CDF: 64 segments, their
+knots (Φ(ζ_i), ζ_i) for ζ_i evenly spaced on [−6, 6] (0.19 apart), built as F(u) − F(1 − u), F the lower half
+(by symmetry), 1 − u from the complement (x2 − x1) mod m1 so that the steep tail segments multiply accurate small
+numbers; F is a sum of clipped ramps (a `SparseMatrixGain` replicating u per segment, a `Saturation` clipping
+each to its segment), weighted by the slopes in the `AffineSystem` that also scales by σ and adds the bias and the
+true reading. Its samples have the normal's probability in every segment, spread uniformly within it; that adds
+ζ-spacing²/12 to the variance, so the knots are divided by √(1 + 0.19²/12) = 1.0029 (`pwl_normal_stddev`): unit
+variance, the CDF within 7.1e-4 of Φ everywhere (tests/sim/test_imu.py), tails cut at ±6 σ (probability 2e-9).
+(Drake's C++ primitives have no logarithm for Box–Muller: `SymbolicVectorSystem` has, but a stateless one aborts
+in any diagram with continuous state, its DoCalcTimeDerivatives demanding dynamics.) The generators' start states
+are drawn from (seed, the IMU's own stream key) by numpy and set as the `LinearSystem`'s default state, so a
+default context is seeded: the noise of sample k (the k-th update, at t = k·T, T the `sample_period`) is a pure
+function of (seed, k), the same seed gives the same readings, and the IMU's streams are independent of the
+gauges' (`flexdrake.sim.strain_gauges`) for the same seed. (Drake's `RandomSource` would need the caller to seed
+the simulator's context with `SetRandomContext`: its default state is seeded from a per-process construction
+counter, and pydrake 1.51 does not bind its `set_fixed_seed`.)
 
 **From noise density to a sample's σ.** A data sheet gives the noise density N (µg/√Hz, °/s/√Hz): the square root
 of the one-sided power spectral density of the white noise. An IMU sampled at period T whose output filter passes
@@ -31,14 +53,23 @@ import dataclasses as dc
 import math
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, Context, LeafSystem
+import scipy.sparse
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import (
+    AffineSystem,
+    Demultiplexer,
+    LinearSystem,
+    Multiplexer,
+    Saturation,
+    SparseMatrixGain,
+    WrapToSystem,
+)
 
 from flexdrake.core.checks import is_finite_real, is_real
 
-__all__ = ["G0", "ImuNoise", "ImuNoiseConfig", "imu_noise_problem"]
+__all__ = ["G0", "ImuNoise", "ImuNoiseConfig", "imu_noise_problem", "mrg32k3a_start_states"]
 
 _FloatOrList = list[float] | float  # list first: yaml_load_typed tries the union members in order
-_NOISE_BLOCK = 1024  # samples drawn at once (the noise stays a pure function of (seed, k))
 _STREAM = 0x1A0  # the IMU's seed-sequence key, so that its draws are independent of the gauges' for one seed
 G0 = 9.80665
 """Standard gravity (m/s²): 1 g, the unit of accelerometer data sheets."""
@@ -106,8 +137,31 @@ def imu_noise_problem(config: object, where: str = "ImuNoiseConfig") -> str | No
     return None
 
 
-class ImuNoise(LeafSystem):
-    """Adds an IMU's bias and white noise (`ImuNoiseConfig`) to ideal accelerometer and gyroscope readings.
+# L'Ecuyer's MRG32k3a (module docstring): x1,n = (A12 x1,n−2 + A13 x1,n−3) mod M1, x2,n = (A21 x2,n−1 + A23 x2,n−3)
+# mod M2, output u = ((x1,n − x2,n) mod M1) / (M1 + 1) (0 with probability 2e-10: then the −6 σ end knot).
+MRG32K3A_M1 = 4294967087.0
+MRG32K3A_M2 = 4294944443.0
+_A12, _A13, _A21, _A23 = 1403580.0, -810728.0, 527612.0, -1370589.0
+_PWL_SEGMENTS = 64  # segments of the piecewise-linear inverse normal CDF (module docstring)
+_PWL_Z = 6.0  # its range: z in [−6, 6] (|z| > 6 has probability 2e-9)
+
+
+def mrg32k3a_start_states(seed: int, streams: int) -> np.ndarray:
+    """(streams, 6) start states [x1,n−1, x1,n−2, x1,n−3, x2,n−1, x2,n−2, x2,n−3] of independent MRG32k3a streams,
+    drawn from (seed, the IMU's stream key): each component's three values in [0, m), not all zero."""
+    rng = np.random.default_rng([seed, _STREAM])
+    states = np.empty((streams, 6))
+    for j in range(streams):
+        for k, m in ((0, MRG32K3A_M1), (3, MRG32K3A_M2)):
+            x = np.zeros(3)
+            while not np.any(x):
+                x = rng.integers(0, int(m), size=3).astype(float)
+            states[j, k : k + 3] = x
+    return states
+
+
+class ImuNoise(Diagram):
+    """Adds an IMU's bias and white noise (`ImuNoiseConfig`) to ideal accelerometer and gyroscope readings, in C++.
 
     .. pydrake_system::
 
@@ -121,8 +175,18 @@ class ImuNoise(LeafSystem):
 
     Inputs: the ideal readings, each (3,) in the sensor frame: the specific force a − g (m/s², Drake's
     `Accelerometer`) and the angular velocity (rad/s, Drake's `Gyroscope`). Outputs: the same plus each sensor's
-    bias and the white noise of the sample interval that the context's time falls in (module docstring), computed
-    on demand (a consumer sampling at `sample_period`, such as `ClampMotionFromImu`, sees one draw per sample).
+    bias and white noise of σ = N·√(1/(2T)) per axis (module docstring), with direct feedthrough of the inputs.
+    The noise is held in discrete state: a fresh draw at every t = k·T (k = 0, 1, ...), so a consumer sampling at
+    T, such as `ClampMotionFromImu`, sees one draw per sample; a reader at the update instant t_k, before the
+    update, and any reader in (t_(k−1), t_k] see draw k (draw 0 from the default context on).
+
+    Inside: `generator` (`LinearSystem`, 36 states: six MRG32k3a streams) ⇄ `wrap` (`WrapToSystem`: the reductions
+    modulo m1, m2, the outputs z and their complements) → `replicate`, `clip` (the piecewise-linear inverse CDF's
+    segments) → `inputs` (`Multiplexer`, with the true readings) → `readings` (`AffineSystem`: y = u_true + bias +
+    σ ⊙ Φ⁻¹(u)) → `outputs` (`Demultiplexer`). Seven C++ systems and no Python, but not cheaper than the previous
+    Python system with two on-demand outputs: in a simulation loop each Drake primitive costs ~1.5 µs per sample,
+    about what a Python crossing costs, and the seven together ~ the two crossings (benchmarks/bench_imu_chain.py;
+    Drake's `RandomSource`, four systems and an unrestricted update, costs the same there).
     """
 
     def __init__(self, config: ImuNoiseConfig, *, sample_period: float) -> None:
@@ -136,29 +200,63 @@ class ImuNoise(LeafSystem):
         self._period = float(sample_period)
         self._seed = config.seed
         scale = math.sqrt(1.0 / (2.0 * self._period))
-        sigma = [
-            scale * _per_axis("", "", config.accelerometer_noise_density, non_negative=True),
-            scale * _per_axis("", "", config.gyroscope_noise_density, non_negative=True),
-        ]
-        bias = [
-            _per_axis("", "", config.accelerometer_bias, non_negative=False),
-            _per_axis("", "", config.gyroscope_bias, non_negative=False),
-        ]
-        self._sigma = np.concatenate(sigma)
-        self._bias = np.concatenate(bias)
-        self._block_index: int | None = None
-        self._block = np.zeros((0, 6))
-        inputs = [
-            self.DeclareVectorInputPort("specific_force_true", 3),
-            self.DeclareVectorInputPort("angular_velocity_true", 3),
-        ]
-        for i, name in enumerate(("specific_force", "angular_velocity")):
-            self.DeclareVectorOutputPort(
-                name,
-                3,
-                lambda context, output, i=i: self._calc(context, output, i, inputs[i]),
-                prerequisites_of_calc={self.time_ticket(), inputs[i].ticket()},
-            )
+        self._sigma = np.concatenate(
+            [
+                scale * _per_axis("", "", config.accelerometer_noise_density, non_negative=True),
+                scale * _per_axis("", "", config.gyroscope_noise_density, non_negative=True),
+            ]
+        )
+        self._bias = np.concatenate(
+            [
+                _per_axis("", "", config.accelerometer_bias, non_negative=False),
+                _per_axis("", "", config.gyroscope_bias, non_negative=False),
+            ]
+        )
+        builder = DiagramBuilder()
+        generator = builder.AddNamedSystem("generator", _mrg32k3a_generator(6, self._period))
+        generator.configure_default_state(mrg32k3a_start_states(self._seed, 6).ravel())
+        wrap = builder.AddNamedSystem("wrap", WrapToSystem(24))
+        for j in range(6):
+            wrap.set_interval(2 * j, 0.0, MRG32K3A_M1)
+            wrap.set_interval(2 * j + 1, 0.0, MRG32K3A_M2)
+            wrap.set_interval(12 + j, 0.0, MRG32K3A_M1)  # the output z = (x1 − x2) mod m1, an integer in [0, m1)
+            wrap.set_interval(18 + j, 0.0, MRG32K3A_M1)  # its complement (x2 − x1) mod m1 = m1 − z (z > 0)
+        builder.Connect(generator.get_output_port(), wrap.get_input_port())
+        builder.Connect(wrap.get_output_port(), generator.get_input_port())
+        # u = z / (m1 + 1) and its complement w = 1 − u = ((x2 − x1) mod m1 + 1) / (m1 + 1), each exact to its own
+        # rounding (so the steep tail segments of Φ⁻¹ multiply small, accurate numbers): Φ⁻¹(u) = F(u) − F(w), F
+        # the lower half of the piecewise-linear inverse CDF, F(v) = z_0 + Σ_i s_i (clip(v, v_i, v_(i+1)) − v_i) on
+        # the knots v_0 < ... < v_h = 1/2 (F = 0 from v = 1/2 on, so one of the two terms is always zero). The
+        # complement's "+ 1/(m1 + 1)" moves into its clip limits: clip(v' + c, a, b) − a = clip(v', a − c, b − c)
+        # − (a − c), so `replicate` is a plain sparse gain.
+        v_knots, slopes = _lower_half_pwl()
+        h, c = len(slopes), 1.0 / (MRG32K3A_M1 + 1.0)
+        rows, cols = np.arange(12 * h), np.empty(12 * h, dtype=int)
+        for j in range(6):
+            cols[2 * h * j : 2 * h * j + h] = 12 + j
+            cols[2 * h * j + h : 2 * h * (j + 1)] = 18 + j
+        pick = scipy.sparse.csc_matrix((np.full(12 * h, c), (rows, cols)), shape=(12 * h, 24))
+        replicate = builder.AddNamedSystem("replicate", SparseMatrixGain(pick))
+        builder.Connect(wrap.get_output_port(), replicate.get_input_port())
+        low = np.tile(np.concatenate([v_knots[:-1], v_knots[:-1] - c]), 6)
+        high = np.tile(np.concatenate([v_knots[1:], v_knots[1:] - c]), 6)
+        clip = builder.AddNamedSystem("clip", Saturation(low, high))
+        builder.Connect(replicate.get_output_port(), clip.get_input_port())
+        inputs = builder.AddNamedSystem("inputs", Multiplexer([3, 3, 12 * h]))
+        builder.Connect(clip.get_output_port(), inputs.get_input_port(2))
+        signed = np.concatenate([slopes, -slopes])[np.newaxis, :]
+        D = np.hstack([np.eye(6), np.kron(np.diag(self._sigma), signed)])
+        # F's constant z_0 − Σ s_i v_i enters both halves and cancels; the complement's shifted limits leave c Σ s_i.
+        y0 = self._bias - self._sigma * (c * float(np.sum(slopes)))
+        readings = builder.AddNamedSystem("readings", _stateless_affine(D, y0))  # y = u_true + bias + σ ⊙ Φ⁻¹(u)
+        builder.Connect(inputs.get_output_port(), readings.get_input_port())
+        outputs = builder.AddNamedSystem("outputs", Demultiplexer([3, 3]))
+        builder.Connect(readings.get_output_port(), outputs.get_input_port())
+        builder.ExportInput(inputs.get_input_port(0), "specific_force_true")
+        builder.ExportInput(inputs.get_input_port(1), "angular_velocity_true")
+        builder.ExportOutput(outputs.get_output_port(0), "specific_force")
+        builder.ExportOutput(outputs.get_output_port(1), "angular_velocity")
+        builder.BuildInto(self)
 
     @property
     def noise_stddev(self) -> np.ndarray:
@@ -170,21 +268,55 @@ class ImuNoise(LeafSystem):
         """The biases, in the order of `noise_stddev`, (6,)."""
         return self._bias.copy()
 
-    def sample_index(self, t: float) -> int:
-        """k of the sample interval [k·T, (k+1)·T) holding time t (a sample instant belongs to its own interval)."""
-        return max(0, math.floor(t / self._period + 1e-9))
+    @property
+    def sample_period(self) -> float:
+        """T (s): the noise draws a new sample at every t = k·T."""
+        return self._period
 
-    def _draws(self, k: int) -> np.ndarray:
-        """Standard-normal draws of sample k, (6,), a pure function of (seed, k)."""
-        block, row = divmod(k, _NOISE_BLOCK)
-        if block != self._block_index:
-            self._block = np.random.default_rng([self._seed, _STREAM, block]).standard_normal((_NOISE_BLOCK, 6))
-            self._block_index = block
-        return self._block[row]
 
-    def _calc(self, context: Context, output: BasicVector, i: int, port) -> None:
-        sl = slice(3 * i, 3 * i + 3)
-        value = port.Eval(context) + self._bias[sl]
-        if np.any(self._sigma[sl]):
-            value = value + self._sigma[sl] * self._draws(self.sample_index(context.get_time()))[sl]
-        output.SetFromVector(value)
+def _mrg32k3a_generator(streams: int, period: float) -> LinearSystem:
+    """The recurrences of `streams` MRG32k3a generators as a discrete LinearSystem (its wrap is outside, in a loop).
+
+    State per stream j (6): [x1,n−1, x1,n−2, x1,n−3, x2,n−1, x2,n−2, x2,n−3]. Output (4·streams): per stream the
+    unreduced combinations A12 x1,n−2 + A13 x1,n−3 and A21 x2,n−1 + A23 x2,n−3 (entries 2j, 2j + 1), then per stream
+    x1,n−1 − x2,n−1 (entry 2·streams + j), then its negative (entry 3·streams + j). Input: the wrapped output; its
+    first 2·streams entries, the new values [x1,n, x2,n], enter slots 0 and 3 at the update while the rest of the
+    state shifts by one."""
+    n, m = 6 * streams, 4 * streams
+    A, B, C = np.zeros((n, n)), np.zeros((n, m)), np.zeros((m, n))
+    for j in range(streams):
+        s = 6 * j
+        for c in (0, 3):  # each component: [new, x_n−1, x_n−2] <- [input, x_n−1, x_n−2]
+            B[s + c, 2 * j + c // 3] = 1.0
+            A[s + c + 1, s + c] = 1.0
+            A[s + c + 2, s + c + 1] = 1.0
+        C[2 * j, s + 1], C[2 * j, s + 2] = _A12, _A13
+        C[2 * j + 1, s + 3], C[2 * j + 1, s + 5] = _A21, _A23
+        C[2 * streams + j, s], C[2 * streams + j, s + 3] = 1.0, -1.0
+        C[3 * streams + j, s], C[3 * streams + j, s + 3] = -1.0, 1.0
+    return LinearSystem(A, B, C, np.zeros((m, m)), period)
+
+
+def _stateless_affine(D: np.ndarray, y0: np.ndarray) -> AffineSystem:
+    """y = D u + y0, no state (Drake's AffineSystem with zero states)."""
+    return AffineSystem(np.zeros((0, 0)), np.zeros((0, D.shape[1])), np.zeros(0), np.zeros((D.shape[0], 0)), D, y0)
+
+
+def _lower_half_pwl() -> tuple[np.ndarray, np.ndarray]:
+    """(v knots, slopes) of the lower half of the piecewise-linear inverse normal CDF: v_i = Φ(ζ_i) for ζ evenly
+    spaced on [−Z, 0] (half of `_PWL_SEGMENTS` segments), z_i = ζ_i / `pwl_normal_stddev()` (unit variance)."""
+    zeta = np.linspace(-_PWL_Z, 0.0, _PWL_SEGMENTS // 2 + 1)
+    v = np.array([0.5 * (1.0 + math.erf(x / math.sqrt(2.0))) for x in zeta])
+    v[-1] = 0.5
+    return v, np.diff(zeta / pwl_normal_stddev()) / np.diff(v)
+
+
+def pwl_normal_stddev() -> float:
+    """σ of the piecewise-linear inverse CDF's samples before its rescaling (z evenly spaced knots): each segment
+    [z_i, z_(i+1)] holds the normal's probability p_i, spread uniformly, so E[z²] = Σ p_i (z_i² + z_i z_(i+1) +
+    z_(i+1)²) / 3 (the clamped tails, probability 2e-9, at the end knots)."""
+    z = np.linspace(-_PWL_Z, _PWL_Z, _PWL_SEGMENTS + 1)
+    cdf = np.array([0.5 * (1.0 + math.erf(v / math.sqrt(2.0))) for v in z])
+    p = np.diff(cdf)
+    second = float(np.sum(p * (z[:-1] ** 2 + z[:-1] * z[1:] + z[1:] ** 2) / 3) + 2 * cdf[0] * _PWL_Z**2)
+    return math.sqrt(second)

@@ -248,6 +248,13 @@ IMPACT_WINDOW = 0.5
 `after_contact_*`) and which the steady metrics leave out."""
 
 
+REBOUND_TIME = 0.008
+"""s: separations from the surface shorter than this (two control periods; at most one 4 ms log sample) are the
+probe's own rebound at impact, not a controller's bounce: the probe's point contact (2e5 N/m with Hunt–Crossley
+dissipation 5 s/m) has a coefficient of restitution near 0.8 at 5 cm/s, so it leaves the surface for a few ms
+whatever the arm does, and a 500 Hz controller sees that for at most two periods. They are counted apart
+(`impact_rebounds`)."""
+
 IMPACT_SKIP = 0.02
 """s: the impact's first instants, left out of `after_impact_estimate_rms_N`: the gauges see a contact-force change
 only as the link responds (a quarter period of its first mode, ~20 ms), so no causal estimate can follow it there
@@ -273,7 +280,8 @@ def contact_metrics(scenario: Scenario, log: dict, *, effort_limits: np.ndarray 
       (the impact's first milliseconds, which no estimator fed by the gauges can follow, left out);
     - `impact_peak_N`: the largest true normal force in that window; `impact_overshoot_N`: its excess over the
       command's largest value there;
-    - `contact_losses`: times the contact is lost while pressing; `bounces` the same in the impact window;
+    - `contact_losses`: times the contact is lost while pressing, for `REBOUND_TIME` or longer; `bounces` the same
+      in the impact window; `impact_rebounds` the shorter separations there (the probe's own rebound);
     - `settling_time_s`: from first contact until the true normal force last leaves ±5 % of the command (before
       "release" or the command's next step);
     - `tangential_rms_error_mm`, `tangential_max_error_mm`: horizontal distance of the true tip from the desired
@@ -320,12 +328,21 @@ def contact_metrics(scenario: Scenario, log: dict, *, effort_limits: np.ndarray 
         None if not np.any(impact) else float(np.max(a["normal"][impact]) - np.max(a["commanded"][impact]))
     )
 
-    def losses(window: np.ndarray) -> int:
-        c = a["contact"][window]
-        return int(np.sum(c[:-1] & ~c[1:]))
+    def separations(window: np.ndarray) -> np.ndarray:
+        """Durations (s) of the runs without contact inside `window` that end in contact again (or at its end)."""
+        c, tw = a["contact"][window], t[window]
+        starts = np.nonzero(c[:-1] & ~c[1:])[0] + 1
+        durations = []
+        for k in starts:
+            back = np.nonzero(c[k:])[0]
+            durations.append((tw[k + back[0]] if back.size else tw[-1] + (tw[-1] - tw[-2])) - tw[k])
+        return np.asarray(durations)
 
-    out["contact_losses"] = losses(pressing) if first is not None else 0
-    out["bounces"] = losses(impact) if first is not None else 0
+    gaps = separations(pressing) if first is not None else np.zeros(0)
+    impact_gaps = separations(impact) if first is not None else np.zeros(0)
+    out["contact_losses"] = int(np.sum(gaps >= REBOUND_TIME))
+    out["bounces"] = int(np.sum(impact_gaps >= REBOUND_TIME))
+    out["impact_rebounds"] = int(np.sum(impact_gaps < REBOUND_TIME))
     settling = None
     if first is not None:  # within the first contact's command, before any later step of it
         later = [k for k in steps if t[k] > t[first] + IMPACT_WINDOW]

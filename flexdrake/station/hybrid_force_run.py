@@ -293,7 +293,7 @@ def build_controlled_diagram(
         "X_WCn_true": pose(station.GetOutputPort("truth.X_WCn")),
         "X_WCn_est": estimate("X_WCn", pose),
         "F_Cno_W_est": estimate("F_Cno_W", wrench),
-        "X_WT_desired": pose(schedule.GetOutputPort("X_WT_desired")),
+        "X_WT_desired": schedule.GetOutputPort("X_WT_desired_vector"),  # [p; R], made [xyz, rpy] by `simulate`
         "F_desired_T": schedule.GetOutputPort("F_desired_T"),
         "phase": schedule.GetOutputPort("phase"),
         "valid": station.GetOutputPort(f"{sensing}.valid"),
@@ -306,7 +306,7 @@ def build_controlled_diagram(
         ports["strains"] = station.GetOutputPort("gauges.strains")
         # The truth of the plant state flexdrake's estimate was computed from (`sampled_at_gauge_instants`).
         ports["X_WCn_true_at_gauges"] = sampled_at_gauge_instants(
-            builder, ports["X_WCn_true"], scenario.estimator.sample_period, log_period=LOG_PERIOD
+            builder, ports["X_WCn_true"], scenario.estimator.sample_period
         )
     if scenario.link.probe_radius is not None:
         ports["contact_force_W"] = station.GetOutputPort("truth.contact_force_W")
@@ -346,7 +346,7 @@ def simulate(
         fps=1.0 / scenario.visualization.publish_period,
         live=live,
     )
-    return pose_logs_as_xyz_rpy(collect_logs(loggers, simulator.get_context()), ("X_WCn_est",)), rtf
+    return pose_logs_as_xyz_rpy(collect_logs(loggers, simulator.get_context()), ("X_WCn_est", "X_WT_desired")), rtf
 
 
 def hybrid_force_metrics(scenario: Scenario, log: dict) -> dict:

@@ -208,7 +208,7 @@ def build_joint_space_diagram(
         ports["load_mass"] = station.GetOutputPort("loads.mass")
     # The truth of the plant state flexdrake's estimate was computed from (`sampled_at_gauge_instants`).
     ports["X_WCn_true_at_gauges"] = sampled_at_gauge_instants(
-        builder, ports["X_WCn_true"], scenario.estimator.sample_period, log_period=log_period
+        builder, ports["X_WCn_true"], scenario.estimator.sample_period
     )
     loggers = log_vector_ports(builder, ports, log_period)
     diagram = builder.Build()

@@ -211,20 +211,15 @@ def log_vector_ports(builder: DiagramBuilder, ports: dict[str, OutputPort], peri
     return {name: LogVectorOutput(port, builder, publish_period=period) for name, port in ports.items()}
 
 
-def sampled_at_gauge_instants(
-    builder: DiagramBuilder, port: OutputPort, period: float, *, log_period: float | None = None
-) -> OutputPort:
-    """`port` (a vector) sampled at the gauges' instants k·period from the plant state of that instant.
+def sampled_at_gauge_instants(builder: DiagramBuilder, port: OutputPort, period: float) -> OutputPort:
+    """`port` (a vector) sampled at the gauges' instants k·period, by a discrete hold of the sensor's own period.
 
-    Why: flexdrake's estimate at t_k is computed from the plant state x_k, before the plant's step at t_k; a logger
-    at t_k runs after the step and sees x_(k+1) (docs/simulation.md, "what is read at one instant"). The truth to
-    score the estimate by is the truth of x_k: a discrete hold samples it before the step, as the sensor does.
-    (Estimates computed on demand, the baselines', are scored against the truth read directly.) With `log_period`
-    a whole multiple of `period`, the hold samples at the log's instants only (every one a gauge instant), so the
-    truth is computed no more often than it is logged."""
-    steps = None if log_period is None else log_period / period
-    if steps is not None and steps >= 1.0 and abs(steps - round(steps)) < 1e-9:
-        period = log_period
+    Why: at an instant t_k Drake runs the publish events (the loggers) before the updates of t_k, so a logger at t_k
+    sees the plant state of t_k while flexdrake's estimate still holds what its update at the previous gauge
+    instant computed from the plant state of that instant (docs/simulation.md, "Update order at one instant"). A
+    hold updated at the same instants as the sensor shows, at t_k, the truth of that same earlier state: the truth
+    to score the estimate by. (Its period must be the sensor's: a slower hold would show an older state still.)
+    Estimates computed on demand, the baselines', are scored against the truth read directly."""
     hold = builder.AddSystem(InitializedZeroOrderHold(period, port.size()))
     builder.Connect(port, hold.get_input_port())
     return hold.get_output_port()

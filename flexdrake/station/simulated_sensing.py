@@ -104,7 +104,8 @@ def _add_clamp_motion(
     """The source of the clamp's motion that `estimator.inertia` names (None for "none"), its inputs connected but
     the IMU's `gravity_C0`. The IMU: Drake's `Accelerometer` and `Gyroscope` on the link's base body, with the sensor
     frame at {C0}, followed by `ImuNoise` (bias and white noise, sampled at the gauges' period) unless `imu` is None
-    or ideal."""
+    or ideal, the gyro pre-filter and `ClampMotionFromImu`: all Drake C++ systems, no Python per sample. The joints'
+    source is a Python LeafSystem (one update per sample: it needs the control plant's kinematics)."""
     if estimator.inertia == "joints":
         source = builder.AddNamedSystem(
             f"{name}_clamp_motion",

@@ -1,6 +1,6 @@
 """The clamp frame's motion [a_C0, ω, α] in {C0}, the body-force model's input (docs/math.md section 3.8).
 
-Two sources, each a discrete system sampling at the gauges' period and holding its output in state (served by C++):
+Two sources, each sampling at the gauges' period and holding its output (served by C++):
 
 - `ClampMotionFromJoints`: from the arm's joint state [q; v] through the arm-only control plant, for users without
   an IMU. The joint accelerations v̇ come from a finite difference of v between samples, low-passed with time
@@ -8,7 +8,20 @@ Two sources, each a discrete system sampling at the gauges' period and holding i
   more of the joints' measurement noise).
 - `ClampMotionFromImu`: from an IMU at the clamp, which measures the specific force m = a − g (Drake's
   `Accelerometer`: proper acceleration) and ω, both in {C0}: a_C0 = m + g_C0 with the gravity the estimator uses,
-  so that the body-force model's g − a_C0 = −m exactly; α by the same filtered difference of ω.
+  so that the body-force model's g − a_C0 = −m exactly; α by the same filtered difference of ω. A Diagram of three
+  Drake C++ primitives: no Python at all.
+
+`ClampMotionFromJoints` stays a Python LeafSystem (one periodic update per sample): its Jacobian and bias
+acceleration of C0 need the control plant's kinematics at the sampled (q, v), and no Drake C++ system computes a
+frame's spatial acceleration from given (q, v, v̇) (MultibodyPlant's acceleration ports are its own forward
+dynamics), so there is no C++ path for it.
+
+**Timing** (both sources). At each sample instant t_k = k·T the source samples its inputs (their values before
+the instant's discrete updates) and holds [a_C0, ω, α] of that sample until t_(k+1); the difference-based terms
+(α; for the joints also J v̇) are zero until the second sample, there being no earlier one to difference. A
+consumer updating at t_k (such as the fused sensor, whose unrestricted update comes before the discrete ones) reads
+the sample of t_(k−1): one sample period older than the strains. Before the first sample: `ClampMotionFromJoints`
+also samples at initialisation; `ClampMotionFromImu` outputs zeros (the arm at rest).
 
 The output vector, size 9: [a_C0 (m/s²), ω (rad/s), α (rad/s²)], all expressed in {C0}, as
 `FlexibleLinkEstimator`'s `clamp_motion` input and `LinkEstimator.estimate(..., clamp_motion=)` take it.
@@ -22,7 +35,8 @@ import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, JacobianWrtVariable
-from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder, DiscreteValues, LeafSystem
+from pydrake.systems.primitives import DiscreteDerivative, LinearSystem, Multiplexer
 
 __all__ = ["ClampMotionFromImu", "ClampMotionFromJoints"]
 
@@ -127,8 +141,8 @@ class ClampMotionFromJoints(LeafSystem):
         motion[6:] = R_C0W @ A[:3]
 
 
-class ClampMotionFromImu(LeafSystem):
-    """[a_C0, ω, α] of the clamp frame {C0}, in {C0}, from an IMU at the clamp.
+class ClampMotionFromImu(Diagram):
+    """[a_C0, ω, α] of the clamp frame {C0}, in {C0}, from an IMU at the clamp, in C++.
 
     .. pydrake_system::
 
@@ -142,26 +156,37 @@ class ClampMotionFromImu(LeafSystem):
 
     `specific_force` m = a − g at C0 (an accelerometer's proper acceleration, Drake's `Accelerometer`), and
     `angular_velocity` ω (a gyroscope, Drake's `Gyroscope`), both expressed in {C0}; `gravity_C0` the gravity the
-    estimator is given. Output: a_C0 = m + g_C0, ω, and α from the filtered difference of ω.
+    estimator is given. Output: a_C0 = m + g_C0 and ω of the last sample instant, and α, the difference of ω
+    between the last two samples divided by T, low-passed (first order, time constant τ: α_k = α_(k−1) +
+    γ (Δ_k − α_(k−1)), γ = 1 − exp(−T/τ)); the module docstring gives the timing. Before the first sample (at
+    initialisation, before the events of t = 0) the output is zero: Drake's discrete systems start from their
+    default state, and a zero a_C0, ω, α is the arm at rest.
+
+    Inside: `difference` (Drake's `DiscreteDerivative` of ω, period T, its initial transient suppressed: zero
+    until two samples), `inputs` (`Multiplexer`: [m; g_C0; ω; Δ]) and `motion`, a discrete `LinearSystem` of period
+    T whose state is [a_C0; ω; α_(k−1)]: at t_k it stores m + g_C0, ω and the filtered difference of the previous
+    sample; its output [a_C0; ω; (1 − γ) α_(k−1) + γ Δ_k] (the last through feedthrough of the difference, itself a
+    state) is α_k after the update of t_k, with no extra sample of delay.
     """
 
     def __init__(self, *, sample_period: float, filter_time_constant: float = 0.005) -> None:
         """Args: sample_period: the update period (s), the gauges'; filter_time_constant: τ (s) of the α low-pass."""
         super().__init__()
-        self._derivative = _FilteredDerivative(3, sample_period, filter_time_constant, "ClampMotionFromImu")
-        self._specific_force = self.DeclareVectorInputPort("specific_force", 3)
-        self._angular_velocity = self.DeclareVectorInputPort("angular_velocity", 3)
-        self._gravity = self.DeclareVectorInputPort("gravity_C0", 3)
-        self._filter = self.DeclareDiscreteState(self._derivative.initial_state())
-        self._motion = self.DeclareDiscreteState(9)
-        self.DeclareStateOutputPort("clamp_motion", self._motion)
-        self.DeclarePeriodicDiscreteUpdateEvent(sample_period, 0.0, self._update)
-        self.DeclareInitializationDiscreteUpdateEvent(self._update)
-
-    def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
-        omega = self._angular_velocity.Eval(context)
-        alpha = self._derivative.step(discrete_state.get_mutable_value(self._filter), omega)
-        motion = discrete_state.get_mutable_value(self._motion)
-        motion[:3] = self._specific_force.Eval(context) + self._gravity.Eval(context)
-        motion[3:6] = omega
-        motion[6:] = alpha
+        gain = _FilteredDerivative(3, sample_period, filter_time_constant, "ClampMotionFromImu").gain
+        builder = DiagramBuilder()
+        difference = builder.AddNamedSystem("difference", DiscreteDerivative(3, sample_period, True))
+        inputs = builder.AddNamedSystem("inputs", Multiplexer([3, 3, 3, 3]))
+        I, Z = np.eye(3), np.zeros((3, 3))
+        A = np.block([[Z, Z, Z], [Z, Z, Z], [Z, Z, (1 - gain) * I]])
+        B = np.block([[I, I, Z, Z], [Z, Z, I, Z], [Z, Z, Z, gain * I]])
+        C = np.block([[I, Z, Z], [Z, I, Z], [Z, Z, (1 - gain) * I]])
+        D = np.block([[Z, Z, Z, Z], [Z, Z, Z, Z], [Z, Z, Z, gain * I]])
+        motion = builder.AddNamedSystem("motion", LinearSystem(A, B, C, D, sample_period))
+        builder.Connect(difference.get_output_port(), inputs.get_input_port(3))
+        builder.Connect(inputs.get_output_port(), motion.get_input_port())
+        builder.ExportInput(inputs.get_input_port(0), "specific_force")
+        builder.ExportInput(inputs.get_input_port(1), "gravity_C0")
+        omega = builder.ExportInput(inputs.get_input_port(2), "angular_velocity")
+        builder.ConnectInput(omega, difference.get_input_port())
+        builder.ExportOutput(motion.get_output_port(), "clamp_motion")
+        builder.BuildInto(self)

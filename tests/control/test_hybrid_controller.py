@@ -33,6 +33,7 @@ PORTS_IN = [
     "X_WCn_vector",
     "F_Cno_W_vector",
     "J_WCn_vector",
+    "X_WT_desired_vector",
 ]
 
 
@@ -166,8 +167,8 @@ def test_joint_damping_acts_on_the_deviation_from_the_desired_motion(plant):
 
 
 def test_the_vector_inputs_equal_the_drake_typed_ones(plant):
-    """X_WCn_vector ([p; R row-major]), F_Cno_W_vector ([torque; force]) and J_WCn_vector (column-major), when
-    connected, stand for the Drake-typed inputs: the same torque, bit for bit."""
+    """X_WCn_vector ([p; R row-major]), F_Cno_W_vector ([torque; force]), J_WCn_vector (column-major) and
+    X_WT_desired_vector, when connected, stand for the Drake-typed inputs: the same torque, bit for bit."""
     rng = np.random.default_rng(3)
     X, J, _, _ = _kinematics(plant, Q0)
     X = RigidTransform(RollPitchYaw(0.01, -0.02, 0.03), [0.002, -0.001, 0.003]) @ X  # a deflected estimate
@@ -189,6 +190,10 @@ def test_the_vector_inputs_equal_the_drake_typed_ones(plant):
             )
             c.GetInputPort("F_Cno_W_vector").FixValue(context, F.get_coeffs())
             c.GetInputPort("J_WCn_vector").FixValue(context, J.ravel(order="F"))
+            c.GetInputPort("X_WT_desired").FixValue(context, RigidTransform())
+            c.GetInputPort("X_WT_desired_vector").FixValue(
+                context, np.concatenate([X_des.translation(), X_des.rotation().matrix().ravel()])
+            )
         torques.append(_step(c, context))
     np.testing.assert_array_equal(torques[1], torques[0])
 

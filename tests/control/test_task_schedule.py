@@ -1,4 +1,5 @@
-"""TaskSchedule / TaskScheduleSource: profiles, velocities, force ramps, validation."""
+"""TaskSchedule / TaskScheduleSource: profiles, velocities, force ramps, validation; the source's C++ trajectory
+against `TaskSchedule.evaluate` and `orientation`."""
 
 import numpy as np
 import pytest
@@ -58,7 +59,7 @@ def test_source_ports():
     context = src.CreateDefaultContext()
     context.SetTime(4.0)
     names = [src.get_output_port(i).get_name() for i in range(src.num_output_ports())]
-    assert names == ["X_WT_desired", "V_WT_desired", "F_desired_T", "force_selection", "phase"]
+    assert names == ["X_WT_desired", "V_WT_desired", "F_desired_T", "force_selection", "phase", "X_WT_desired_vector"]
     np.testing.assert_allclose(src.GetOutputPort("X_WT_desired").Eval(context).translation(), [0.2, 0.1, 1.0])
     np.testing.assert_allclose(src.GetOutputPort("V_WT_desired").Eval(context), [0, 0, 0, 0, 0.1, 0])
     assert src.GetOutputPort("phase").Eval(context)[0] == 2
@@ -126,3 +127,55 @@ def test_orientation_is_validated():
     bad = TaskSchedule(phases=[TaskPhase(name="pivot", rpy_WT=[0.0, 0.1])])
     with pytest.raises(ValueError, match=r"phases\[0\] \('pivot'\): rpy_WT=\[0.0, 0.1\]; expected 3 finite"):
         bad.validate()
+
+
+def _schedule_with_everything() -> TaskSchedule:
+    """Min-jerk and linear phases, ramps shorter than, equal to and absent from their phase, turns, a held phase."""
+    return TaskSchedule(
+        start_position=[0.4, -0.1, 0.6],
+        rpy_WT=[np.pi, 0.1, -0.3],
+        phases=[
+            TaskPhase(name="approach", duration=0.7, position=[0.45, 0.0, 0.5], rpy_WT=[np.pi, 0.0, 0.0]),
+            TaskPhase(name="press", duration=0.5, wrench_T=[0, 0, 0.2, 0, 0, -10.0], force_ramp=0.3,
+                      force_axes=[False] * 5 + [True]),
+            TaskPhase(name="slide", duration=1.1, position=[0.45, 0.3, 0.5], wrench_T=[0.1, 0, 0, 1.0, 0, -12.0],
+                      force_ramp=1.1, force_axes=[False] * 5 + [True], profile="linear"),
+            TaskPhase(name="pivot", duration=0.9, rpy_WT=[np.pi, 0.0, 0.35], wrench_T=[0, 0, 0, 0, 0, -12.0],
+                      force_axes=[True, False, False, False, False, True]),
+            TaskPhase(name="lift", duration=0.4, position=[0.45, 0.3, 0.6], profile="linear"),
+        ],
+    )  # fmt: skip
+
+
+def test_source_equals_the_schedule_at_every_instant():
+    """At the control instants k·2 ms (the controller's reads), between them (a logger's or any reader's time:
+    nothing is held), at the phase starts and past the end, every port equals `TaskSchedule.evaluate` /
+    `orientation` / `phase_at` to 1e-12 (the same polynomials, evaluated from coefficients in each segment's local
+    time in C++: round-off). Not compared: the last phase's end instant itself, where `evaluate`'s τ = (t − t0)/d
+    rounds to 1 − 1e-15 and keeps the last phase's velocity for that one instant, while the source is at rest."""
+    schedule = _schedule_with_everything()
+    source = TaskScheduleSource(schedule)
+    context = source.CreateDefaultContext()
+    names = ("X_WT_desired", "V_WT_desired", "F_desired_T", "force_selection", "phase", "X_WT_desired_vector")
+    ports = {name: source.GetOutputPort(name) for name in names}
+    rng = np.random.default_rng(3)
+    times = np.concatenate([np.arange(0, round(schedule.duration / 2e-3) + 250) * 2e-3, rng.uniform(0, 4.5, 300)])
+    times = np.concatenate([times, [schedule.phase_start(k) for k in range(5)], [schedule.duration + 1e-12]])
+    for t in times:
+        context.SetTime(t)
+        p, v, wrench, axes = schedule.evaluate(t)
+        R, w = schedule.orientation(t)
+        X = ports["X_WT_desired"].Eval(context)
+        np.testing.assert_allclose(X.translation(), p, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(X.rotation().matrix(), R.matrix(), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(ports["V_WT_desired"].Eval(context), np.concatenate([w, v]), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(ports["F_desired_T"].Eval(context), wrench, rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(ports["force_selection"].Eval(context), axes)
+        assert ports["phase"].Eval(context)[0] == schedule.phase_at(t)
+        np.testing.assert_allclose(
+            ports["X_WT_desired_vector"].Eval(context), np.concatenate([p, R.matrix().ravel()]), rtol=0, atol=1e-12
+        )
+    # The schedule really moves, turns and ramps (not a constant that would match trivially).
+    assert np.ptp([schedule.evaluate(t)[0][1] for t in times]) > 0.3
+    assert np.ptp([schedule.orientation(t)[1][2] for t in times]) > 0.5
+    assert np.ptp([schedule.evaluate(t)[2][5] for t in times]) > 10.0

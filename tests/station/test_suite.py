@@ -145,13 +145,14 @@ def _synthetic_log(scenario, t, normal, estimate, contact, commanded):
 
 
 def test_contact_metrics_on_a_known_log():
-    """Hand-made signals with known answers: contact at 1.0 s, an impact of 14 N for 50 ms, a bounce, then 10 N
+    """Hand-made signals with known answers: contact at 1.0 s, an impact of 14 N for 50 ms, a 20 ms bounce and a
+    4 ms rebound, then 10 N
     with a 0.1 N square wave (RMS 0.1) against a 10 N command, the estimate 0.2 N high; release at 3.0 s."""
     scenario = _scenario("")
     scenario.schedule = TaskSchedule(phases=[TaskPhase(name="press", duration=3.0),
                                              TaskPhase(name="release", duration=1.0)])  # fmt: skip
     t = np.arange(0.0, 4.0, 0.004)
-    contact = (t >= 1.0) & ~((t >= 1.1) & (t < 1.12))
+    contact = (t >= 1.0) & ~((t >= 1.1) & (t < 1.12)) & ~((t >= 1.3) & (t < 1.304))  # a bounce, a rebound
     normal = np.where(contact, 10.0 + 0.1 * np.sign(np.sin(2 * np.pi * 5 * t)), 0.0)
     normal[(t >= 1.0) & (t < 1.05)] = 14.0
     estimate = normal + 0.2
@@ -161,7 +162,8 @@ def test_contact_metrics_on_a_known_log():
     assert m["first_contact_time_s"] == pytest.approx(1.0)
     assert m["impact_peak_N"] == pytest.approx(14.0)
     assert m["impact_overshoot_N"] == pytest.approx(4.0)
-    assert m["bounces"] == 1 and m["contact_losses"] == 1
+    assert m["bounces"] == 1 and m["contact_losses"] == 1  # the 20 ms separation
+    assert m["impact_rebounds"] == 1  # the 4 ms one: shorter than REBOUND_TIME
     assert m["force_rms_error_N"] == pytest.approx(0.1, rel=1e-6)  # steady: 1.5 s to 3.0 s
     assert m["estimate_vs_true_rms_N"] == pytest.approx(0.2, rel=1e-9)
     assert m["precontact_phantom_max_N"] == pytest.approx(0.3)

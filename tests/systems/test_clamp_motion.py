@@ -1,12 +1,15 @@
 """The clamp motion sources against an independent truth: the clamp frame's pose differentiated numerically along
-an analytic joint trajectory (joints source), and an analytic gyroscope/accelerometer signal (IMU source)."""
+an analytic joint trajectory (joints source), and an analytic gyroscope/accelerometer signal (IMU source); the C++
+IMU source against the per-sample Python LeafSystem it replaced."""
+
+import math
 
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import ConstantVectorSource
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from flexdrake.sim.models import UR5E_HOME_Q
 from flexdrake.systems.clamp_motion import ClampMotionFromImu, ClampMotionFromJoints
@@ -108,3 +111,74 @@ def test_bad_arguments_are_refused(ur5e):
         ClampMotionFromImu(sample_period=1e-3, filter_time_constant=-1.0)
     with pytest.raises(ValueError, match=r"sample_period=0.0; expected a positive time"):
         ClampMotionFromJoints(ur5e, flange_frame=ur5e.GetFrameByName("flange"), X_FC0=X_FC0, sample_period=0.0)
+
+
+class _PythonClampMotionFromImu(LeafSystem):
+    """The Python LeafSystem that `ClampMotionFromImu` replaced (flexdrake before the C++ Diagram), verbatim in its
+    arithmetic: one periodic discrete update per sample and one at initialisation, the output held in state."""
+
+    def __init__(self, *, sample_period: float, filter_time_constant: float) -> None:
+        super().__init__()
+        self._period = sample_period
+        self._gain = 1.0 if filter_time_constant == 0 else 1.0 - math.exp(-sample_period / filter_time_constant)
+        self._m = self.DeclareVectorInputPort("specific_force", 3)
+        self._w = self.DeclareVectorInputPort("angular_velocity", 3)
+        self._g = self.DeclareVectorInputPort("gravity_C0", 3)
+        self._filter = self.DeclareDiscreteState(7)  # [previous ω, filtered derivative, started]
+        self._motion = self.DeclareDiscreteState(9)
+        self.DeclareStateOutputPort("clamp_motion", self._motion)
+        self.DeclarePeriodicDiscreteUpdateEvent(sample_period, 0.0, self._update)
+        self.DeclareInitializationDiscreteUpdateEvent(self._update)
+
+    def _update(self, context, discrete_state) -> None:
+        omega = self._w.Eval(context)
+        state = discrete_state.get_mutable_value(self._filter)
+        previous, derivative = state[:3], state[3:6]
+        if state[6] > 0.5:
+            derivative += self._gain * ((omega - previous) / self._period - derivative)
+        state[6] = 1.0
+        previous[:] = omega
+        motion = discrete_state.get_mutable_value(self._motion)
+        motion[:3] = self._m.Eval(context) + self._g.Eval(context)
+        motion[3:6] = omega
+        motion[6:] = derivative
+
+
+@pytest.mark.parametrize("tau", [5e-3, 0.0])
+def test_imu_source_equals_the_python_system_it_replaced(tau):
+    """Both on the same smooth, time-varying m, ω and g (sinusoids at 0.5–3 Hz, sampled at 500 Hz), logged every
+    1 ms for 1 s: equal to 1e-12 of the output's scale (the same arithmetic in another order: (1 − γ)α + γΔ
+    against α + γ(Δ − α)) from the sample of t = 0 on. Before it, at initialisation, the Python system had sampled
+    its inputs already; the Diagram outputs zeros (the documented difference)."""
+    period = 2e-3
+
+    class _Signals(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            w = 2 * np.pi * np.array([0.5, 1.3, 3.0])
+            self.DeclareVectorOutputPort(
+                "m", 3, lambda c, o: o.SetFromVector(4 * np.sin(w * c.get_time()) + [0, 0, 9.8])
+            )
+            self.DeclareVectorOutputPort("w", 3, lambda c, o: o.SetFromVector(2 * np.cos(w * c.get_time() + 0.3)))
+            self.DeclareVectorOutputPort("g", 3, lambda c, o: o.SetFromVector([0.1 * np.sin(c.get_time()), 0, -9.81]))
+
+    builder = DiagramBuilder()
+    signals = builder.AddSystem(_Signals())
+    systems = [
+        builder.AddSystem(ClampMotionFromImu(sample_period=period, filter_time_constant=tau)),
+        builder.AddSystem(_PythonClampMotionFromImu(sample_period=period, filter_time_constant=tau)),
+    ]
+    logs = []
+    for system in systems:
+        for port, signal in (("specific_force", "m"), ("angular_velocity", "w"), ("gravity_C0", "g")):
+            builder.Connect(signals.GetOutputPort(signal), system.GetInputPort(port))
+        logs.append(LogVectorOutput(system.GetOutputPort("clamp_motion"), builder, 1e-3))
+    simulator = Simulator(builder.Build())
+    simulator.AdvanceTo(1.0)
+    new, old = (log.FindLog(simulator.get_context()) for log in logs)
+    assert new.sample_times()[0] == 0.0  # the initialisation publish: zeros against the Python system's sample
+    np.testing.assert_array_equal(new.data()[:, 0], 0.0)
+    assert np.abs(old.data()[:, 0]).max() > 1.0
+    scale = np.abs(old.data()).max()
+    np.testing.assert_allclose(new.data()[:, 1:], old.data()[:, 1:], rtol=0, atol=1e-12 * scale)
+    assert np.abs(old.data()[6:, 2:]).max() > 1.0  # α is exercised, not zero

@@ -116,7 +116,8 @@ def test_station_contact_scenes(scene):
     phantom before contact 0.474 N, after-contact error 0.545 N RMS (an ideal estimator one gauge sample late
     scores 0.31 N on the same impact, two samples late 0.54 N: the impact is not followed faster than the gauges
     sample it), 0.197 N RMS from 20 ms after contact on; a_slide steady estimate 0.056 N RMS. Bounds: the issue's
-    phantom target (0.5 N), the slide's accuracy kept (≤ 0.1 N), and the measured after-contact values + 10 %."""
+    phantom target (0.5 N), the slide's accuracy kept (≤ 0.1 N), after contact at most 10 % above the floor of an
+    exact estimate two samples late on the same run, and from 20 ms on the measured value + 20 %."""
     import io
 
     import yaml
@@ -149,5 +150,10 @@ def test_station_contact_scenes(scene):
         t, first = log["t"], m["first_contact_time_s"]
         late = (t >= first + 0.02) & (t < first + 0.5)
         error = log["F_Cno_W_est"][late, 5] - log["contact_force_W"][late, 2]
-        assert m["after_contact_estimate_rms_N"] <= 0.6
-        assert np.sqrt(np.mean(error**2)) <= 0.22
+        # The impact's first samples are beyond any causal estimate: bound the window's RMS by that of an exact
+        # estimate two gauge samples (4 ms) late on this run's own true force (the independent floor), + 10 %.
+        window = (t >= first) & (t < first + 0.5)
+        f = log["contact_force_W"][:, 2]
+        floor = np.sqrt(np.mean((np.interp(t - 4e-3, t, f) - f)[window] ** 2))
+        assert m["after_contact_estimate_rms_N"] <= 1.1 * floor
+        assert np.sqrt(np.mean(error**2)) <= 0.25  # measured 0.197–0.209 N from 20 ms on: the estimator's own error

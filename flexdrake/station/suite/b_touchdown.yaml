@@ -2,7 +2,9 @@
 description: >
   The probe is driven straight down at 5 cm/s in position control to where the controller believes it touches
   the table, then force control takes over at 10 N at once. A controller that does not see the link's 2.5 mm sag
-  (the rigid-link baseline) hits early, at speed, and keeps pushing in position control: impact and bounces.
+  (the rigid-link baseline) hits early, at speed, and keeps pushing in position control. A bounce is a separation
+  of 8 ms or more; the probe's own rebound at impact (a few ms, restitution ~0.8 at 5 cm/s, whatever the arm
+  does) is reported apart as impact_rebounds.
 task: touchdown
 thresholds:
   impact_overshoot_N: {max: 10.0}
