@@ -262,7 +262,9 @@ def build_controlled_diagram(
     ("flexdrake" or "baseline") + schedule + loggers."""
     builder = DiagramBuilder()
     # The station builds only the sensing this run reads (the baseline run does not pay for flexdrake's chain).
-    station = builder.AddNamedSystem("station", MakeFlexibleArmStation(scenario, meshcat, estimates=sensing))
+    # (A recording draws flexdrake's estimate, ghost and arrow, so a recorded baseline run builds both sensings.)
+    estimates = sensing if meshcat is None else "both"
+    station = builder.AddNamedSystem("station", MakeFlexibleArmStation(scenario, meshcat, estimates=estimates))
     control_plant = MakeControlPlant(scenario)
     factory = make_reference_controller if controller_factory is None else controller_factory
     controller = factory(controller_setup(scenario, control_plant))
@@ -461,7 +463,15 @@ def recording_overlay(scenario: Scenario, log: dict, sensing: str) -> RecordingO
         legend=scene_legend(scenario),
         readouts=readouts,
         phases=phase_descriptions(scenario),
-        notes=[
+        notes=(
+            [
+                "The controller ran on the baseline's estimates (rigid link + wrist F/T); the ghost and the arrow are "
+                "flexdrake's estimate, computed alongside for the picture."
+            ]
+            if sensing == "baseline"
+            else []
+        )
+        + [
             "The arrow is the estimate (the table's push on the link, with the friction); the numbers are the "
             "normal (z) components. The estimator is static: it reads the strains as loads at rest, so at "
             "touch-down it shows the link ringing rather than the impact."

@@ -169,7 +169,9 @@ class DynamicLinkEstimator(LeafSystem):
         self.DeclareAbstractOutputPort(
             "shape_C0",
             lambda: AbstractValue.Make([RigidTransform()] * shape.size),
-            lambda context, out: out.set_value(shape_poses(self._core, self._sample.Eval(context).held, shape)),
+            lambda context, out: out.set_value(
+                shape_poses(self._core, self._sample.Eval(context).held[: _STRAINS + num_channels], shape)
+            ),
             prerequisites_of_calc=sample,
         )
         self.DeclareVectorOutputPort(
@@ -198,6 +200,11 @@ class DynamicLinkEstimator(LeafSystem):
     @property
     def link(self) -> FlexibleLinkParams:
         return self._link
+
+    @property
+    def shape_arc_lengths(self) -> np.ndarray:
+        """Arc lengths of the `shape_C0` poses (m), shape (S,)."""
+        return self._shape_s.copy()
 
     def _calc_sample(self, context: Context, value: AbstractValue) -> None:
         strains = self._strains.Eval(context)

@@ -157,3 +157,33 @@ def test_station_contact_scenes(scene):
         floor = np.sqrt(np.mean((np.interp(t - 4e-3, t, f) - f)[window] ** 2))
         assert m["after_contact_estimate_rms_N"] <= 1.1 * floor
         assert np.sqrt(np.mean(error**2)) <= 0.25  # measured 0.197–0.209 N from 20 ms on: the estimator's own error
+
+
+def test_the_shape_output_is_the_static_estimates_shape():
+    """`shape_C0` (what the recording's ghost draws) of the modal estimator is the link's shape from the held
+    strains, as `FlexibleLinkEstimator` computes it (the same core): equal to 1e-12."""
+    from pydrake.systems.analysis import Simulator
+
+    from flexdrake.core.estimator_config import EstimatorConfig
+    from flexdrake.core.params import FlexibleLinkParams
+    from flexdrake.systems.dynamic_link_estimator import DynamicLinkEstimator
+    from flexdrake.systems.link_estimator import FlexibleLinkEstimator
+
+    link = FlexibleLinkParams.paper_link()
+    config = EstimatorConfig(selfweight="model", dynamics="modal", sample_period=1e-3)
+    # A bend of the paper's order (a few hundred µε, falling towards the tip), seeded.
+    s_j = np.asarray(link.gauge_positions)
+    strains = np.zeros((link.num_stations, 3))
+    strains[:, 2] = 4e-4 * (1.0 - s_j / link.length) + np.random.default_rng(5).normal(0.0, 1e-6, link.num_stations)
+    g_C0 = np.array([0.0, -9.81, 0.0])
+    shapes = []
+    for system in (DynamicLinkEstimator(link, config=config), FlexibleLinkEstimator(link, config=config)):
+        context = system.CreateDefaultContext()
+        system.GetInputPort("strains").FixValue(context, strains.ravel())
+        system.GetInputPort("gravity_C0").FixValue(context, g_C0)
+        simulator = Simulator(system, context)
+        simulator.AdvanceTo(3e-3)
+        shapes.append(system.GetOutputPort("shape_C0").Eval(simulator.get_context()))
+    assert len(shapes[0]) == len(shapes[1])
+    for a, b in zip(*shapes, strict=True):
+        np.testing.assert_allclose(a.GetAsMatrix34(), b.GetAsMatrix34(), atol=1e-12)
