@@ -19,8 +19,14 @@ estimated contact force and hands the controller a task frame turned onto it:
 - position: the desired origin is moved along the schedule's z axis onto the tangent plane through the estimated
   endpoint (a level path drawn over the surface), and the desired velocity along the same axis into that plane.
 
-When T's z is not force-controlled, the press is below `min_normal_force`, or the estimate is invalid, n̂ relaxes
-back to (or holds) the schedule's axis, so free-space motion is the schedule's own. Latency: n̂ is the low-passed
+While T's z is force-controlled, n̂ is held when the press is below `min_normal_force`, the tip slower than
+`min_speed`, or the estimate invalid. When T's z is position-controlled (the approach, the lift) the schedule's
+position and velocity pass unchanged and n̂ relaxes back to the schedule's axis (the orientation target with it), so
+free-space motion is the schedule's own.
+
+Limits: the normal is estimated across the link's axis only (the axial force is not observed), so a surface that
+tilts along the link (a slope climbed by sliding along the link's axis) is not followed; and a slide along the
+link gives no tangent across it, so n̂ is held there. Latency: n̂ is the low-passed
 estimate, `filter_time_constant` behind (0.5 s by default) on top of the sensing's own latency: the follower suits
 surfaces whose normal turns slowly along the path (the suite's incline and 0.4 m cylinder at 4 cm/s), not edges.
 """
@@ -157,20 +163,19 @@ class ContourFollower(LeafSystem):
         v_tip = v_tip + self._alpha_v * (v_now - v_tip)
         state.set_value(self._v_tip, v_tip)
         target = z  # not pressing: back to the schedule's axis
-        if self._selection.Eval(context)[5] > 0.5 and self._valid.Eval(context)[0] > 0.5:
-            target = n  # hold, unless the press and the motion tell the normal
+        if self._selection.Eval(context)[5] > 0.5:
+            target = n  # pressing: hold (also while the estimate is invalid), unless the press and motion tell it
             speed = float(np.linalg.norm(v_tip))
-            if speed >= cfg.min_speed:  # at rest a slope and friction tilt the force alike
-                t = v_tip / speed
+            if self._valid.Eval(context)[0] > 0.5 and speed >= cfg.min_speed:  # at rest: slope and friction alike
                 f = self._F.Eval(context).translational()
                 axis = self._X_WCn.Eval(context).rotation().col(0)
                 f = f - (f @ axis) * axis  # the poorly observed axial component
-                t = t - (t @ axis) * axis
-                if np.linalg.norm(t) > 1e-9:
+                t = v_tip - (v_tip @ axis) * axis  # the motion across the link's axis
+                if np.linalg.norm(t) >= 0.5 * speed:  # else (a slide along the link) t is the loop's jitter
                     t = t / np.linalg.norm(t)
-                f = f - (f @ t) * t  # friction acts along the motion, which is tangent to the surface
-                if np.linalg.norm(f) >= cfg.min_normal_force:
-                    target = self._limited(f / np.linalg.norm(f), z)
+                    f = f - (f @ t) * t  # friction acts along the motion, which is tangent to the surface
+                    if np.linalg.norm(f) >= cfg.min_normal_force:
+                        target = self._limited(f / np.linalg.norm(f), z)
         n = n + self._alpha * (target - n)
         state.set_value(self._n, n / np.linalg.norm(n))
 
@@ -189,10 +194,14 @@ class ContourFollower(LeafSystem):
         z = X_des.rotation().col(2)
         if n @ z > 1.0 - 1e-12:
             return X_des, V_des
+        R = _tilt(z, n) @ X_des.rotation()
+        if self._selection.Eval(context)[5] <= 0.5:
+            # T's z is position-controlled (e.g. the lift after a release): the schedule's motion as it is, only
+            # the orientation still turned while n̂ relaxes back (no jump of the orientation target).
+            return RigidTransform(R, X_des.translation()), V_des
         p_tip = self._X_WCn.Eval(context).translation()
         p_des = X_des.translation()
         # Along the schedule's axis z onto the tangent plane through the estimated endpoint.
         p = p_des + ((p_tip - p_des) @ n) / (z @ n) * z
         v = V_des[3:] - (V_des[3:] @ n) / (z @ n) * z
-        R = _tilt(z, n) @ X_des.rotation()
         return RigidTransform(R, p), np.concatenate([V_des[:3], v])

@@ -145,8 +145,9 @@ def load_controller_factory(spec: str) -> ControllerFactory:
         raise ValueError(f"--controller={spec!r}; expected MODULE:FACTORY, e.g. mypkg.mycontrol:make_controller")
     try:
         module = importlib.import_module(module_name)
-    except ImportError as e:
-        raise ValueError(f"--controller={spec!r}: cannot import module {module_name!r}: {e}") from None
+    except Exception as e:  # ImportError, or the module's own error (a SyntaxError, ...): one line, not a traceback
+        detail = f"{type(e).__name__}: {' '.join(str(e).split())}"
+        raise ValueError(f"--controller={spec!r}: cannot import module {module_name!r}: {detail}") from None
     factory = module
     for part in attribute.split("."):
         if not hasattr(factory, part):

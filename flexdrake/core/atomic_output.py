@@ -40,6 +40,7 @@ __all__ = [
     "OutputError",
     "atomic_folder",
     "atomic_text_output",
+    "check_result_folder",
     "default_mode",
     "folder_name_problem",
 ]
@@ -53,6 +54,33 @@ FOLDER_NAME_RULE = (
 
 class OutputError(OSError):
     """An output that cannot be written; the message (one line) names the caller's path."""
+
+
+def check_result_folder(target: str | os.PathLike, *, marker: str, option: str = "-o") -> None:
+    """Raises ValueError (one line, naming `option` and the path) unless `target` may receive a result folder that
+    `atomic_folder` will put in place: absent, an empty folder, or a previous result of the same kind (it holds the
+    file `marker`, e.g. "sweep.json"); not a symbolic link, not the working folder or one of its parents; and its
+    parent can be created and written. Call it before the work and again just before the swap: the only folder a
+    command replaces is its own earlier output."""
+    target = Path(target)
+    where = f"{option} {str(target)!r}"
+    if target.is_symlink() or (target.exists() and not target.is_dir()):
+        raise ValueError(f"{where}: exists and is not a folder (or is a link); refusing to replace it")
+    resolved = target.resolve()
+    cwd = Path.cwd().resolve()
+    if resolved == cwd or resolved in cwd.parents:
+        raise ValueError(f"{where}: is the working folder or one of its parents; expected a folder for the results")
+    if target.is_dir() and any(target.iterdir()) and not (target / marker).is_file():
+        raise ValueError(
+            f"{where}: holds files and no {marker}, so it is not a previous result; expected a new folder (or a "
+            "previous result of this command, which is replaced)"
+        )
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ValueError(f"{where}: cannot create its parent folder ({_reason(e)})") from None
+    if not os.access(target.parent, os.W_OK | os.X_OK):
+        raise ValueError(f"{where}: its parent folder {str(target.parent)!r} is not writable")
 
 
 def folder_name_problem(name: object) -> str | None:

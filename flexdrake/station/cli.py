@@ -2,8 +2,8 @@
 delegated to `flexdrake.core.cli` (the core's command line, no pydrake).
 
     flexdrake sweep SWEEP.yaml [-o OUT] [--workers N] [--address ADDR] [--quiet]
-    flexdrake suite [--controller MODULE:FACTORY] [--sensing flexdrake|baseline] [--scenarios NAMES] [-o OUT]
-                    [--workers N] [--address ADDR] [--no-recording] [--quiet]
+    flexdrake suite [--controller MODULE:FACTORY] [--sensing flexdrake|baseline] [--scenarios NAMES] [--suite DIR]
+                    [-o OUT] [--workers N] [--address ADDR] [--no-recording] [--quiet]
 """
 
 from __future__ import annotations

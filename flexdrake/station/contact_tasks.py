@@ -87,6 +87,17 @@ def _check_surface(scenario: Scenario) -> None:
     if not scenario.table.enabled:
         raise ValueError(f"{where}: table.enabled=False; the contact task needs the table")
     R_WS = _surface_pose(scenario).rotation().matrix()
+    if scenario.table.shape == "cylinder" and abs(R_WS[2, 2] - 1.0) > 1e-9:
+        raise ValueError(
+            f"{where}: table.shape='cylinder' with table.X_WT.rotation tilting its z axis; expected the cylinder's "
+            "axis level (a rotation about world z only)"
+        )
+    if R_WS[2, 2] < 0.5:
+        tilt = np.degrees(np.arccos(np.clip(R_WS[2, 2], -1.0, 1.0)))
+        raise ValueError(
+            f"{where}: table.X_WT.rotation tilts the surface by {tilt:.1f}°; expected at most 60° from level (the "
+            "task presses from above)"
+        )
     level = scenario.table.shape == "box" and np.abs(R_WS[:, 2] - [0.0, 0.0, 1.0]).max() <= 1e-12
     if not level and not scenario.contour.enabled:
         rpy_deg = np.degrees(RollPitchYaw(_surface_pose(scenario).rotation()).vector()).round(6).tolist()
@@ -99,6 +110,26 @@ def _check_surface(scenario: Scenario) -> None:
             f"{where}: {what} and contour.enabled=False; the task presses along world z: set contour.enabled: true "
             "to follow the surface"
         )
+
+
+_POSITIVE_EXTRA = ("slide_distance", "slide_speed", "touchdown_speed", "touchdown_height", "hold_time", "pivot_time",
+                   "force_setpoint")  # fmt: skip
+"""`extra` keys that must be > 0 (distances, speeds and times divide or set a phase's length)."""
+
+
+def _check_extra(scenario: Scenario, task: str) -> None:
+    """Raises ValueError naming the first `extra` key the task does not read, or whose value it cannot use."""
+    where = f"scenario {scenario.name!r}"
+    unknown = sorted(set(scenario.extra) - set(TASK_EXTRA_KEYS[task]))
+    if unknown:
+        raise ValueError(
+            f"{where}: extra has unknown key(s) {unknown}; task {task!r} reads {list(TASK_EXTRA_KEYS[task])}"
+        )
+    for key, value in scenario.extra.items():
+        if key in _POSITIVE_EXTRA and not value > 0:
+            raise ValueError(f"{where}: extra.{key}={value!r}; expected a positive number")
+        if key in ("press_ramp", "approach_height") and not value >= 0:
+            raise ValueError(f"{where}: extra.{key}={value!r}; expected a non-negative number")
 
 
 def _start(scenario: Scenario) -> tuple[list[float], list[float], float]:
@@ -213,6 +244,7 @@ def contact_schedule(scenario: Scenario, task: str = "slide") -> Scenario:
     if task not in TASKS:
         raise ValueError(f"scenario {scenario.name!r}: task={task!r}; expected one of {sorted(TASKS)}")
     _check_surface(scenario)
+    _check_extra(scenario, task)
     if scenario.schedule.phases:
         return scenario
     p0, _, _ = _start(scenario)
@@ -243,6 +275,17 @@ def contact_arrays(scenario: Scenario, log: dict) -> dict[str, np.ndarray]:
     }
 
 
+METRICS = (
+    "first_contact_time_s", "precontact_phantom_max_N", "pressing_samples", "force_rms_error_N", "force_max_error_N",
+    "estimate_vs_true_rms_N", "estimate_vs_true_max_N", "estimate_vs_true_vector_rms_N",
+    "estimate_vs_true_max_while_valid_N", "after_contact_estimate_rms_N", "after_contact_estimate_max_N",
+    "after_impact_estimate_rms_N", "impact_peak_N", "impact_overshoot_N", "contact_losses", "bounces",
+    "impact_rebounds", "settling_time_s", "tangential_rms_error_mm", "tangential_max_error_mm",
+    "effort_saturation_fraction", "estimate_valid_fraction",
+)  # fmt: skip
+"""The names `contact_metrics` returns (a suite's thresholds and limits must name these, or a run's
+`real_time_factor`, `wall_time_s`)."""
+
 IMPACT_WINDOW = 0.5
 """s: the window after first contact (and after a step of the command) in which the impact is scored (`impact_*`,
 `after_contact_*`) and which the steady metrics leave out."""
@@ -258,7 +301,8 @@ whatever the arm does, and a 500 Hz controller sees that for at most two periods
 IMPACT_SKIP = 0.02
 """s: the impact's first instants, left out of `after_impact_estimate_rms_N`: the gauges see a contact-force change
 only as the link responds (a quarter period of its first mode, ~20 ms), so no causal estimate can follow it there
-(docs/math.md section 3.9: an exact estimate two gauge samples late already scores 0.54 N RMS over the window)."""
+(docs/math.md section 3.9: an exact estimate two gauge samples late already scores 0.54 N RMS over the window on
+1 ms samples, 0.9 N on the suite's 4 ms log samples)."""
 
 
 def contact_metrics(scenario: Scenario, log: dict, *, effort_limits: np.ndarray | None = None) -> dict:
@@ -339,17 +383,26 @@ def contact_metrics(scenario: Scenario, log: dict, *, effort_limits: np.ndarray 
         return np.asarray(durations)
 
     gaps = separations(pressing) if first is not None else np.zeros(0)
-    impact_gaps = separations(impact) if first is not None else np.zeros(0)
-    out["contact_losses"] = int(np.sum(gaps >= REBOUND_TIME))
-    out["bounces"] = int(np.sum(impact_gaps >= REBOUND_TIME))
-    out["impact_rebounds"] = int(np.sum(impact_gaps < REBOUND_TIME))
+    # The impact window's separations, each measured to its end (not cut at the window's end).
+    impact_gaps = np.zeros(0)
+    if first is not None:
+        c, tp = a["contact"][pressing], t[pressing]
+        starts = np.nonzero(c[:-1] & ~c[1:])[0] + 1
+        impact_gaps = gaps[tp[starts] < t[first] + IMPACT_WINDOW] if starts.size == gaps.size else gaps
+    rebound = REBOUND_TIME - 1e-6  # the durations are sums of log periods: not exact in binary
+    out["contact_losses"] = int(np.sum(gaps >= rebound))
+    out["bounces"] = int(np.sum(impact_gaps >= rebound))
+    out["impact_rebounds"] = int(np.sum(impact_gaps < rebound))
     settling = None
     if first is not None:  # within the first contact's command, before any later step of it
         later = [k for k in steps if t[k] > t[first] + IMPACT_WINDOW]
         until = t[later[0]] if later else t_end
-        window = pressing & (t < until)
-        outside = np.nonzero(window & (np.abs(err) > 0.05 * np.maximum(np.abs(a["commanded"]), 1e-9)))[0]
-        settling = float(t[outside[-1]] - t[first]) if outside.size else 0.0
+        window = pressing & (t < until) & (np.abs(a["commanded"]) > 1e-9)
+        outside = window & (np.abs(err) > 0.05 * np.abs(a["commanded"]))
+        inside = np.nonzero(window)[0]
+        if inside.size and not outside[inside[-1]]:  # settled by the window's end (else: None, which fails)
+            last = np.nonzero(outside)[0]
+            settling = float(t[last[-1]] - t[first]) if last.size else 0.0
     out["settling_time_s"] = settling
     tangential = 1e3 * np.linalg.norm(log["X_WCn_true"][:, :2] - log["X_WT_desired"][:, :2], axis=1)
     out["tangential_rms_error_mm"] = _rms(tangential[pressing])

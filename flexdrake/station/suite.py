@@ -35,7 +35,7 @@ from pathlib import Path
 
 import yaml
 
-from flexdrake.core.atomic_output import atomic_folder
+from flexdrake.core.atomic_output import atomic_folder, check_result_folder
 from flexdrake.station.sweep import failed_result, run_tasks_on_ray
 
 __all__ = ["SUITE_DIR", "SuiteEntry", "load_suite", "run_suite", "score", "suite_main"]
@@ -78,7 +78,7 @@ class SuiteEntry:
         from pydrake.common.yaml import yaml_dump_typed
 
         from flexdrake.station import hybrid_force_run
-        from flexdrake.station.contact_tasks import TASK_EXTRA_KEYS, contact_schedule
+        from flexdrake.station.contact_tasks import METRICS, TASK_EXTRA_KEYS, contact_schedule
         from flexdrake.station.scenario import load_scenario
 
         where = f"suite file {str(path)!r}"
@@ -103,6 +103,19 @@ class SuiteEntry:
         limits = raw.get("limits") or {}
         if not isinstance(limits, dict) or not all(isinstance(v, str) for v in limits.values()):
             raise ValueError(f"{where}: limits={limits!r}; expected a map metric -> the reason it is not scored")
+        known = set(METRICS) | {"real_time_factor", "wall_time_s"}
+        for key, names in (("thresholds", thresholds), ("limits", limits)):
+            unknown = sorted(set(names) - known)
+            if unknown:
+                raise ValueError(f"{where}: {key} names unknown metric(s) {unknown}; expected some of {sorted(known)}")
+        both = sorted(set(thresholds) & set(limits))
+        if both:
+            raise ValueError(f"{where}: {both} are both scored (thresholds) and not (limits); expected one of them")
+        if isinstance(raw["scenario"], dict) and (raw["scenario"].get("schedule") or {}).get("phases"):
+            raise ValueError(
+                f"{where}: scenario.schedule.phases is given; a suite scenario's schedule is its task's ({task!r}: "
+                "set the task's numbers in scenario.extra)"
+            )
         default = load_scenario(data=hybrid_force_run.DEFAULT_SCENARIO)
         default.extra = {}  # every task's extra key has its default in contact_tasks
         scenario = load_scenario(filename=path, scenario_name="scenario", defaults=default)
@@ -131,6 +144,14 @@ def suite_files(directory: Path = SUITE_DIR) -> list[Path]:
 def load_suite(names: list[str] | None = None, directory: Path = SUITE_DIR) -> list[SuiteEntry]:
     """The suite's scenarios (all, or those `names`, in the suite's order), each validated and scheduled here."""
     entries = [SuiteEntry.load(path) for path in suite_files(directory)]
+    seen: dict[str, str] = {}
+    for entry in entries:
+        if entry.name in seen:
+            raise ValueError(
+                f"suite {str(directory)!r}: scenario name {entry.name!r} in both {seen[entry.name]!r} and "
+                f"{entry.source!r}; expected one name per scenario (its outputs folder)"
+            )
+        seen[entry.name] = entry.source
     if names:
         known = [e.name for e in entries]
         unknown = [n for n in names if n not in known]
@@ -218,7 +239,7 @@ def run_suite(
     # driver imports (from PYTHONPATH or the working folder) imports in the workers too.
     path = [os.path.abspath(p) if p else os.getcwd() for p in sys.path]
     jobs = [(e.name, e.scenario_yaml, sensing, controller, record, path) for e in entries]
-    return run_tasks_on_ray(run_entry, jobs, workers=workers, address=address, quiet=quiet)
+    return run_tasks_on_ray(run_entry, jobs, workers=workers, address=address, quiet=quiet, label="suite")
 
 
 def _cell(value) -> str:
@@ -245,7 +266,8 @@ def scorecard_markdown(card: dict, entries: list[SuiteEntry]) -> str:
     for entry in entries:
         result = card["scenarios"][entry.name]
         if "error" in result:
-            lines.append(f"| {entry.name} | **error** | {result['error'][:200]} |")
+            error = result["error"][:200].replace("|", "\\|")
+            lines.append(f"| {entry.name} | **error** | {error} |")
             continue
         cells = []
         for metric, bound in entry.thresholds.items():
@@ -265,15 +287,9 @@ def scorecard_markdown(card: dict, entries: list[SuiteEntry]) -> str:
 
 
 def check_suite_target(out_dir: Path) -> None:
-    """Raises ValueError unless `out_dir` is absent, empty, or a previous suite result (it holds scorecard.json):
-    the only folder the suite replaces is its own output."""
-    if out_dir.is_symlink() or (out_dir.exists() and not out_dir.is_dir()):
-        raise ValueError(f"-o {str(out_dir)!r}: exists and is not a folder; refusing to replace it")
-    if out_dir.is_dir() and any(out_dir.iterdir()) and not (out_dir / "scorecard.json").is_file():
-        raise ValueError(
-            f"-o {str(out_dir)!r}: holds files and no scorecard.json, so it is not a previous suite result; "
-            "expected a new folder (or a previous suite output, which is replaced)"
-        )
+    """Raises ValueError unless `out_dir` may take the suite's output: absent, empty, or a previous suite result (it
+    holds scorecard.json), not the working folder or a parent of it (`check_result_folder`)."""
+    check_result_folder(out_dir, marker="scorecard.json")
 
 
 def suite_main(
@@ -316,6 +332,7 @@ def suite_main(
             card["scenarios"][entry.name] = {"pass": False, "failed": [], "error": result["error"]}
     card["passed"] = sum(1 for r in card["scenarios"].values() if r["pass"])
     card["wall_time_s"] = round(time.perf_counter() - started, 1)
+    check_suite_target(out_dir)  # again, just before the swap: nothing of the user's appeared there meanwhile
     with atomic_folder(out_dir) as folder:
         for entry, result in zip(entries, results, strict=True):
             for relative, data in result.get("files", {}).items():

@@ -49,7 +49,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from flexdrake.core.atomic_output import atomic_folder
+from flexdrake.core.atomic_output import atomic_folder, check_result_folder
 
 SIMULATIONS = {
     "hybrid_force": "flexdrake.station.hybrid_force_run",
@@ -360,8 +360,9 @@ def flatten(summary: dict, prefix: str = "") -> dict[str, float | int | bool | N
 class Progress:
     """A one-line progress bar on a stream (redrawn in place on a terminal, a line per run otherwise)."""
 
-    def __init__(self, total: int, stream: typing.TextIO | None = None, quiet: bool = False):
+    def __init__(self, total: int, stream: typing.TextIO | None = None, quiet: bool = False, label: str = "sweep"):
         self.total, self.done, self.failed = total, 0, 0
+        self.label = label
         self.stream = stream or sys.stderr
         self.quiet = quiet
         self.start = time.perf_counter()
@@ -379,7 +380,7 @@ class Progress:
         width = 30
         filled = int(width * self.done / max(self.total, 1))
         failed = f", {self.failed} failed" if self.failed else ""
-        line = (f"sweep [{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} runs{failed} "
+        line = (f"{self.label} [{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} runs{failed} "
                 f"{time.perf_counter() - self.start:.1f} s")  # fmt: skip
         if self.tty:
             self.stream.write("\r" + line + ("\n" if self.done == self.total else ""))
@@ -395,6 +396,7 @@ def run_tasks_on_ray(
     workers: int,
     address: str | None = None,
     quiet: bool = False,
+    label: str = "sweep",
 ) -> tuple[list[dict], dict]:
     """Runs `function(*job)` for every job on Ray, at most `workers` at a time; returns (results in job order,
     engine info). Each result is a dict with a "status" ("ok" or "failed"); a worker that dies or a task Ray fails
@@ -415,7 +417,7 @@ def run_tasks_on_ray(
     results: list[dict | None] = [None] * len(jobs)
     pending: dict = {}
     queue = list(enumerate(jobs))
-    progress = Progress(len(jobs), quiet=quiet)
+    progress = Progress(len(jobs), quiet=quiet, label=label)
     try:
         while queue or pending:
             while queue and len(pending) < workers:
@@ -546,6 +548,7 @@ def write_outputs(
 ) -> None:  # fmt: skip
     """results.csv, sweep.json and plots/, into `out` atomically (complete or absent)."""
     columns, rows = results_table(sweep, runs, results)
+    check_result_folder(out, marker="sweep.json")  # again, just before the swap
     with atomic_folder(out) as folder:
         buffer = io.StringIO()
         writer = csv.DictWriter(buffer, fieldnames=columns, lineterminator="\n")
@@ -586,6 +589,7 @@ def sweep_main(filename: str, *, out: str | None, workers: int, address: str | N
     sweep = Sweep.load(filename)
     runs = expand(sweep)
     target = Path(out) if out else Path("out") / "sweeps" / Path(filename).stem
+    check_result_folder(target, marker="sweep.json")  # an existing folder is replaced only if it is a sweep's
     start = time.perf_counter()
     results, info = run_ray(sweep, runs, workers=workers, address=address, quiet=quiet)
     wall = time.perf_counter() - start

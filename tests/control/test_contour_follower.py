@@ -78,8 +78,9 @@ def test_passes_the_schedule_through_when_not_pressing(force, selection, valid, 
 
 def test_the_turn_is_limited():
     """A force 80° from the schedule's axis turns T by max_tilt (0.7 rad) only."""
-    follower, context = _follower_context([0.0, -10.0 * np.sin(np.radians(80)), 10.0 * np.cos(np.radians(80))],
-                                          v_tip=(0.05, 0.0, 0.0))  # fmt: skip
+    a = np.radians(80)
+    follower, context = _follower_context([0.0, -10.0 * np.sin(a), 10.0 * np.cos(a)],
+                                          v_tip=0.05 * np.array([0.0, np.cos(a), np.sin(a)]))  # fmt: skip
     context = _advance(follower, context, 6000)
     z = follower.GetOutputPort("X_WT_desired").Eval(context).rotation().col(2)
     assert np.arccos(z[2]) == pytest.approx(0.7, abs=1e-6)
@@ -97,3 +98,31 @@ def test_the_turn_is_limited():
 def test_bad_settings_are_rejected(kwargs, message):
     with pytest.raises(ValueError, match=message):
         ContourFollower(ContourFollowingConfig(**kwargs), period=PERIOD, num_velocities=6)
+
+
+def test_position_controlled_motion_passes_unchanged_after_a_contact():
+    """After pressing on the incline (n̂ turned 10°), the lift (T's z position-controlled) gets the schedule's own
+    position and velocity: the turned frame would otherwise hold the probe on the surface."""
+    theta = np.radians(10.0)
+    n = np.array([0.0, -np.sin(theta), np.cos(theta)])
+    follower, context = _follower_context(10.0 * n)
+    context = _advance(follower, context, 6000)
+    follower.GetInputPort("force_selection").FixValue(context, np.zeros(6))
+    lift = RigidTransform([0.0, 0.1, 0.05])  # 5 cm up
+    follower.GetInputPort("X_WT_desired").FixValue(context, lift)
+    follower.GetInputPort("V_WT_desired").FixValue(context, [0, 0, 0, 0, 0, 0.05])
+    X = follower.GetOutputPort("X_WT_desired").Eval(context)
+    np.testing.assert_array_equal(X.translation(), lift.translation())
+    np.testing.assert_array_equal(follower.GetOutputPort("V_WT_desired").Eval(context), [0, 0, 0, 0, 0, 0.05])
+    np.testing.assert_allclose(X.rotation().col(2), n, atol=1e-8)  # the orientation relaxes back, no jump
+
+
+def test_the_normal_is_held_while_the_estimate_is_invalid():
+    theta = np.radians(10.0)
+    n = np.array([0.0, -np.sin(theta), np.cos(theta)])
+    follower, context = _follower_context(10.0 * n)
+    simulator = Simulator(follower, context)
+    simulator.AdvanceTo(12.0)  # converged (24 τ)
+    follower.GetInputPort("valid").FixValue(simulator.get_mutable_context(), [0.0])
+    simulator.AdvanceTo(14.0)  # 4 τ more: relaxing towards z would have taken 98 % of the way
+    np.testing.assert_allclose(follower.GetOutputPort("n_W").Eval(simulator.get_context()), n, atol=1e-8)

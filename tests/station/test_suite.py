@@ -2,6 +2,7 @@
 
 import json
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -45,16 +46,31 @@ def _entry_file(tmp_path, body: str):
         ("task: dance\nthresholds: {a: {max: 1}}\nscenario: {name: x}\n", r"task='dance'; expected one of"),
         ("task: slide\nthresholds: {a: {below: 1}}\nscenario: {name: x}\n", r"thresholds.a=\{'below': 1\}; expected"),
         ("task: slide\nthresholds: {a: {max: .nan}}\nscenario: {name: x}\n", r"thresholds.a=\{'max': nan\}"),
-        ("task: touchdown\nthresholds: {a: {max: 1}}\nscenario: {name: x, extra: {slide_speed: 0.1}}\n",
+        ("task: touchdown\nthresholds: {bounces: {max: 1}}\nscenario: {name: x, extra: {slide_speed: 0.1}}\n",
          r"scenario.extra has unknown key\(s\) \['slide_speed'\]; task 'touchdown' reads"),
-        ("task: slide\nthresholds: {a: {max: 1}}\nscenario: {name: x, table: {shape: cylinder}}\n",
+        ("task: slide\nthresholds: {bounces: {max: 1}}\nscenario: {name: x, table: {shape: cylinder}}\n",
          r"table.shape='cylinder' is curved and contour.enabled=False"),
+        ("task: slide\nthresholds: {force_rms_err_N: {max: 1}}\nscenario: {name: x}\n",
+         r"thresholds names unknown metric\(s\) \['force_rms_err_N'\]; expected some of"),
+        ("task: slide\nthresholds: {bounces: {max: 1}}\nlimits: {bounces: why}\nscenario: {name: x}\n",
+         r"\['bounces'\] are both scored \(thresholds\) and not \(limits\)"),
+        ("task: slide\nthresholds: {bounces: {max: 1}}\nscenario: {name: x, extra: {slide_speed: 0}}\n",
+         r"extra.slide_speed=0.0; expected a positive number"),
+        ("task: slide\nthresholds: {bounces: {max: 1}}\nscenario: {name: x, schedule: {phases: [{name: p}]}}\n",
+         r"scenario.schedule.phases is given; a suite scenario's schedule is its task's"),
     ],
 )  # fmt: skip
 def test_bad_suite_files_are_rejected_with_one_line(tmp_path, body, message):
     with pytest.raises(ValueError, match=message) as info:
         SuiteEntry.load(_entry_file(tmp_path, body))
     assert "\n" not in str(info.value)
+
+
+def test_two_scenarios_may_not_share_a_name(tmp_path):
+    for stem in ("one", "two"):
+        (tmp_path / f"{stem}.yaml").write_text("task: slide\nthresholds: {bounces: {max: 0}}\nscenario: {name: same}\n")
+    with pytest.raises(ValueError, match=r"scenario name 'same' in both .*one.yaml.* and .*two.yaml"):
+        load_suite(directory=tmp_path)
 
 
 def test_scoring_checks_every_bound_and_fails_a_missing_value():
@@ -73,11 +89,29 @@ def test_the_output_folder_is_replaced_only_if_it_is_a_previous_suite_result(tmp
     check_suite_target(tmp_path / "new")
     (tmp_path / "mine").mkdir()
     (tmp_path / "mine" / "thesis.tex").write_text("x")
-    with pytest.raises(ValueError, match=r"holds files and no scorecard.json, so it is not a previous suite result"):
+    with pytest.raises(ValueError, match=r"holds files and no scorecard.json, so it is not a previous result"):
         check_suite_target(tmp_path / "mine")
+    assert (tmp_path / "mine" / "thesis.tex").read_text() == "x"
     (tmp_path / "old").mkdir()
     (tmp_path / "old" / "scorecard.json").write_text("{}")
     check_suite_target(tmp_path / "old")
+    with pytest.raises(ValueError, match=r"is the working folder or one of its parents"):
+        check_suite_target(Path.cwd())
+
+
+def test_a_sweep_never_replaces_a_folder_it_did_not_write(tmp_path, capsys):
+    """`flexdrake sweep -o DIR` on a folder of the user's: refused before any run, in one line; the folder intact."""
+    from flexdrake.station.cli import main
+
+    sweep = tmp_path / "s.yaml"
+    sweep.write_text("simulation: hybrid_force\nduration: 0.01\nseeds: [1]\nbaseline: false\n")
+    mine = tmp_path / "Documents"
+    mine.mkdir()
+    (mine / "thesis.tex").write_text("x")
+    assert main(["sweep", str(sweep), "-o", str(mine), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "holds files and no sweep.json, so it is not a previous result" in err and len(err.splitlines()) == 1
+    assert [p.name for p in mine.iterdir()] == ["thesis.tex"] and (mine / "thesis.tex").read_text() == "x"
 
 
 def _scenario(table: str):

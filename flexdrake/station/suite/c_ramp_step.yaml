@@ -15,8 +15,8 @@ limits:
   after_contact_estimate_rms_N: >
     the impact is a 13 N spike of ~1 ms, then ~5 N; the gauges see a change of the tip force only as the link
     responds (their first response is reversed), so no causal estimator can follow the window's first samples: an
-    exact estimate one gauge sample (2 ms) late scores 0.30–0.31 N RMS over the 0.5 s, two samples late 0.54 N; the
-    modal observer is at that floor (docs/math.md section 3.9). Scored instead from 20 ms after contact on
+    exact estimate two gauge samples (4 ms) late scores 0.9 N RMS over the 0.5 s on the suite's 4 ms log samples
+    (0.54 N on 1 ms samples, docs/math.md section 3.9); the modal observer is at that floor. Scored instead from 20 ms after contact on
     (after_impact_estimate_rms_N); a slower approach or faster gauges would lower it
 scenario:
   name: c_ramp_step

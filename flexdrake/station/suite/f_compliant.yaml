@@ -1,7 +1,7 @@
 # (f) A compliant surface.
 description: >
-  The main slide on a soft surface (point-contact stiffness 2e4 N/m, in series with the probe's: about 1 mm of
-  indentation at 10 N, against 0.05 mm on the table): a different contact dynamics for the force loop.
+  The main slide on a soft surface (point-contact stiffness 2e4 N/m, in series with the probe's: about 18 kN/m:
+  0.55 mm of indentation at 10 N, against 0.06 mm on the table): a different contact dynamics for the force loop.
 task: slide
 thresholds:
   force_rms_error_N: {max: 0.5}
