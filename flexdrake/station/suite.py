@@ -185,10 +185,9 @@ def run_entry(
     or {"status": "failed", "error", "traceback"}. `sys_path`: the driver's import path (so that a controller
     module the driver can import, the worker can too)."""
     start = time.perf_counter()
+    added = [entry for entry in sys_path if entry not in sys.path]
+    sys.path[:0] = added  # for this run only: a reused worker's path is put back below
     try:
-        for entry in reversed(sys_path):
-            if entry not in sys.path:
-                sys.path.insert(0, entry)
         import matplotlib
 
         matplotlib.use("Agg")
@@ -216,6 +215,50 @@ def run_entry(
         return {"status": "ok", "metrics": metrics, "files": files, "wall_time_s": time.perf_counter() - start}
     except Exception as e:  # a failed scenario is a result, not the end of the suite
         return failed_result(e, start)
+    finally:
+        for entry in added:
+            if entry in sys.path:
+                sys.path.remove(entry)
+
+
+def check_controller(controller: str, entry: SuiteEntry, sensing: str) -> None:
+    """Imports the factory `controller` names and builds its controller once for `entry`'s scenario, in the driver:
+    raises ValueError (one line) if it cannot be imported or built, or declares an input port the bench does not
+    offer with `sensing` (the same rule `hybrid_force_run.connect_controller` applies in each run)."""
+    from flexdrake.control.controller_factory import (
+        ARM_INPUTS,
+        FLEXDRAKE_ONLY_INPUTS,
+        OPTIONAL_INPUTS,
+        SCHEDULE_INPUTS,
+        SENSING_INPUTS,
+        load_controller_factory,
+    )
+    from flexdrake.station.flexible_arm_station import MakeControlPlant
+    from flexdrake.station.hybrid_force_run import controller_setup
+    from flexdrake.station.scenario import load_scenario
+
+    factory = load_controller_factory(controller)
+    scenario = load_scenario(data=entry.scenario_yaml)
+    control_plant = MakeControlPlant(scenario)
+    try:
+        system = factory(controller_setup(scenario, control_plant))
+    except Exception as e:  # the user's code: one line, not a traceback
+        raise ValueError(
+            f"--controller={controller!r}: the factory failed for scenario {entry.name!r}: {type(e).__name__}: "
+            f"{' '.join(str(e).split())}"
+        ) from None
+    offered = set(ARM_INPUTS + SENSING_INPUTS + SCHEDULE_INPUTS + OPTIONAL_INPUTS)
+    if sensing == "flexdrake":
+        offered |= set(FLEXDRAKE_ONLY_INPUTS)
+    names = [system.get_input_port(k).get_name() for k in range(system.num_input_ports())]
+    unknown = [name for name in names if name not in offered]
+    if unknown:
+        raise ValueError(
+            f"--controller={controller!r}: input port(s) {unknown} are not offered to controllers with --sensing "
+            f"{sensing}; expected a subset of {sorted(offered)}"
+        )
+    if not system.HasOutputPort("actuation"):
+        raise ValueError(f"--controller={controller!r}: the system has no output port 'actuation' (the arm's torques)")
 
 
 def run_suite(
@@ -231,10 +274,8 @@ def run_suite(
     """Runs `entries` on Ray; returns (results in order, engine info)."""
     if sensing not in SENSINGS:
         raise ValueError(f"--sensing={sensing!r}; expected one of {SENSINGS}")
-    if controller:  # fail here, in the driver, rather than in every worker
-        from flexdrake.control.controller_factory import load_controller_factory
-
-        load_controller_factory(controller)
+    if controller and entries:  # fail here, in the driver, rather than in every worker
+        check_controller(controller, entries[0], sensing)
     # The driver's import path, absolute (a worker's working folder is Ray's own), so that a controller module the
     # driver imports (from PYTHONPATH or the working folder) imports in the workers too.
     path = [os.path.abspath(p) if p else os.getcwd() for p in sys.path]
@@ -249,7 +290,7 @@ def _cell(value) -> str:
         return "yes" if value else "no"
     if isinstance(value, int):
         return str(value)
-    return f"{value:.3g}"
+    return f"{value:.4g}"  # scorecard.json's digits: a bound missed is visible (0.5001 against 0.5)
 
 
 def scorecard_markdown(card: dict, entries: list[SuiteEntry]) -> str:

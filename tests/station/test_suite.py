@@ -387,3 +387,18 @@ def test_a_suite_recording_shows_the_surface_the_arm_the_ghost_and_the_arrow_in_
     ):
         found = count_near(colour(image), at(p_W), radius)
         assert found >= minimum, f"{what}: {found} pixels near {at(p_W).round()} (expected >= {minimum})"
+
+
+def test_a_controller_the_bench_cannot_wire_fails_in_the_driver_with_one_line(tmp_path, monkeypatch, capsys):
+    """`flexdrake suite --controller` with a controller reading a truth port: refused before any run (no Ray), one
+    line naming the port; nothing written."""
+    from flexdrake.station.cli import main
+
+    (tmp_path / "my_controllers.py").write_text(_MY_CONTROLLERS)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    out = tmp_path / "suite"
+    code = main(["suite", "--controller", "my_controllers:make_cheater", "--scenarios", "a_slide", "-o", str(out)])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1, err
+    assert "input port(s) ['contact_force_W'] are not offered to controllers with --sensing flexdrake" in err
+    assert not out.exists()
