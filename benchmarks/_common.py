@@ -41,3 +41,41 @@ def write_json(name: str, payload: dict) -> Path:
     path.write_text(json.dumps(payload, indent=2))
     print(f"\nwrote {path}")
     return path
+
+
+def moving_ur5e_with_link(builder, link, duration: float):
+    """The benchmarks' moving arm: the shipped UR5e carrying `link` (the station's default mounting and plant
+    config), driven from home through a 0.8/−0.3/0.4/0.2/0.5/0.6 rad joint move in `duration` s by Drake's C++
+    `InverseDynamicsController` (a PID with a triple pole at 12 rad/s on an arm-only control plant). Returns
+    (plant, arm, link_model, control_plant, flange_frame); the plant is finalised, the caller builds the diagram and
+    sets the arm at `UR5E_HOME_Q`."""
+    import numpy as np
+    from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
+    from pydrake.systems.controllers import InverseDynamicsController
+    from pydrake.systems.primitives import TrajectorySource
+    from pydrake.trajectories import PiecewisePolynomial
+
+    from flexdrake.sim.models import UR5E_HOME_Q, AddUr5e
+    from flexdrake.sim.simulated_link import AddFlexibleLink
+    from flexdrake.station.scenario import Scenario
+
+    scenario = Scenario()
+    plant, _ = AddMultibodyPlant(scenario.plant_config, builder)
+    arm = AddUr5e(plant)
+    flange = plant.GetFrameByName("flange", arm)
+    model = AddFlexibleLink(plant, link, flange_frame=flange, X_FC0=scenario.link.X_FC0.GetDeterministicValue())
+    plant.Finalize()
+    control_plant = MultibodyPlant(0.0)
+    AddUr5e(control_plant)
+    control_plant.Finalize()
+    w = 12.0  # rad/s, the PID's triple pole (bench_sensing.py)
+    controller = builder.AddSystem(
+        InverseDynamicsController(control_plant, np.full(6, 3 * w**2), np.full(6, w**3), np.full(6, 3 * w), False)
+    )
+    q_end = UR5E_HOME_Q + np.array([0.8, -0.3, 0.4, 0.2, 0.5, 0.6])
+    move = PiecewisePolynomial.CubicShapePreserving([0.0, duration], np.column_stack([UR5E_HOME_Q, q_end]), True)
+    reference = builder.AddSystem(TrajectorySource(move, output_derivative_order=1))
+    builder.Connect(plant.get_state_output_port(arm), controller.get_input_port_estimated_state())
+    builder.Connect(reference.get_output_port(), controller.get_input_port_desired_state())
+    builder.Connect(controller.get_output_port_control(), plant.get_actuation_input_port(arm))
+    return plant, arm, model, control_plant, flange

@@ -35,19 +35,14 @@ import time
 from pathlib import Path
 
 import numpy as np
-from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import TrajectorySource
-from pydrake.trajectories import PiecewisePolynomial
 
-from benchmarks._common import print_table, write_json
+from benchmarks._common import moving_ur5e_with_link, print_table, write_json
 from flexdrake.core.estimator_config import EstimatorConfig
 from flexdrake.core.params import FlexibleLinkParams
 from flexdrake.sim.imu import ImuNoiseConfig
-from flexdrake.sim.models import UR5E_HOME_Q, AddUr5e
-from flexdrake.sim.simulated_link import AddFlexibleLink
+from flexdrake.sim.models import UR5E_HOME_Q
 from flexdrake.sim.strain_gauges import GaugeNoiseConfig
 from flexdrake.station import arm_motion_run as job
 from flexdrake.station.scenario import Scenario, load_scenario
@@ -159,26 +154,8 @@ def verdicts(rows: list[dict]) -> dict[str, dict[str, bool | None]]:
 # ---------------------------------------------------------------------------------------------------- cost
 def _build_cost(inertia: str | None, link: FlexibleLinkParams, duration: float):
     """The plant under a C++ controller; with `inertia` not None, + the station's fused sensing with that source."""
-    scenario = Scenario()
     builder = DiagramBuilder()
-    plant, _ = AddMultibodyPlant(scenario.plant_config, builder)
-    arm = AddUr5e(plant)
-    flange = plant.GetFrameByName("flange", arm)
-    model = AddFlexibleLink(plant, link, flange_frame=flange, X_FC0=scenario.link.X_FC0.GetDeterministicValue())
-    plant.Finalize()
-    control_plant = MultibodyPlant(0.0)
-    AddUr5e(control_plant)
-    control_plant.Finalize()
-    w = 12.0  # rad/s, the PID's triple pole (bench_sensing.py)
-    controller = builder.AddSystem(
-        InverseDynamicsController(control_plant, np.full(6, 3 * w**2), np.full(6, w**3), np.full(6, 3 * w), False)
-    )
-    q_end = UR5E_HOME_Q + np.array([0.8, -0.3, 0.4, 0.2, 0.5, 0.6])
-    move = PiecewisePolynomial.CubicShapePreserving([0.0, duration], np.column_stack([UR5E_HOME_Q, q_end]), True)
-    reference = builder.AddSystem(TrajectorySource(move, output_derivative_order=1))
-    builder.Connect(plant.get_state_output_port(arm), controller.get_input_port_estimated_state())
-    builder.Connect(reference.get_output_port(), controller.get_input_port_desired_state())
-    builder.Connect(controller.get_output_port_control(), plant.get_actuation_input_port(arm))
+    plant, arm, model, control_plant, flange = moving_ur5e_with_link(builder, link, duration)
     if inertia is not None:
         AddSimulatedFlexibleLinkSensing(
             builder=builder,

@@ -38,9 +38,7 @@ import time
 
 import numpy as np
 from pydrake.common import RandomDistribution
-from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import BasicVector, Context, DiagramBuilder, DiscreteValues, LeafSystem
 from pydrake.systems.primitives import (
     AffineSystem,
@@ -49,18 +47,14 @@ from pydrake.systems.primitives import (
     LinearSystem,
     Multiplexer,
     RandomSource,
-    TrajectorySource,
     ZeroOrderHold,
 )
 from pydrake.systems.sensors import Accelerometer, Gyroscope
-from pydrake.trajectories import PiecewisePolynomial
 
-from benchmarks._common import print_table, write_json
+from benchmarks._common import moving_ur5e_with_link, print_table, write_json
 from flexdrake.core.params import FlexibleLinkParams
 from flexdrake.sim.imu import ImuNoise, ImuNoiseConfig
-from flexdrake.sim.models import UR5E_HOME_Q, AddUr5e
-from flexdrake.sim.simulated_link import AddFlexibleLink
-from flexdrake.station.scenario import Scenario
+from flexdrake.sim.models import UR5E_HOME_Q
 from flexdrake.station.simulated_sensing import GYRO_PREFILTER_TIME_CONSTANT
 from flexdrake.systems.clamp_motion import ClampMotionFromImu
 
@@ -141,27 +135,9 @@ class _PythonClampMotionFromImu(LeafSystem):
 
 def build(variant: str, duration: float):
     """(diagram, context) of one variant."""
-    scenario = Scenario()
     builder = DiagramBuilder()
-    plant, _ = AddMultibodyPlant(scenario.plant_config, builder)
-    arm = AddUr5e(plant)
-    flange = plant.GetFrameByName("flange", arm)
     link = FlexibleLinkParams.paper_link()
-    model = AddFlexibleLink(plant, link, flange_frame=flange, X_FC0=scenario.link.X_FC0.GetDeterministicValue())
-    plant.Finalize()
-    control_plant = MultibodyPlant(0.0)
-    AddUr5e(control_plant)
-    control_plant.Finalize()
-    w = 12.0  # rad/s, the PID's triple pole (bench_sensing.py)
-    controller = builder.AddSystem(
-        InverseDynamicsController(control_plant, np.full(6, 3 * w**2), np.full(6, w**3), np.full(6, 3 * w), False)
-    )
-    q_end = UR5E_HOME_Q + np.array([0.8, -0.3, 0.4, 0.2, 0.5, 0.6])
-    move = PiecewisePolynomial.CubicShapePreserving([0.0, duration], np.column_stack([UR5E_HOME_Q, q_end]), True)
-    reference = builder.AddSystem(TrajectorySource(move, output_derivative_order=1))
-    builder.Connect(plant.get_state_output_port(arm), controller.get_input_port_estimated_state())
-    builder.Connect(reference.get_output_port(), controller.get_input_port_desired_state())
-    builder.Connect(controller.get_output_port_control(), plant.get_actuation_input_port(arm))
+    plant, arm, model, _control_plant, _flange = moving_ur5e_with_link(builder, link, duration)
     if variant != "plant":
         X_BS = model.base_frame.GetFixedPoseInBodyFrame()
         accelerometer = builder.AddSystem(Accelerometer(model.base_body, X_BS, plant.gravity_field().gravity_vector()))
