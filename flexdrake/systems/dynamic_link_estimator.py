@@ -36,11 +36,10 @@ from flexdrake.core.estimator import LinkEstimator
 from flexdrake.core.estimator_config import EstimatorConfig
 from flexdrake.core.modal_observer import ModalWrenchObserver, motion_input
 from flexdrake.core.params import FlexibleLinkParams
-from flexdrake.systems.link_estimator import _HAS_VALID, _STRAINS, shape_poses
+from flexdrake.systems.link_estimator import _HAS_VALID, _STRAINS, shape_arc_lengths_for, shape_poses
 
 __all__ = ["DynamicLinkEstimator"]
 
-_NUM_SHAPE_POINTS = 21
 # The held estimate: FlexibleLinkEstimator's packed layout (p 0:3, R 3:12, F_Cno_Cn 12:18, F_Cno_C0 18:24, has-valid
 # 24, strains 25:), so that its shape helper reads it; then F_Cno_C0_static (6).
 _F_CN = slice(12, 18)
@@ -114,13 +113,7 @@ class DynamicLinkEstimator(LeafSystem):
         link.validate()
         self._link = link
         num_channels = 3 * link.num_stations
-        shape = np.linspace(0.0, link.length, _NUM_SHAPE_POINTS) if shape_arc_lengths is None else shape_arc_lengths
-        shape = np.asarray(shape, dtype=float).ravel()
-        if shape.size == 0 or not np.all(np.isfinite(shape)) or shape.min() < 0 or shape.max() > link.length:
-            raise ValueError(
-                f"DynamicLinkEstimator: shape_arc_lengths={shape_arc_lengths!r}; expected arc lengths in "
-                f"[0, L={link.length!r}] m"
-            )
+        shape = shape_arc_lengths_for(link, shape_arc_lengths, owner="DynamicLinkEstimator")
         self._shape_s = shape
         self._core = LinkEstimator.from_config(link, config, saturation_limit=saturation_limit)
         self._core.shape(np.zeros((link.num_stations, 3)), shape)  # builds the shape evaluator now

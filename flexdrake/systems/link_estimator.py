@@ -157,14 +157,7 @@ class FlexibleLinkEstimator(LeafSystem):
                 )
             tare_strains = tare.reshape(link.num_stations, 3)
         self._tare = tare_strains
-        if shape_arc_lengths is None:
-            shape_arc_lengths = np.linspace(0.0, link.length, _NUM_SHAPE_POINTS)
-        shape = np.asarray(shape_arc_lengths, dtype=float).ravel()
-        if shape.size == 0 or not np.all(np.isfinite(shape)) or shape.min() < 0 or shape.max() > link.length:
-            raise ValueError(
-                f"FlexibleLinkEstimator: shape_arc_lengths={shape_arc_lengths!r}; expected arc lengths in "
-                f"[0, L={link.length!r}] m"
-            )
+        shape = shape_arc_lengths_for(link, shape_arc_lengths, owner="FlexibleLinkEstimator")
         self._core = LinkEstimator.from_config(
             link, config, tare_strains=tare_strains, saturation_limit=saturation_limit
         )
@@ -414,6 +407,16 @@ class FlexibleLinkEstimator(LeafSystem):
         estimate: _Estimate = self._estimate.Eval(context)
         if estimate.valid:
             discrete_state.set_value(self._last_valid, estimate.values)
+
+
+def shape_arc_lengths_for(link: FlexibleLinkParams, given: np.ndarray | None, *, owner: str) -> np.ndarray:
+    """The arc lengths (m, shape (S,)) of an estimator system's `shape_C0` poses: `given`, checked to lie in [0, L],
+    or 21 evenly spaced from 0 to L if None. Raises ValueError naming `owner`, the value and the range."""
+    shape = np.linspace(0.0, link.length, _NUM_SHAPE_POINTS) if given is None else given
+    shape = np.asarray(shape, dtype=float).ravel()
+    if shape.size == 0 or not np.all(np.isfinite(shape)) or shape.min() < 0 or shape.max() > link.length:
+        raise ValueError(f"{owner}: shape_arc_lengths={given!r}; expected arc lengths in [0, L={link.length!r}] m")
+    return shape
 
 
 def shape_poses(core: LinkEstimator, held: np.ndarray, s: np.ndarray) -> list[RigidTransform]:

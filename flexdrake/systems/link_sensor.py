@@ -54,7 +54,7 @@ from flexdrake.core import _packed_kernel
 from flexdrake.core.estimator import LinkEstimator
 from flexdrake.core.estimator_config import EstimatorConfig
 from flexdrake.core.params import FlexibleLinkParams
-from flexdrake.systems.link_estimator import _NUM_SHAPE_POINTS, shape_poses, wrench_std
+from flexdrake.systems.link_estimator import shape_arc_lengths_for, shape_poses, wrench_std
 from flexdrake.systems.serial_chain import serial_chain_from_plant
 
 __all__ = ["FlexibleLinkSensor"]
@@ -295,8 +295,7 @@ class FlexibleLinkSensor(Diagram):
         self._core = LinkEstimator.from_config(
             link, config, tare_strains=tare_strains, saturation_limit=saturation_limit
         )
-        shape = np.linspace(0.0, link.length, _NUM_SHAPE_POINTS) if shape_arc_lengths is None else shape_arc_lengths
-        self._shape_s = np.asarray(shape, dtype=float).ravel()
+        self._shape_s = shape_arc_lengths_for(link, shape_arc_lengths, owner="FlexibleLinkSensor")
         self._core.shape(np.zeros((link.num_stations, 3)), self._shape_s)  # builds (and checks) the evaluator
         nv = control_plant.num_velocities()
         builder = DiagramBuilder()
