@@ -71,6 +71,18 @@ def _rotation_from_vector(phi: np.ndarray, out: np.ndarray) -> None:
 
 
 @numba.njit(cache=True)
+def _feature_map(features: np.ndarray, W: np.ndarray, const: np.ndarray) -> np.ndarray:
+    """const + featuresᵀ W (shape (K,)), skipping the zero features (most of a + a ⊗ a at small bends)."""
+    y = const.copy()
+    for f in range(features.shape[0]):
+        v = features[f]
+        if v != 0.0:
+            for k in range(W.shape[1]):
+                y[k] += v * W[f, k]
+    return y
+
+
+@numba.njit(cache=True)
 def _fit(strains: np.ndarray, fit_T: np.ndarray, a: np.ndarray) -> None:
     """a (M,) ← strains (3 N_e,) @ fit_T (3 N_e, M): `CurvatureFit.fit` for one station pattern."""
     M = fit_T.shape[1]
@@ -218,12 +230,7 @@ def estimate_one(
         for k in range(M):
             features[M + m * M + k] = a[m] * a[k]
     K = forms_W.shape[1]
-    y = forms_const.copy()
-    for f in range(F):
-        v = features[f]
-        if v != 0.0:
-            for k in range(K):
-                y[k] += v * forms_W[f, k]
+    y = _feature_map(features, forms_W, forms_const)
     S = K // 6  # evaluation points: stations 0..N-1, then the tip
     p = np.empty((S, 3))
     R = np.empty((S, 3, 3))
@@ -251,13 +258,7 @@ def estimate_one(
             for c in range(9):
                 if not math.isfinite(motion[c]):
                     return INVALID, ratio, series_error
-        Ki = integ_W.shape[1]
-        int_p = integ_const.copy()
-        for f in range(F):
-            v = features[f]
-            if v != 0.0:
-                for k in range(Ki):
-                    int_p[k] += v * integ_W[f, k]
+        int_p = _feature_map(features, integ_W, integ_const)
         # The uniform load q (g − a_C0): the self-weight term with that gravity (EndpointWrenchSolver.
         # self_weight_strains).
         g0, g1, g2 = gravity[0], gravity[1], gravity[2]
