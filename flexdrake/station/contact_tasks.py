@@ -372,23 +372,20 @@ def contact_metrics(scenario: Scenario, log: dict, *, effort_limits: np.ndarray 
         None if not np.any(impact) else float(np.max(a["normal"][impact]) - np.max(a["commanded"][impact]))
     )
 
-    def separations(window: np.ndarray) -> np.ndarray:
-        """Durations (s) of the runs without contact inside `window` that end in contact again (or at its end)."""
+    def separations(window: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(start times, durations) (s) of the runs without contact inside `window`, each measured to the contact's
+        return (or to the window's end)."""
         c, tw = a["contact"][window], t[window]
         starts = np.nonzero(c[:-1] & ~c[1:])[0] + 1
         durations = []
         for k in starts:
             back = np.nonzero(c[k:])[0]
             durations.append((tw[k + back[0]] if back.size else tw[-1] + (tw[-1] - tw[-2])) - tw[k])
-        return np.asarray(durations)
+        return tw[starts], np.asarray(durations)
 
-    gaps = separations(pressing) if first is not None else np.zeros(0)
-    # The impact window's separations, each measured to its end (not cut at the window's end).
-    impact_gaps = np.zeros(0)
-    if first is not None:
-        c, tp = a["contact"][pressing], t[pressing]
-        starts = np.nonzero(c[:-1] & ~c[1:])[0] + 1
-        impact_gaps = gaps[tp[starts] < t[first] + IMPACT_WINDOW] if starts.size == gaps.size else gaps
+    gap_starts, gaps = separations(pressing) if first is not None else (np.zeros(0), np.zeros(0))
+    # The impact window's separations: those that start in it, each measured to its end (not cut at the window's).
+    impact_gaps = gaps[gap_starts < t[first] + IMPACT_WINDOW] if first is not None else gaps
     rebound = REBOUND_TIME - 1e-6  # the durations are sums of log periods: not exact in binary
     out["contact_losses"] = int(np.sum(gaps >= rebound))
     out["bounces"] = int(np.sum(impact_gaps >= rebound))

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from pydrake.geometry import SceneGraph, SceneGraphInspector
+from pydrake.geometry import SceneGraphInspector
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.framework import DiagramBuilder
@@ -157,7 +157,6 @@ def test_contact_height_and_normal_agree_with_drakes_geometry(table):
         inspector: SceneGraphInspector = query.inspector()
         sign = 1.0 if inspector.GetName(pair.id_B) == "probe" else -1.0  # nhat_BA_W points from B to A
         np.testing.assert_allclose(-sign * pair.nhat_BA_W, n, atol=1e-9)
-    assert isinstance(scene_graph, SceneGraph)
 
 
 def _synthetic_log(scenario, t, normal, estimate, contact, commanded):
