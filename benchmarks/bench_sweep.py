@@ -1,14 +1,17 @@
 """Speed of a sweep on Ray (`flexdrake.station.sweep`): a 4-run hybrid_force sweep (2 noise levels × 2 seeds,
-flexdrake's run only, no recording) on a local Ray with 2 workers against the same 4 runs one after another in
-this process.
+flexdrake's run only, no recording) on 2 Ray workers against the same 4 runs one after another in this process.
 
-The Ray time is end to end: `ray.init`, the workers' start and imports (pydrake), the runs, `ray.shutdown`. The
-sequential time is the cheaper baseline: the runs in a process that has already imported everything (the
-scenarios are built by `expand` before either is timed). Target: Ray / sequential <= 0.65 (2 workers; ideal 0.5).
-The runs are the main job's whole schedule (16.8 s simulated) unless `--duration` shortens them: Ray's fixed cost
-(measured here: `ray.init` ~4 s, the workers' imports ~2.4 s in parallel, `ray.shutdown` ~1.3 s) is then a
-quarter of a run; on runs of a few seconds it dominates and no engine that starts its own workers can meet the
-target.
+Two Ray set-ups, both end to end for the sweep (the workers' start and imports, the runs, the disconnect):
+- **local** (the default of `flexdrake sweep`): the sweep starts its own Ray (`ray.init(num_cpus=workers)`) and
+  stops it (`ray.shutdown`), both timed;
+- **running**: a local Ray started once beforehand, as `ray start --head --num-cpus 2` would (not timed), the
+  sweep given its address (`--address`): what a session of many sweeps pays per sweep.
+The sequential time is the cheaper baseline: the runs in a process that has already imported everything (the
+scenarios are built by `expand` before any is timed). Target (issue 13): Ray / sequential <= 0.65 with 2 workers
+(ideal 0.5). The runs are the main job's whole schedule (16.8 s simulated, ~4 s each) unless `--duration` shortens
+them. Ray's own fixed cost when the sweep starts it (measured: `ray.init` 2-3 s, the workers' imports ~1 s in
+parallel, `ray.shutdown` 1.1-1.3 s) is a full run's time: no sweep of 4 such runs that starts its own Ray can meet
+the target; with Ray already running only the workers' start and imports remain.
 
     ./run python -m benchmarks.bench_sweep [--duration S] [--workers 2]
 """
@@ -16,12 +19,59 @@ target.
 from __future__ import annotations
 
 import argparse
+import os
+import signal
+import socket
+import subprocess
+import sys
 import time
+from contextlib import contextmanager
 
 from benchmarks._common import print_table, write_json
 from flexdrake.station.sweep import Sweep, expand, run_ray, run_sequential
 
 TARGET = 0.65
+
+
+@contextmanager
+def running_local_ray(workers: int):
+    """A local Ray head (`ray start --head --block`, its own session) for the duration of the block; yields its
+    address. Stopped by signalling its process group (not `ray stop`, which stops every Ray on the machine)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    ray_cli = os.path.join(os.path.dirname(sys.executable), "ray")
+    command = [ray_cli, "start", "--head", "--block", f"--port={port}", f"--num-cpus={workers}",
+               "--node-ip-address=127.0.0.1", "--include-dashboard=false", "--disable-usage-stats"]  # fmt: skip
+    env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
+    head = subprocess.Popen(
+        command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True, env=env
+    )
+    address = f"127.0.0.1:{port}"
+    try:
+        import ray
+
+        deadline = time.monotonic() + 60.0
+        while True:  # up once a driver can connect
+            try:
+                ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False)
+                ray.shutdown()
+                break
+            except Exception:
+                if head.poll() is not None or time.monotonic() > deadline:
+                    raise RuntimeError(f"bench_sweep: `{' '.join(command)}` did not start") from None
+                time.sleep(0.2)
+        yield address
+    finally:
+        for sig, wait in ((signal.SIGTERM, 10.0), (signal.SIGKILL, 10.0)):
+            try:
+                os.killpg(head.pid, sig)
+                head.wait(timeout=wait)
+                break
+            except ProcessLookupError:
+                break
+            except subprocess.TimeoutExpired:
+                continue
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -45,33 +95,39 @@ def main(argv: list[str] | None = None) -> dict:
     seq, _ = run_sequential(sweep, runs, quiet=True)
     t_seq = time.perf_counter() - start
     start = time.perf_counter()
-    par, info = run_ray(sweep, runs, workers=args.workers, quiet=True)
-    t_ray = time.perf_counter() - start
-    ok = all(r["status"] == "ok" for r in seq + par)
-    ratio = t_ray / t_seq
-    passed = ok and ratio <= TARGET
+    local, info = run_ray(sweep, runs, workers=args.workers, quiet=True)
+    t_local = time.perf_counter() - start
+    with running_local_ray(args.workers) as address:
+        start = time.perf_counter()
+        running, _ = run_ray(sweep, runs, workers=args.workers, address=address, quiet=True)
+        t_running = time.perf_counter() - start
+    ok = all(r["status"] == "ok" for r in seq + local + running)
+    rows, cases = [["sequential", 1, t_seq, sum(r["wall_time_s"] for r in seq) / len(seq), 1.0, ""]], {}
+    for label, wall, results in (("local", t_local, local), ("running", t_running, running)):
+        ratio = wall / t_seq
+        passed = ok and ratio <= TARGET
+        mean_run = sum(r["wall_time_s"] for r in results) / len(results)
+        rows.append([f"ray {info['engine_version']}, {label}", args.workers, wall, mean_run, ratio,
+                     "pass" if passed else "FAIL"])  # fmt: skip
+        cases[label] = {"ray_s": wall, "ratio": ratio, "passed": passed}
     print_table(
         f"4-run sweep ({'the whole schedule' if args.duration is None else f'{args.duration:g} s'} each): Ray with "
-        f"{args.workers} workers vs in sequence",
-        ["engine", "workers", "wall (s)", "mean run (s)", "ratio"],
-        [
-            ["sequential", 1, t_seq, sum(r["wall_time_s"] for r in seq) / len(seq), 1.0],
-            [f"ray {info['engine_version']}", args.workers, t_ray, sum(r["wall_time_s"] for r in par) / len(par),
-             ratio],
-        ],
-    )  # fmt: skip
-    print(f"target ray/sequential <= {TARGET}: {'PASS' if passed else 'FAIL'} ({ratio:.3f}; all runs ok: {ok})")
+        f"{args.workers} workers (started by the sweep: local; already running: running) vs in sequence",
+        ["engine", "workers", "wall (s)", "mean run (s)", "ratio", f"<= {TARGET}"],
+        rows,
+    )
     results = {
         "runs": len(runs),
         "duration_s": args.duration,
         "workers": args.workers,
         "engine_version": info["engine_version"],
         "sequential_s": t_seq,
-        "ray_s": t_ray,
-        "ratio": ratio,
+        "ray_s": t_local,
+        "ratio": cases["local"]["ratio"],
         "target": TARGET,
         "all_runs_ok": ok,
-        "passed": passed,
+        "passed": cases["local"]["passed"],
+        "running_ray": cases["running"],
     }
     write_json("sweep", results)
     return results

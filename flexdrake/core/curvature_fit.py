@@ -10,7 +10,7 @@ dead gauges costs one matrix product per distinct pattern.
 from __future__ import annotations
 
 import numpy as np
-from scipy.stats import chi2
+from scipy.special import chdtri
 
 from flexdrake.core.fit_conditioning import MAX_NOISE_AMPLIFICATION, noise_amplification
 from flexdrake.core.params import FlexibleLinkParams
@@ -135,5 +135,7 @@ class CurvatureFit:
         """The χ² quantiles c(dof) for dof = 0 … N_e (index 0 unused: +inf)."""
         if self._limits is None or self._limits[0] != false_alarm:
             dof = np.arange(1, self.num_stations + 1)
-            self._limits = (false_alarm, np.concatenate([[np.inf], chi2.ppf(1.0 - false_alarm / 3.0, dof)]))
+            # chdtri(dof, p) is χ²'s inverse survival function: the quantile of 1 − p without forming 1 − p (more
+            # accurate for small false-alarm rates); scipy.special instead of scipy.stats (0.3 s less to import).
+            self._limits = (false_alarm, np.concatenate([[np.inf], chdtri(dof, false_alarm / 3.0)]))
         return self._limits[1]

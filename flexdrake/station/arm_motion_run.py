@@ -252,8 +252,10 @@ def run(
     record: bool = True,
     live: bool = False,
     argv: list[str] | None = None,
+    plots: bool = True,
 ) -> dict:
-    """Simulates, evaluates, plots and writes `scenario.output_dir()` atomically; returns the summary."""
+    """Simulates, evaluates, plots (unless not `plots`: a sweep reads only the summary) and writes
+    `scenario.output_dir()` atomically; returns the summary."""
     started = time.perf_counter()
     trajectory, motion = joint_trajectory(scenario)
     with RunOutputs(scenario.output_dir()) as folder:
@@ -264,7 +266,8 @@ def run(
         errors = {**pose_errors(log), **phantom_wrench(log)}
         summary = metrics(log, errors, motion)
         summary.update(run_summary(job, scenario, log, rtf, start), motion_window_s=list(motion))
-        plot(log, errors, motion, folder)
+        if plots:
+            plot(log, errors, motion, folder)
         save_run(
             folder,
             meshcat,

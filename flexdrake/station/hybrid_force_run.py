@@ -490,9 +490,11 @@ def run_hybrid_force(
     argv: list[str] | None = None,
     metrics: typing.Callable[[Scenario, dict], dict] | None = None,
     controller_factory: ControllerFactory | None = None,
+    plots: bool = True,
 ) -> dict:
     """Runs `runs` (flexdrake and/or baseline), writes all outputs atomically, returns the summary. The recording
-    is of the first run (flexdrake's, by default); `live` lets it be watched as it runs (`make_meshcat`).
+    is of the first run (flexdrake's, by default); `live` lets it be watched as it runs (`make_meshcat`); no plots
+    unless `plots` (a sweep reads only the summary: they are ~15 % of a main-job run).
     `metrics(scenario, log)` scores each run (default `hybrid_force_metrics`, the main job's); `controller_factory`
     builds the controller (default the reference controller; `flexdrake.control.controller_factory`)."""
     metrics = hybrid_force_metrics if metrics is None else metrics
@@ -526,7 +528,8 @@ def run_hybrid_force(
                     fps=1.0 / scenario.visualization.publish_period,
                 )
                 summary["recording"] = {"of": sensing, "mid_slide_s": mid_slide_time(scenario)}
-        plot_hybrid_force(scenario, logs, folder, phases=phase_descriptions(scenario))
+        if plots:
+            plot_hybrid_force(scenario, logs, folder, phases=phase_descriptions(scenario))
         write_summary(folder, summary, record=run_record(scenario, started=started, argv=argv))
     summary["output_folder"] = str(Path(scenario.output_dir()).resolve())
     return summary
@@ -560,12 +563,13 @@ def run(
     live: bool = False,
     argv: list[str] | None = None,
     baseline: bool = True,
+    plots: bool = True,
 ) -> dict:
     """The main job (sims/hybrid_force.py): the contact schedule filled in (`with_contact_schedule`), then
     `run_hybrid_force` with flexdrake's estimates and, if `baseline`, the rigid-link + wrist-sensor baseline."""
     runs = ["flexdrake", "baseline"] if baseline else ["flexdrake"]
     return run_hybrid_force(
-        with_contact_schedule(scenario), runs=runs, quiet=quiet, record=record, live=live, argv=argv
+        with_contact_schedule(scenario), runs=runs, quiet=quiet, record=record, live=live, argv=argv, plots=plots
     )
 
 

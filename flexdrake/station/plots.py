@@ -1,5 +1,8 @@
 """Plots of the sims (matplotlib, Agg backend): each function writes PNG files into a folder.
 
+matplotlib is imported by the plotting function itself (0.2 s), not by this module: a run that writes no plots
+(a sweep's) never loads it.
+
 Every figure has a title, units on every axis and the schedule's phases shaded and named; where errors are small
 against the signals (0.01 N against 10 N), a zoomed panel beside the full view shows them.
 """
@@ -8,10 +11,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
 
 from flexdrake.station.contact_tasks import IMPACT_WINDOW, contact_arrays
@@ -68,6 +67,11 @@ def plot_hybrid_force(
     """force.png (per run: the normal force in full beside a zoom on its errors while sliding, the window of the
     summary's force metrics) and tracking.png (the true tip's tangential error, its height, and the pose
     estimate's error)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
     phases = phases if phases is not None else [(0.0, "run")]
     force = scenario.extra.get("force_setpoint", 10.0)
     sched = scenario.schedule

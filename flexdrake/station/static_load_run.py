@@ -396,8 +396,10 @@ def run(
     record: bool = True,
     live: bool = False,
     argv: list[str] | None = None,
+    plots: bool = True,
 ) -> dict:
-    """Simulates, analyses, plots and writes `scenario.output_dir()` atomically; returns the summary."""
+    """Simulates, analyses, plots (unless not `plots`: a sweep reads only the summary) and writes
+    `scenario.output_dir()` atomically; returns the summary."""
     if not scenario.loads:
         raise ValueError(f"static_load: scenario {scenario.name!r} hangs no weights (scenario.loads is empty)")
     started = time.perf_counter()
@@ -414,7 +416,8 @@ def run(
             estimator_order=scenario.estimator.order,
         )
         summary["below_paper_table3"] = below_paper(summary)
-        plot(scenario, log, derived, folder)
+        if plots:
+            plot(scenario, log, derived, folder)
         save_run(
             folder,
             meshcat,

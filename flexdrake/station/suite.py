@@ -72,6 +72,8 @@ class SuiteEntry:
     scenario_yaml: str
     """The scenario, loaded over the main job's default, filled by its task and dumped (`yaml_dump_typed`)."""
     source: str
+    base_yaml: str = ""
+    """The same scenario before its task filled the schedule (a sweep's base: its keys change the task's numbers)."""
 
     @classmethod
     def load(cls, path: Path) -> SuiteEntry:
@@ -134,11 +136,22 @@ class SuiteEntry:
             limits=dict(limits),
             scenario_yaml=yaml_dump_typed(scheduled),
             source=str(path),
+            base_yaml=yaml_dump_typed(scenario),
         )
 
 
 def suite_files(directory: Path = SUITE_DIR) -> list[Path]:
     return sorted(directory.glob("*.yaml"))
+
+
+def suite_scenario_names(directory: Path = SUITE_DIR) -> list[str]:
+    """The names a sweep's `simulation` may give for a suite scenario: its file's name without `.yaml`."""
+    return [path.stem for path in suite_files(directory)]
+
+
+def load_suite_scenario(name: str) -> SuiteEntry:
+    """The shipped suite scenario `name` (`suite_scenario_names`)."""
+    return SuiteEntry.load(SUITE_DIR / f"{name}.yaml")
 
 
 def load_suite(names: list[str] | None = None, directory: Path = SUITE_DIR) -> list[SuiteEntry]:
@@ -219,6 +232,33 @@ def run_entry(
         for entry in added:
             if entry in sys.path:
                 sys.path.remove(entry)
+
+
+def run_for_sweep(name: str, scenario_yaml: str, *, record: bool, baseline: bool) -> dict:
+    """A sweep's run of the suite scenario `name`, in a worker: `scenario_yaml` (the sweep's keys over the suite's
+    scenario, its schedule filled by the task) run with flexdrake's sensing and, if `baseline`, the baselines', each
+    scored as the suite scores it. Returns the summary: {"runs": {sensing: {"pass", "failed", metric: value}}, ...}
+    (no plots: the sweep reads only the summary)."""
+    from flexdrake.station.contact_tasks import contact_metrics
+    from flexdrake.station.hybrid_force_run import run_hybrid_force
+    from flexdrake.station.scenario import load_scenario
+
+    entry = load_suite_scenario(name)
+    scenario = load_scenario(data=scenario_yaml)
+    limits = _effort_limits(scenario)
+    with tempfile.TemporaryDirectory(prefix="flexdrake-sweep-") as tmp:
+        scenario.output_folder = tmp
+        summary = run_hybrid_force(
+            scenario,
+            runs=list(SENSINGS) if baseline else ["flexdrake"],
+            quiet=True,
+            record=record,
+            metrics=lambda s, log: contact_metrics(s, log, effort_limits=limits),
+            plots=False,
+        )
+    summary["runs"] = {sensing: score(entry, metrics) for sensing, metrics in summary["runs"].items()}
+    summary.pop("output_folder", None)
+    return summary
 
 
 def check_controller(controller: str, entry: SuiteEntry, sensing: str) -> None:

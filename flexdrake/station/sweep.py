@@ -2,7 +2,7 @@
 
 A sweep file (YAML):
 
-    simulation: hybrid_force          # hybrid_force, arm_motion or static_load
+    simulation: hybrid_force          # hybrid_force, arm_motion, static_load, or a suite scenario (b_touchdown)
     scenario: my_scenarios.yaml       # optional: a scenario file layered over the simulation's embedded default
     scenario_name: hybrid_force_noisy # optional: its scenario, in a file of several
     duration: 2.0                     # optional: the simulated time of every run (s)
@@ -14,8 +14,13 @@ A sweep file (YAML):
     draws: 3
     random_seed: 0                    # the draws' generator
     record: false                     # optional: each run's Meshcat recording (off by default)
-    baseline: true                    # optional, hybrid_force only: also run the rigid-link baseline
+    baseline: true                    # optional, hybrid_force and suite scenarios: also run the baseline sensing
     plot_metrics: [flexdrake.]        # optional: plot only the metrics starting with one of these
+
+A suite scenario (`flexdrake.station.suite`, named by its file: a_slide, b_touchdown, ...) is its own base (no
+`scenario` key): the grid's keys go over it, its task then fills the schedule (so `extra.touchdown_speed` changes
+the touchdown), and each run is scored as the suite scores it (its summary's `pass`, `failed` and the task's
+metrics; `baseline: false` by default).
 
 Every grid combination × every draw × every seed is one run. Each run's scenario is built in the driver (so a bad
 key fails before any simulation, naming it), sent to a worker as YAML text (`yaml_dump_typed`), loaded and run
@@ -98,12 +103,17 @@ class Sweep:
         for key in raw:
             if key not in _KEYS:
                 fail(str(key), f"unknown key; a sweep file has {sorted(_KEYS)}")
+        from flexdrake.station.suite import suite_scenario_names
+
+        simulations = sorted(SIMULATIONS) + suite_scenario_names()
         if "simulation" not in raw:
-            fail("simulation", f"missing; one of {sorted(SIMULATIONS)}")
+            fail("simulation", f"missing; one of {simulations}")
         sim = raw["simulation"]
-        if sim not in SIMULATIONS:
-            fail("simulation", f"{sim!r} is not one of {sorted(SIMULATIONS)}")
-        out = cls(simulation=sim, source=where)
+        if sim not in simulations:
+            fail("simulation", f"{sim!r} is not one of {simulations} (a simulation or a suite scenario)")
+        out = cls(simulation=sim, source=where, baseline=sim in SIMULATIONS)
+        if sim not in SIMULATIONS and (raw.get("scenario") is not None or raw.get("scenario_name") is not None):
+            fail("scenario", f"{sim!r} is a suite scenario, its own base; expected no scenario file (use grid)")
         for key in ("scenario", "scenario_name"):
             value = raw.get(key)
             if value is not None and not (isinstance(value, str) and value):
@@ -173,8 +183,8 @@ class Sweep:
             if not isinstance(v, bool):
                 fail(key, f"{v!r}; expected true or false")
             setattr(out, key, v)
-        if "baseline" in raw and sim != "hybrid_force":
-            fail("baseline", f"only for hybrid_force (this sweep runs {sim})")
+        if "baseline" in raw and sim in SIMULATIONS and sim != "hybrid_force":
+            fail("baseline", f"only for hybrid_force and suite scenarios (this sweep runs {sim})")
         pm = raw.get("plot_metrics")
         if pm is not None:
             if not isinstance(pm, list) or not all(isinstance(p, str) and p for p in pm):
@@ -243,12 +253,22 @@ def _draw(rng: np.random.Generator, dist: dict) -> typing.Any:
 
 
 def base_scenario(sweep: Sweep):
-    """The sweep's base scenario: the simulation's embedded default, layered with the sweep's scenario file."""
+    """(the sweep's base scenario, the extra keys its runs may set, a function scheduling a run's scenario): the
+    simulation's embedded default layered with the sweep's scenario file, or the suite scenario before its task."""
     from flexdrake.station.hybrid_force_run import load
+    from flexdrake.station.scenario import load_scenario
 
+    if sweep.simulation not in SIMULATIONS:
+        from flexdrake.station.contact_tasks import TASK_EXTRA_KEYS, contact_schedule
+        from flexdrake.station.suite import load_suite_scenario
+
+        entry = load_suite_scenario(sweep.simulation)
+        base = load_scenario(data=entry.base_yaml)
+        return base, set(TASK_EXTRA_KEYS[entry.task]), lambda scenario: contact_schedule(scenario, entry.task)
     module = importlib.import_module(SIMULATIONS[sweep.simulation])
     args = _Args(scenario=sweep.scenario, scenario_name=sweep.scenario_name, output_folder=None, duration=None)
-    return load(args, module.DEFAULT_SCENARIO, module.EXTRA_KEYS), module
+    base = load(args, module.DEFAULT_SCENARIO, module.EXTRA_KEYS)
+    return base, set(base.extra) | set(module.EXTRA_KEYS), lambda scenario: scenario
 
 
 @dc.dataclass
@@ -265,8 +285,7 @@ def expand(sweep: Sweep) -> list[RunSpec]:
 
     from flexdrake.station.scenario import load_scenario
 
-    base, module = base_scenario(sweep)
-    allowed_extra = set(base.extra) | set(module.EXTRA_KEYS)
+    base, allowed_extra, schedule = base_scenario(sweep)
     seeds = sweep.seeds if sweep.seeds is not None else [base.random_seed]
     rng = np.random.default_rng(sweep.random_seed)
     draws = [{key: _draw(rng, dist) for key, dist in sweep.random.items()} for _ in range(sweep.draws)] or [{}]
@@ -287,7 +306,7 @@ def expand(sweep: Sweep) -> list[RunSpec]:
                 if sweep.duration is not None:
                     overlay["simulation_duration"] = sweep.duration
                 try:
-                    scenario = load_scenario(data=yaml.safe_dump(overlay), defaults=base)
+                    scenario = schedule(load_scenario(data=yaml.safe_dump(overlay), defaults=base))
                     scenario.validate()
                 except ValueError as e:
                     where = ", ".join(f"{k}={v!r}" for k, v in params.items()) or "the base scenario"
@@ -306,13 +325,18 @@ def run_one(simulation: str, scenario_yaml: str, record: bool, baseline: bool) -
         matplotlib.use("Agg")
         from flexdrake.station.scenario import load_scenario
 
-        module = importlib.import_module(SIMULATIONS[simulation])
-        scenario = load_scenario(data=scenario_yaml)
-        kwargs = {"baseline": baseline} if simulation == "hybrid_force" else {}
-        with tempfile.TemporaryDirectory(prefix="flexdrake-sweep-") as tmp:
-            scenario.output_folder = tmp
-            summary = module.run(scenario, quiet=True, record=record, live=False, **kwargs)
-        summary.pop("output_folder", None)
+        if simulation in SIMULATIONS:
+            module = importlib.import_module(SIMULATIONS[simulation])
+            scenario = load_scenario(data=scenario_yaml)
+            kwargs = {"baseline": baseline} if simulation == "hybrid_force" else {}
+            with tempfile.TemporaryDirectory(prefix="flexdrake-sweep-") as tmp:
+                scenario.output_folder = tmp
+                summary = module.run(scenario, quiet=True, record=record, live=False, plots=False, **kwargs)
+            summary.pop("output_folder", None)
+        else:
+            from flexdrake.station.suite import run_for_sweep
+
+            summary = run_for_sweep(simulation, scenario_yaml, record=record, baseline=baseline)
         return {"status": "ok", "summary": _plain(summary), "wall_time_s": time.perf_counter() - start}
     except Exception as e:  # a failed run is a result, not the end of the sweep
         return failed_result(e, start)
@@ -400,7 +424,8 @@ def run_tasks_on_ray(
 ) -> tuple[list[dict], dict]:
     """Runs `function(*job)` for every job on Ray, at most `workers` at a time; returns (results in job order,
     engine info). Each result is a dict with a "status" ("ok" or "failed"); a worker that dies or a task Ray fails
-    gives {"status": "failed", "error"}. Local Ray (`ray.init(num_cpus=workers)`) unless `address` (any of Ray's
+    gives {"status": "failed", "error"}. A new local Ray (`ray.init(address="local", num_cpus=workers)`: not one that
+    `ray start` left running, which a bare `ray.init()` would join) unless `address` (any of Ray's
     forms: "auto", "HOST:PORT", "ray://HOST:PORT"). Ctrl-C cancels the pending tasks and re-raises."""
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     import ray
@@ -411,7 +436,7 @@ def run_tasks_on_ray(
         if address:
             ray.init(address=address, **kwargs)
         else:
-            ray.init(num_cpus=workers, **kwargs)
+            ray.init(address="local", num_cpus=workers, **kwargs)
     info = {"engine": "ray", "engine_version": ray.__version__, "workers": workers, "address": address or "local"}
     task = ray.remote(num_cpus=1, max_retries=0)(function)
     results: list[dict | None] = [None] * len(jobs)

@@ -10,6 +10,8 @@ from pathlib import Path
 import pytest
 
 from flexdrake.station import cli
+from flexdrake.station.scenario import load_scenario
+from flexdrake.station.suite import load_suite_scenario
 from flexdrake.station.sweep import Sweep, SweepError, expand, flatten, run_one
 
 SWEEP = """\
@@ -33,6 +35,7 @@ plot_metrics: [flexdrake.estimate_valid_fraction]
         ({"simulation": "hybrid_force", "duration": -1}, "duration: -1"),
         ({"simulation": "hybrid_force", "grid": {"gauges.white_noise_stddev": 3}}, "grid.gauges.white_noise_stddev"),
         ({"simulation": "arm_motion", "baseline": False}, "baseline: only for hybrid_force"),
+        ({"simulation": "b_touchdown", "scenario": "mine.yaml"}, "b_touchdown' is a suite scenario, its own base"),
         ({"simulation": "hybrid_force", "random": {"extra.force_setpoint": {"uniform": [2, 1]}}}, "lo < hi"),
     ],
 )
@@ -67,6 +70,37 @@ def test_a_misspelt_scenario_key_fails_before_any_run():
     sweep = Sweep.from_dict({"simulation": "hybrid_force", "grid": {"extra.forse_setpoint": [1.0]}})
     with pytest.raises(SweepError, match=r"extra\.forse_setpoint"):
         expand(sweep)
+
+
+def test_a_suite_scenario_is_swept_over_its_own_scenario_and_its_task_reschedules_each_run():
+    sweep = Sweep.from_dict({"simulation": "b_touchdown", "grid": {"extra.touchdown_speed": [0.05, 0.1]}})
+    assert sweep.baseline is False  # flexdrake's run alone unless asked
+    slow, fast = (load_scenario(data=run.scenario_yaml) for run in expand(sweep))
+    suite_scenario = load_scenario(data=load_suite_scenario("b_touchdown").scenario_yaml)
+    assert slow.estimator == suite_scenario.estimator and slow.controller == suite_scenario.controller
+    assert list(slow.table.X_WT.translation) == list(suite_scenario.table.X_WT.translation)  # its own table
+    touchdown = {
+        s.name: s.schedule.phases[[p.name for p in s.schedule.phases].index("touchdown")] for s in (slow, fast)
+    }
+    # the task fills the schedule after the sweep's keys: the same descent (touchdown_height) at twice the speed
+    # takes half the time
+    assert touchdown["run0001"].duration == pytest.approx(touchdown["run0000"].duration / 2, rel=1e-12)
+    with pytest.raises(SweepError, match=r"extra\.touchdown_sped: b_touchdown reads no such extra key"):
+        expand(Sweep.from_dict({"simulation": "b_touchdown", "grid": {"extra.touchdown_sped": [0.1]}}))
+
+
+def test_a_suite_scenario_run_is_scored_against_its_thresholds():
+    sweep = Sweep.from_dict({"simulation": "b_touchdown", "duration": 2.8})  # the impact (2.4 s) and 0.4 s after
+    (spec,) = expand(sweep)
+    result = run_one(sweep.simulation, spec.scenario_yaml, record=False, baseline=False)
+    assert result["status"] == "ok", result.get("error")
+    flat = flatten(result["summary"])
+    assert set(result["summary"]["runs"]) == {"flexdrake"}
+    assert flat["duration_s"] == 2.8
+    assert flat["flexdrake.bounces"] == 0 and 9.0 < flat["flexdrake.impact_peak_N"] < 15.0  # 10 N command
+    # cut 0.4 s after the impact, the run has not pressed long enough for the force metrics: failed, by name
+    assert flat["flexdrake.pass"] is False
+    assert "force_rms_error_N" in result["summary"]["runs"]["flexdrake"]["failed"]
 
 
 def test_a_failed_run_is_a_result():
