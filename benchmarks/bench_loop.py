@@ -7,7 +7,13 @@ Cases, interleaved in one process (the machine is shared: ratios, not absolute t
   a triple pole at 12 rad/s scaled by each joint's inertia), no sensing;
 - "flexdrake run": `station.hybrid_force_run.build_controlled_diagram(scenario, "flexdrake")` from rest, the main
   job's schedule (approach, contact, slide);
-- "baseline run": the same with the rigid-link + wrist-sensor baseline (for information).
+- "baseline run": the same with the rigid-link + wrist-sensor baseline (for information);
+- "the main job's plant work, C++ only" (information): the main job's scene (table, probe, contact) driven through
+  the flexdrake run's own motion by C++ systems alone: its logged joint torques as feed-forward plus the same
+  `PidController` tracking its logged joint states (`TrajectorySource`s, first-order holds of the 4 ms log), no
+  sensing. The probe touches, presses and slides as in the run (reported: its contact time and mean normal force
+  against the run's), so this is what the plant's own contact dynamics cost: the floor of any loop running the main
+  job, Python or not. `speed_vs_replay` is each case's speed against it.
 
 Each is timed over the same simulated span (`--duration`, from t = 0; default the whole schedule); the best of
 `--repeats` counts. Target: the flexdrake run ≥ 30 % of the bare plant's speed (simulated s per wall s).
@@ -28,7 +34,8 @@ from pydrake.multibody.plant import AddMultibodyPlant
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.controllers import PidController
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource
+from pydrake.systems.primitives import Adder, ConstantVectorSource, TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
 
 from benchmarks._common import print_table, write_json
 from flexdrake.sim.models import AddTable
@@ -41,10 +48,12 @@ TARGET = 0.30
 BANDWIDTH = 12.0  # rad/s
 
 
-def bare_plant(scenario, q_rest: np.ndarray, *, scene: bool = False) -> Simulator:
+def bare_plant(scenario, q_rest: np.ndarray, *, scene: bool = False, replay: dict | None = None):
     """The scenario's arm and link, held at rest by a C++ PidController, no sensing; no table (the issue's bare
     plant), or with `scene` the main job's table and the probe's contact geometry (held above the table: no
-    contact), the floor of any loop over the main job's scene."""
+    contact), the floor of any loop over the main job's scene. With `replay` (a flexdrake run's log) the scene is
+    driven through that run's motion: its torques fed forward, its joint states tracked by the PID. Returns
+    (simulator, plant)."""
     builder = DiagramBuilder()
     plant, _ = AddMultibodyPlant(scenario.plant_config, builder)
     arm = _add_arm(plant, scenario)
@@ -72,14 +81,49 @@ def bare_plant(scenario, q_rest: np.ndarray, *, scene: bool = False) -> Simulato
     w = BANDWIDTH
     pid = builder.AddSystem(PidController(3 * w**2 * inertia, w**3 * inertia, 3 * w * inertia))
     q_arm = plant.GetPositions(context, arm)
-    home = builder.AddSystem(ConstantVectorSource(np.concatenate([q_arm, np.zeros(len(arm_v))])))
     builder.Connect(plant.get_state_output_port(arm), pid.get_input_port_estimated_state())
-    builder.Connect(home.get_output_port(), pid.get_input_port_desired_state())
-    builder.Connect(pid.get_output_port_control(), plant.get_actuation_input_port(arm))
+    if replay is None:
+        home = builder.AddSystem(ConstantVectorSource(np.concatenate([q_arm, np.zeros(len(arm_v))])))
+        builder.Connect(home.get_output_port(), pid.get_input_port_desired_state())
+        builder.Connect(pid.get_output_port_control(), plant.get_actuation_input_port(arm))
+    else:
+        t = replay["t"]
+        states = builder.AddSystem(TrajectorySource(PiecewisePolynomial.FirstOrderHold(t, replay["arm_state"].T)))
+        torques = builder.AddSystem(TrajectorySource(PiecewisePolynomial.FirstOrderHold(t, replay["actuation"].T)))
+        total = builder.AddSystem(Adder(2, len(arm_v)))
+        builder.Connect(states.get_output_port(), pid.get_input_port_desired_state())
+        builder.Connect(pid.get_output_port_control(), total.get_input_port(0))
+        builder.Connect(torques.get_output_port(), total.get_input_port(1))
+        builder.Connect(total.get_output_port(), plant.get_actuation_input_port(arm))
     diagram = builder.Build()
     simulator = Simulator(diagram)
     plant.SetPositions(plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), q_rest)
-    return simulator
+    return simulator, plant
+
+
+def replay_contact(scenario, q_rest: np.ndarray, log: dict) -> dict:
+    """The replay's contact against the run's: time in contact (s) and mean normal force while in contact (N)."""
+    simulator, plant = bare_plant(scenario, q_rest, scene=True, replay=log)
+    simulator.Initialize()
+    context = simulator.get_context()
+    period = float(np.median(np.diff(log["t"])))
+    in_contact, forces = 0, []
+    while context.get_time() < log["t"][-1] - 1e-9:
+        simulator.AdvanceTo(context.get_time() + period)
+        results = plant.get_contact_results_output_port().Eval(plant.GetMyContextFromRoot(context))
+        f = sum(results.point_pair_contact_info(i).contact_force()[2] for i in range(results.num_point_pair_contacts()))
+        f += sum(results.hydroelastic_contact_info(i).F_Ac_W().translational()[2]
+                 for i in range(results.num_hydroelastic_contacts()))  # fmt: skip
+        if abs(f) > 0.0:
+            in_contact += 1
+            forces.append(abs(f))
+    run_contact = np.ravel(log["in_contact"]) > 0.5
+    return {
+        "replay_contact_s": in_contact * period,
+        "run_contact_s": float(run_contact.sum() * period),
+        "replay_mean_normal_force_N": float(np.mean(forces)) if forces else None,
+        "run_mean_normal_force_N": float(np.mean(np.abs(log["contact_force_W"][run_contact, 2]))),
+    }
 
 
 def controlled(scenario, sensing: str, q_rest: np.ndarray):
@@ -108,6 +152,8 @@ def main() -> None:
     scenario = hybrid_force_run.with_contact_schedule(load_scenario(data=hybrid_force_run.DEFAULT_SCENARIO))
     duration = scenario.duration if args.duration is None else args.duration
     q_rest, _ = hybrid_force_run.rest_state(scenario)
+    log, _ = hybrid_force_run.simulate(scenario, "flexdrake", quiet=True)  # the run the replay follows
+    contact = replay_contact(scenario, q_rest, log)
     cases = {
         "bare plant (C++ PID hold, no contact, no sensing)": lambda: bare_plant(scenario, q_rest),
         "the scene alone (+ table and probe geometry, no contact; information)": lambda: bare_plant(
@@ -115,7 +161,11 @@ def main() -> None:
         ),
         "flexdrake run (main job)": lambda: controlled(scenario, "flexdrake", q_rest),
         "baseline run (main job)": lambda: controlled(scenario, "baseline", q_rest),
+        "the main job's plant work, C++ only (its motion and contacts replayed; information)": lambda: bare_plant(
+            scenario, q_rest, scene=True, replay=log
+        ),
     }
+    replay = next(k for k in cases if "replayed" in k)
     times: dict[str, list[float]] = {k: [] for k in cases}
     for _ in range(args.repeats):
         for label, make in cases.items():
@@ -127,14 +177,20 @@ def main() -> None:
         ratio = bare / t
         target = TARGET if label.startswith("flexdrake") else None
         verdict = "" if target is None else ("pass" if ratio >= target else "FAIL")
-        rows.append([label, duration / t, f"{100 * ratio:.1f} %", "" if target is None else "≥ 30 %", verdict])
+        rows.append([label, duration / t, f"{100 * ratio:.1f} %", f"{100 * best[replay] / t:.1f} %",
+                     "" if target is None else "≥ 30 %", verdict])  # fmt: skip
         out.append({"label": label, "real_time_factor": duration / t, "wall_s": times[label], "speed_vs_bare": ratio,
-                    "target": target, "target_met": None if target is None else bool(ratio >= target)})  # fmt: skip
+                    "speed_vs_replay": best[replay] / t, "target": target,
+                    "target_met": None if target is None else bool(ratio >= target)})  # fmt: skip
     print_table(
         f"Main job vs its bare plant ({scenario.link.joint_placement} N={scenario.link.num_segments}, {duration:g} s "
         f"simulated, best of {args.repeats} interleaved)",
-        ["case", "× real time", "speed vs bare", "target", ""],
+        ["case", "× real time", "speed vs bare", "vs C++ replay", "target", ""],
         rows,
+    )
+    print(
+        f"replay vs run: in contact {contact['replay_contact_s']:.2f} s vs {contact['run_contact_s']:.2f} s, mean "
+        f"normal force {contact['replay_mean_normal_force_N'] or 0:.2f} N vs {contact['run_mean_normal_force_N']:.2f} N"
     )
     write_json(
         "loop",
@@ -147,6 +203,7 @@ def main() -> None:
             "duration": duration,
             "repeats": args.repeats,
             "cases": out,
+            "replay_contact": contact,
             "target_met": next(c["target_met"] for c in out if c["target"] is not None),
         },
     )

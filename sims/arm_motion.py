@@ -11,7 +11,9 @@ then the arm stops and the link's swing decays. Compared with the true endpoint 
 Writes `out/arm_motion/` (or the scenario's output folder): `recording.html`, `tracking.png`, `endpoint.png`,
 `log.npz` (every plotted signal), `summary.json` (RMS/max position error in mm and orientation error in degrees of
 both, and their phantom wrench: nothing touches the tip, so `phantom_force_rms_N`, `phantom_force_max_N` and
-`phantom_moment_rms_Nm` of F_Cno_W are all error; over the whole run and while moving).
+`phantom_moment_rms_Nm` of F_Cno_W are all error; over the whole run and while moving). flexdrake's estimate
+removes the link's inertial loads with the clamp's motion from the simulated MEMS IMU (`estimator.inertia: imu`,
+the default of this job; `inertia: none` in a scenario shows what they are without it).
 
     ./run python sims/arm_motion.py
 

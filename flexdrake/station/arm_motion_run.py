@@ -52,7 +52,8 @@ link:
   probe_radius: null
 gauges:
   white_noise_stddev: [1.0e-6]  # 1 µε
-estimator: {order: second, selfweight: model, sample_period: 0.001, axial_force_prior: 5.0}
+estimator:                      # the IMU at the clamp removes the link's inertial loads (inertia: none, without)
+  {order: second, selfweight: model, sample_period: 0.001, axial_force_prior: 5.0, inertia: imu}
 extra:
   motion_start: 0.5
   segment_time: 0.8
@@ -240,7 +241,14 @@ def recording_overlay(
             ),
             (motion[1], "stopped: the link's swing decays"),
         ],
-        notes=["The arrow is the estimated force on the link's tip: its own inertia while the arm accelerates."],
+        notes=[
+            "The arrow is the estimated force on the link's tip: nothing touches it, so all of it is phantom"
+            + (
+                " (the link's own inertia while the arm accelerates)."
+                if scenario.estimator.inertia == "none"
+                else f" (inertial loads compensated: inertia {scenario.estimator.inertia})."
+            )
+        ],
         highlight_time=0.5 * (motion[0] + motion[1]),
     )
 

@@ -199,9 +199,13 @@ class Scenario:
     differs from `random_seed` is an error)."""
     estimator: EstimatorConfig = dc.field(default_factory=EstimatorConfig)
     """The estimator's settings. `inertia: imu` (the IMU at {C0}, `imu`) or `joints` removes the link's inertial
-    loads on a moving arm (docs/math.md section 3.8); the default stays "none": benchmarks/bench_dynamic_wrench.py
-    measured the IMU slightly worse on the main job (its noise, where the arm barely accelerates) and the chain
-    several times more expensive (the body-force estimate bypasses the compiled kernel)."""
+    loads on a moving arm (docs/math.md section 3.8: free-motion phantom force 1.62 → 0.24 N RMS at 21 rad/s²,
+    benchmarks/bench_dynamic_wrench.py). The default stays "none", measured on the contact tasks this station runs:
+    with `imu` the suite passes 11 of 12 (b_touchdown fails on every one of 6 seeds: the probe's rebound at impact
+    lasts 8 ms on the 1 ms truth against 7 ms without, a bounce by the suite's definition, and the estimate in the
+    0.5 s after contact is 0.92 N RMS against 0.62), every scenario's estimate error while pressing grows by 0.004 N
+    (the IMU's noise where the arm barely accelerates), and the IMU chain costs 23 % of the N = 20 plant step at
+    1 kHz (bench_sensing). Moving-arm jobs set it (`--inertia imu`, or the scenario key)."""
     imu: ImuNoiseConfig = dc.field(default_factory=ImuNoiseConfig.mems)
     """The IMU at the clamp (read with `estimator.inertia: imu`): noise and bias per axis of Drake's ideal
     accelerometer and gyroscope. Default: a mid-range MEMS part (`ImuNoiseConfig.mems`, its numbers justified in
