@@ -38,10 +38,11 @@ from benchmarks._common import print_table, write_json
 
 SCENES = ("a_slide", "b_touchdown", "c_ramp_step")
 BASE = {"order": "second", "selfweight": "model", "sample_period": 0.002, "axial_force_prior": 5.0,
-        "strain_noise": 1.0e-6}  # fmt: skip
+        "strain_noise": 1.0e-6, "inertia_contact_force": None}  # fmt: skip
 CONFIGS = {
-    "static_none": {"dynamics": "static", "inertia": "none"},  # the station's default today
-    "static_imu": {"dynamics": "static", "inertia": "imu"},
+    "static_none": {"dynamics": "static", "inertia": "none"},  # a link at rest
+    "static_imu": {"dynamics": "static", "inertia": "imu", "inertia_contact_force": None},  # compensated always
+    "static_imu_gated": {"dynamics": "static", "inertia": "imu", "inertia_contact_force": 2.0},  # the station's
     "modal_v0_none": {"dynamics": "modal", "inertia": "none", "force_random_walk": 100.0,
                       "modal_contact_force": None},  # the observer as first wired into the station
     "modal_none": {"dynamics": "modal", "inertia": "none"},

@@ -8,6 +8,8 @@ Cases, interleaved in one process (the machine is shared: ratios, not absolute t
 - "flexdrake run": `station.hybrid_force_run.build_controlled_diagram(scenario, "flexdrake")` from rest, the main
   job's schedule (approach, contact, slide);
 - "baseline run": the same with the rigid-link + wrist-sensor baseline (for information);
+- "flexdrake run, inertia none" (information): the flexdrake run without the IMU chain and the body-force model's
+  motion terms (the main job's estimator compensates the link's inertia with the IMU by default);
 - "the main job's plant work, C++ only" (information): the main job's scene (table, probe, contact) driven through
   the flexdrake run's own motion by C++ systems alone: its logged joint torques as feed-forward plus the same
   `PidController` tracking its logged joint states (`TrajectorySource`s, first-order holds of the 4 ms log), no
@@ -24,6 +26,7 @@ Each is timed over the same simulated span (`--duration`, from t = 0; default th
 from __future__ import annotations
 
 import argparse
+import dataclasses as dc
 import importlib.metadata
 import os
 import time
@@ -152,6 +155,7 @@ def main() -> None:
     scenario = hybrid_force_run.with_contact_schedule(load_scenario(data=hybrid_force_run.DEFAULT_SCENARIO))
     duration = scenario.duration if args.duration is None else args.duration
     q_rest, _ = hybrid_force_run.rest_state(scenario)
+    at_rest = dc.replace(scenario, estimator=dc.replace(scenario.estimator, inertia="none"))  # the IMU's cost
     log, _ = hybrid_force_run.simulate(scenario, "flexdrake", quiet=True)  # the run the replay follows
     contact = replay_contact(scenario, q_rest, log)
     cases = {
@@ -161,6 +165,7 @@ def main() -> None:
         ),
         "flexdrake run (main job)": lambda: controlled(scenario, "flexdrake", q_rest),
         "baseline run (main job)": lambda: controlled(scenario, "baseline", q_rest),
+        "flexdrake run, inertia none (no IMU; information)": lambda: controlled(at_rest, "flexdrake", q_rest),
         "the main job's plant work, C++ only (its motion and contacts replayed; information)": lambda: bare_plant(
             scenario, q_rest, scene=True, replay=log
         ),
@@ -175,7 +180,7 @@ def main() -> None:
     rows, out = [], []
     for label, t in best.items():
         ratio = bare / t
-        target = TARGET if label.startswith("flexdrake") else None
+        target = TARGET if label == "flexdrake run (main job)" else None
         verdict = "" if target is None else ("pass" if ratio >= target else "FAIL")
         rows.append([label, duration / t, f"{100 * ratio:.1f} %", f"{100 * best[replay] / t:.1f} %",
                      "" if target is None else "≥ 30 %", verdict])  # fmt: skip

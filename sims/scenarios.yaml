@@ -47,7 +47,8 @@ arm_motion: &arm_motion
   extra: {motion_start: 0.5, segment_time: 0.8, motion_scale: 1.0, kp: 2500.0, kd: 100.0, ki: 20000.0}
 
 # The motion cases of issue 12 (nothing touches the tip: the estimated wrench is phantom; summary.json reports it).
-# The station's default clamp motion is none; add `estimator: {..., inertia: imu}` (or joints) to compare. benchmarks/bench_dynamic_wrench.py runs each with none, joints and imu.
+# arm_motion's default clamp motion is the IMU (`inertia: imu`); add `estimator: {..., inertia: none}` (or joints) to
+# compare. benchmarks/bench_dynamic_wrench.py runs each with none, joints and imu.
 # At rest: the same arm, not moving (the gauges' noise floor).
 arm_motion_rest:
   <<: *arm_motion

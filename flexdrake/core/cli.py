@@ -19,7 +19,9 @@ or interrupted run (Ctrl-C, SIGTERM) leaves a previous result intact and no temp
 standard error and exit status 2.
 `--inertia imu` removes the link's inertial loads on a moving arm (the body-force model, docs/math.md section 3.8)
 with the motion of the clamp read from an IMU at C0 in the log (columns acc_x.. and gyro_x..); the station's other
-source, the arm's joint states, needs the arm's kinematic model and is not offered here.
+source, the arm's joint states, needs the arm's kinematic model and is not offered here. The systems' contact gate
+(`EstimatorConfig.inertia_contact_force`) is off here: the log's gravity is in the accelerometer's reading, so a
+sample held by a contact could not be estimated again with gravity alone.
 The axial force F_x is poorly observable from bending and torsion gauges (docs/math.md section 3): `--with-std` adds
 each {C0} wrench component's σ for the gauges' noise, and `--axial-force-prior` stops F_x from being amplified noise.
 """
@@ -255,6 +257,9 @@ def _estimate(args: argparse.Namespace) -> int:
         series_error_limit=args.series_error_limit,
         false_alarm_rate=args.false_alarm_rate,
         inertia=args.inertia,
+        # No contact gate from a log: its gravity is the accelerometer's (below), so a sample held by a contact
+        # could not be estimated again with gravity alone.
+        inertia_contact_force=None,
     )
     config.validate("flexdrake estimate: option")
     estimator = LinkEstimator.from_config(link, config)

@@ -84,6 +84,9 @@ class LinkEstimate:
     exact_pose: np.ndarray | None = None
     """Where the pose (and so the wrench) came from exact integration, (T,) bool: order "exact", or a series
     error over `series_error_limit`."""
+    held_by_contact: np.ndarray | None = None
+    """With a clamp motion: the samples estimated without it, (T,) bool: their compensated estimate's transverse
+    force exceeded `inertia_contact_force` (`held_by_contact`); None without a motion."""
     F_Cno_C0_cov: np.ndarray | None = None
     """Covariance of F_Cno_C0 for white gauge noise of the estimator's `strain_noise`, (T, 6, 6), if requested
     (`estimate(..., with_covariance=True)`); its diagonal says how well each component is observed (the axial
@@ -101,6 +104,16 @@ def _interval_quadrature(s_st: np.ndarray, L: float, points: int) -> tuple[np.nd
         qw.append(0.5 * (b - a) * weights)
     qs_all = np.concatenate(qs)
     return qs_all, np.where(qs_all[None, :] >= s_st[:, None], np.concatenate(qw)[None, :], 0.0)
+
+
+def held_by_contact(F_Cno_C0: np.ndarray, threshold: float | None) -> np.ndarray | bool:
+    """Whether an estimate compensated for the clamp's motion says that its tip is held by a contact: the
+    transverse force |(F_y, F_z)| of F_Cno_C0 ([torque; force] in {C0}, (..., 6)) above `threshold` (N; never if
+    None). Such a sample is estimated again without the motion (`EstimatorConfig.inertia_contact_force`)."""
+    F = np.asarray(F_Cno_C0, dtype=float)
+    if threshold is None:
+        return np.zeros(F.shape[:-1], dtype=bool) if F.ndim > 1 else False
+    return np.hypot(F[..., 4], F[..., 5]) > threshold
 
 
 def _check_choice(name: str, value: str, choices: tuple[str, ...]) -> str:
@@ -160,6 +173,7 @@ class LinkEstimator:
         saturation_limit: float | None = None,
         series_error_limit: float | None = _DEFAULTS.series_error_limit,
         false_alarm_rate: float | None = _DEFAULTS.false_alarm_rate,
+        inertia_contact_force: float | None = _DEFAULTS.inertia_contact_force,
     ):
         link.validate()
         if saturation_limit is not None and not (is_finite_real(saturation_limit) and saturation_limit > 0):
@@ -217,6 +231,15 @@ class LinkEstimator:
         if false_alarm_rate is not None and not (is_finite_real(false_alarm_rate) and 0 < false_alarm_rate < 1):
             raise ValueError(f"LinkEstimator: false_alarm_rate={false_alarm_rate!r}; expected None or in (0, 1)")
         self.false_alarm_rate = None if false_alarm_rate is None else float(false_alarm_rate)
+        if inertia_contact_force is not None and not (
+            is_finite_real(inertia_contact_force) and inertia_contact_force > 0
+        ):
+            raise ValueError(
+                f"LinkEstimator: inertia_contact_force={inertia_contact_force!r}; expected None or a positive force (N)"
+            )
+        self.inertia_contact_force = None if inertia_contact_force is None else float(inertia_contact_force)
+        """With a clamp motion: the transverse force (N) above which a sample is estimated without it
+        (`EstimatorConfig.inertia_contact_force`, `held_by_contact`); None: never."""
         self._theta_map = None  # a -> Θ at the stations and the endpoint, (M, 3 (N_e + 1)): the error estimate's
         self._exact_fallback: LinkEstimator | None = None  # built on first need
         self._fallback_settings = dict(
@@ -230,6 +253,7 @@ class LinkEstimator:
             saturation_limit=saturation_limit,
             series_error_limit=None,
             false_alarm_rate=false_alarm_rate,
+            inertia_contact_force=None,  # the gate is applied once, by the estimator that calls the fallback
         )
         if self.order != "exact":
             s_theta = np.concatenate([s_st, [L]])
@@ -274,6 +298,7 @@ class LinkEstimator:
             saturation_limit=saturation_limit,
             series_error_limit=config.series_error_limit,
             false_alarm_rate=config.false_alarm_rate,
+            inertia_contact_force=config.inertia_contact_force,
         )
 
     def series_error(self, a: np.ndarray) -> np.ndarray:
@@ -431,7 +456,9 @@ class LinkEstimator:
                 angular velocity and acceleration. With selfweight="model" only: the wrench then removes the
                 strains of the link's whole body-force load q (g − a(s)), a(s) = a_C0 + α × p(s) + ω × (ω × p(s))
                 on the estimated shape (the link's own deflection rates neglected; docs/math.md section 3.8). A
-                sample with a non-finite motion is invalid. None: a link at rest (gravity alone).
+                sample with a non-finite motion is invalid. None: a link at rest (gravity alone). A sample whose
+                compensated estimate says its tip is held by a contact (`held_by_contact`, transverse force above
+                `inertia_contact_force`) is estimated again without the motion (`LinkEstimate.held_by_contact`).
         """
         eps, _ = self._as_batch(strains)
         eps = self._drop_over_range(eps)
@@ -443,6 +470,32 @@ class LinkEstimator:
         if tare is not None and np.ndim(tare) == 3:
             tare = np.broadcast_to(np.asarray(tare, dtype=float), eps.shape)
         motion = self._check_motion(clamp_motion, T)
+        est = self._estimate_batch(eps, mask, g, tare, with_covariance, motion)
+        if motion is None:
+            return est
+        # A tip held by a contact does not move with the clamp: those samples again without the motion.
+        held = est.valid & held_by_contact(est.F_Cno_C0, self.inertia_contact_force)
+        est.held_by_contact = held
+        if held.any():
+            rows = np.nonzero(held)[0]
+            static = self._estimate_batch(
+                eps[rows],
+                None if mask is None else mask[rows],
+                None if g is None else g[rows],
+                tare[rows] if tare is not None and np.ndim(tare) == 3 else tare,
+                with_covariance,
+                None,
+            )
+            for f in dc.fields(LinkEstimate):
+                value, target = getattr(static, f.name), getattr(est, f.name)
+                if value is not None and target is not None and f.name != "held_by_contact":
+                    target[rows] = value
+        return est
+
+    def _estimate_batch(self, eps, mask, g, tare, with_covariance, motion) -> LinkEstimate:
+        """`estimate` of prepared arrays (eps (T, N_e, 3) with over-range readings dropped; mask, g, tare broadcast
+        to T where given; motion (T, 9) or None), in chunks, without the contact gate."""
+        T = eps.shape[0]
         if T <= _CHUNK:
             return self._estimate_chunk(eps, mask, g, tare, with_covariance, motion)
         # Chunks keep the temporaries in cache (large fresh arrays cost more in page faults than in arithmetic).
@@ -487,8 +540,18 @@ class LinkEstimator:
 
         Args:
             strains: (N_e, 3) or (3·N_e,), channel order of `estimate`.
-            gravity_C0, tare_strains, clamp_motion: as for `estimate`, one sample ((3,), (N_e, 3), (9,)).
+            gravity_C0, tare_strains, clamp_motion: as for `estimate`, one sample ((3,), (N_e, 3), (9,)); a sample
+                held by a contact (`held_by_contact`) is estimated again without the motion, as `estimate` does.
         """
+        packed, ratio = self._estimate_packed_ungated(
+            strains, gravity_C0=gravity_C0, tare_strains=tare_strains, clamp_motion=clamp_motion
+        )
+        if clamp_motion is not None and packed is not None and held_by_contact(packed[18:], self.inertia_contact_force):
+            return self._estimate_packed_ungated(strains, gravity_C0=gravity_C0, tare_strains=tare_strains)
+        return packed, ratio
+
+    def _estimate_packed_ungated(self, strains, gravity_C0=None, tare_strains=None, clamp_motion=None):
+        """`estimate_packed` without the contact gate (the same arguments); returns (packed or None, ratio)."""
         flat = np.asarray(strains, dtype=float).reshape(-1)
         if flat.shape[0] != 3 * self.num_stations:
             raise ValueError(

@@ -69,6 +69,16 @@ class EstimatorConfig:
     """Where the clamp's motion for the body-force model (docs/math.md section 3.8) comes from, in the Drake systems:
     "none" (a link at rest: self-weight only), "imu" (an accelerometer and a gyroscope at the clamp) or "joints" (the
     arm's joint states through its kinematics, v̇ filtered); the core takes the motion as an argument."""
+    inertia_contact_force: float | None = None
+    """With a clamp motion, for contact tasks: a sample whose compensated estimate has a transverse force
+    |(F_y, F_z)| in {C0} above this (N) is estimated again without the motion (self-weight only) and that is its
+    estimate. A tip held by a contact does not move with the clamp as a rigid body, which the body-force model
+    assumes: at an impact the clamp decelerates while the held tip does not, and the model reads the deceleration
+    as a load (docs/math.md section 3.8). Measured on the suite's b_touchdown with `inertia: imu` (2.0 N: above the
+    compensated phantom of a free link moving fast, 0.25 N RMS and 0.9 N max at 21 rad/s², below any contact a force
+    controller holds): the estimate's error in the 0.5 s after contact 0.94 → 0.61 N RMS, from 20 ms after it 0.47
+    → 0.15 N, while pressing 0.056 → 0.052 N. None (the default): always compensated, as a tip load that moves with
+    the clamp needs (a payload, a tool): from the strains alone a held tip and a payload look the same."""
     dynamics: str = "static"
     """"static": the strains are read as loads at rest (with the body forces of `inertia`); "modal": a Kalman
     filter on the link's first bending modes, driven by gravity and the clamp's motion, with the endpoint wrench as
@@ -131,6 +141,10 @@ class EstimatorConfig:
             if not (is_finite_real(value) and value >= 0) or (key != "modal_acceleration_noise" and value == 0):
                 expected = "a finite number >= 0" if key == "modal_acceleration_noise" else "a finite positive number"
                 raise ValueError(f"{where}.{key}={value!r}; expected {expected}")
+        for key in ("inertia_contact_force", "modal_contact_force"):
+            value = getattr(self, key)
+            if value is not None and not (is_finite_real(value) and value > 0 and math.isfinite(value)):
+                raise ValueError(f"{where}.{key}={value!r}; expected null or a finite positive number (N)")
         gate = self.modal_contact_force
         if gate is not None and not (is_finite_real(gate) and gate > 0 and math.isfinite(gate)):
             raise ValueError(f"{where}.modal_contact_force={gate!r}; expected null or a finite positive number (N)")

@@ -78,7 +78,9 @@ link:
   probe_friction: 0.2
 gauges:
   white_noise_stddev: [1.0e-6]  # 1 µε, a realistic bridge + amplifier
-estimator: {order: second, selfweight: model, sample_period: 0.002, axial_force_prior: 5.0, strain_noise: 1.0e-6}
+estimator:                      # the link's inertia compensated with the clamp's IMU, but while the tip is held
+  {order: second, selfweight: model, sample_period: 0.002, axial_force_prior: 5.0, strain_noise: 1.0e-6,
+   inertia: imu, inertia_contact_force: 2.0}
 control_period: 0.002           # 500 Hz, the UR5e's control rate; gauges and estimator run at the same rate
 table:
   enabled: true

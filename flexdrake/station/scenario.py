@@ -198,14 +198,16 @@ class Scenario:
     """The gauges' non-idealities; the station sets their `seed` from `random_seed` (a nonzero `gauges.seed` that
     differs from `random_seed` is an error)."""
     estimator: EstimatorConfig = dc.field(default_factory=EstimatorConfig)
-    """The estimator's settings. `inertia: imu` (the IMU at {C0}, `imu`) or `joints` removes the link's inertial
-    loads on a moving arm (docs/math.md section 3.8: free-motion phantom force 1.62 → 0.24 N RMS at 21 rad/s²,
-    benchmarks/bench_dynamic_wrench.py). The default stays "none", measured on the contact tasks this station runs:
-    with `imu` the suite passes 11 of 12 (b_touchdown fails on every one of 6 seeds: the probe's rebound at impact
-    lasts 8 ms on the 1 ms truth against 7 ms without, a bounce by the suite's definition, and the estimate in the
-    0.5 s after contact is 0.92 N RMS against 0.62), every scenario's estimate error while pressing grows by 0.004 N
-    (the IMU's noise where the arm barely accelerates), and the IMU chain costs 23 % of the N = 20 plant step at
-    1 kHz (bench_sensing). Moving-arm jobs set it (`--inertia imu`, or the scenario key)."""
+    """The estimator's settings (the dataclass's defaults: a link at rest). The jobs' embedded scenarios compensate
+    the link's inertia with the IMU at the clamp (`inertia: imu`, `imu`; docs/math.md section 3.8): the main job
+    and the suite (hybrid_force) with the contact gate `inertia_contact_force: 2.0` (a tip held by a contact does not
+    move with the clamp: its samples are estimated without the motion), arm_motion without it (a free tip).
+    Measured: free-motion phantom force 0.69 → 0.15 N RMS (arm_motion, moving), 1.62 → 0.24 N at 21 rad/s²
+    (benchmarks/bench_dynamic_wrench.py); the main job's slide unchanged (0.0545 N estimate error, 0.0132 N force
+    error) at ~10 % of its speed (the IMU chain's C++ systems); the suite 12/12; b_touchdown's rebound at impact
+    8 ms (on the 1 ms truth) against 7 ms at rest on 1 seed in 6 (a bounce by the suite's definition), 7 ms on the
+    others. Without the gate, IMU compensation in contact reads the clamp's deceleration at an impact as a load
+    (b_touchdown fails on 6 seeds of 6; the estimate from 20 ms after contact 0.45 N RMS against 0.16 with it)."""
     imu: ImuNoiseConfig = dc.field(default_factory=ImuNoiseConfig.mems)
     """The IMU at the clamp (read with `estimator.inertia: imu`): noise and bias per axis of Drake's ideal
     accelerometer and gyroscope. Default: a mid-range MEMS part (`ImuNoiseConfig.mems`, its numbers justified in

@@ -215,7 +215,9 @@ class DynamicLinkEstimator(LeafSystem):
         if memo is not None and memo[0] == key:
             value.set_value(memo[1])
             return
-        packed, ratio = self._core.estimate_packed(strains, gravity_C0=gravity, clamp_motion=motion)
+        # The static estimate compensated whatever its load: the observer's own contact gate (below) replaces
+        # `LinkEstimator.inertia_contact_force`'s, its filter's measurement model being the compensated one.
+        packed, ratio = self._core._estimate_packed_ungated(strains, gravity_C0=gravity, clamp_motion=motion)
         nu = motion_input(gravity, motion)[0]
         F_static = None if packed is None else packed[_F_C0]
         F_contact = None

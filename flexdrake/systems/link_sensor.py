@@ -51,7 +51,7 @@ from pydrake.systems.framework import Context, Diagram, DiagramBuilder, InputPor
 from pydrake.systems.primitives import Demultiplexer
 
 from flexdrake.core import _packed_kernel
-from flexdrake.core.estimator import LinkEstimator
+from flexdrake.core.estimator import LinkEstimator, held_by_contact
 from flexdrake.core.estimator_config import EstimatorConfig
 from flexdrake.core.params import FlexibleLinkParams
 from flexdrake.systems.link_estimator import shape_arc_lengths_for, shape_poses, wrench_std
@@ -142,17 +142,28 @@ class _SensorUpdate(LeafSystem):
                 self._plant_context, JacobianWrtVariable.kV, self._flange, np.zeros(3), self._world, self._world
             )
         strains = self._strains.Eval(context)
-        motion = self._core._no_motion if self._motion is None else self._motion.Eval(context)
         out = state.get_mutable_discrete_state().get_mutable_value(self._state)
+        if self._motion is None:
+            self._step(q, strains, self._core._no_motion, out)
+            return
+        before = out.copy()
+        self._step(q, strains, self._motion.Eval(context), out)
+        L = self.layout
+        if out[L["valid"]][0] > 0.5 and held_by_contact(out[L["F_Cno_C0"]], self._core.inertia_contact_force):
+            out[:] = before  # held by a contact: the sample again without the clamp's motion (LinkEstimator)
+            self._step(q, strains, self._core._no_motion, out)
+
+    def _step(self, q: np.ndarray, strains: np.ndarray, motion: np.ndarray, out: np.ndarray) -> None:
+        """One sample into the state vector `out`: the compiled step, or the numpy path and the same composition."""
         step = _packed_kernel.ESTIMATE if self._estimates else _packed_kernel.GRAVITY_ONLY
         status, _ = _packed_kernel.sensor_step(
             q, strains, motion, *self._head, step, self._no_packed, False, 0.0, *self._tail, out
         )
         if status == _packed_kernel.GENERAL:  # the numpy path, then the same composition
-            packed, ratio = self._core.estimate_packed(
+            packed, ratio = self._core._estimate_packed_ungated(
                 strains,
                 gravity_C0=out[self.layout["gravity_C0"]].copy() if self._model else None,
-                clamp_motion=None if self._motion is None else motion,
+                clamp_motion=motion if motion.size else None,
             )
             valid = packed is not None
             given = packed if valid else self._no_packed

@@ -156,3 +156,43 @@ def test_series_quadrature_is_exact(link):
     fine = e.estimate(sol.strains(), gravity_C0=g, clamp_motion=motion).F_Cno_C0[0]
     np.testing.assert_allclose(default[TRANSVERSE], fine[TRANSVERSE], rtol=0, atol=1e-12)
     assert abs(default[3] - fine[3]) <= 1e-10
+
+
+def test_the_contact_gate_estimates_a_held_tip_without_the_clamp_motion(link):
+    # A clamp decelerating at 30 m/s² (an impact): a free link moving with it under a 0.5 N tip load, and a tip held
+    # by a 10 N contact (its strains those of the link at rest under that force: the held tip does not follow the
+    # clamp). The gate (2 N) keeps the first compensated and estimates the second without the motion.
+    g, motion = paper.gravity_C0(), np.r_[0.0, 0.0, -30.0, np.zeros(6)]
+    free = solve_rod(link, RodLoad(force=np.array([0.0, 0.5, 0.0])), gravity_C0=g, self_weight=True,
+                     clamp_motion=motion).strains()  # fmt: skip
+    held = solve_rod(link, RodLoad(force=np.array([0.0, -10.0, 0.0])), gravity_C0=g, self_weight=True).strains()
+    both = np.stack([free, held])
+    gated = LinkEstimator(link, order="second", selfweight="model", axial_force_prior=None, inertia_contact_force=2.0)
+    ungated = LinkEstimator(link, order="second", selfweight="model", axial_force_prior=None)
+    est = gated.estimate(both, gravity_C0=g, clamp_motion=motion)
+    compensated = ungated.estimate(both, gravity_C0=g, clamp_motion=motion)
+    at_rest = ungated.estimate(held, gravity_C0=g)
+    assert list(est.held_by_contact) == [False, True] and not compensated.held_by_contact.any()
+    assert at_rest.held_by_contact is None  # no motion, no gate
+    np.testing.assert_array_equal(est.F_Cno_C0[0], compensated.F_Cno_C0[0])
+    np.testing.assert_allclose(est.F_Cno_C0[1], at_rest.F_Cno_C0[0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(est.p_C0Cno[1], at_rest.p_C0Cno[0], rtol=0, atol=1e-15)
+    # Tolerance 0.05 N: the order-2 fit against the rod, as at rest (measured ~1e-3 N). The compensated estimate
+    # reads the clamp's deceleration on the 0.4 kg link as a load of several newtons.
+    truth = np.array([-10.0, 0.0])  # (F_y, F_z) on the link at its tip
+    assert np.linalg.norm(est.F_Cno_C0[1, 4:6] - truth) < 0.05
+    assert np.linalg.norm(compensated.F_Cno_C0[1, 4:6] - truth) > 1.0
+    for k in range(2):  # the single-sample path gates the same way
+        packed, _ = gated.estimate_packed(both[k], gravity_C0=g, clamp_motion=motion)
+        np.testing.assert_allclose(packed[18:], est.F_Cno_C0[k], rtol=0, atol=1e-10)
+
+
+def test_a_bad_contact_gate_is_one_line_naming_it(link):
+    from flexdrake.core.estimator_config import EstimatorConfig
+
+    for bad in (0.0, -1.0, float("nan"), "2"):
+        with pytest.raises(ValueError, match=r"inertia_contact_force=") as e:
+            EstimatorConfig(inertia_contact_force=bad).validate("estimator")
+        assert "\n" not in str(e.value)
+        with pytest.raises(ValueError, match=r"inertia_contact_force="):
+            LinkEstimator(link, inertia_contact_force=bad)

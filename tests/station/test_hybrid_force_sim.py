@@ -151,7 +151,8 @@ def test_dead_gauge_is_survived(tmp_path):
         ("table: {X_WT: {translation: [.nan, 0, 0.41]}}", r"table.X_WT=.*expected a finite translation"),
         ("visualization: {publish_period: 0}", r"visualization.publish_period=0.0; expected a finite positive number"),
         ("simulation_duration: -3", r"simulation_duration=-3.0; expected a finite non-negative number"),
-        ("estimator: {selfweight: tare}", r"estimator.selfweight='tare' needs unloaded strains"),
+        ("estimator: {selfweight: tare, inertia: none}", r"estimator.selfweight='tare' needs unloaded strains"),
+        ("estimator: {selfweight: tare}", r"estimator.inertia='imu' needs selfweight='model'"),  # the default's imu
     ],
 )
 def test_bad_scenarios_are_rejected_before_simulating(tmp_path, capsys, entry, message):

@@ -1,12 +1,15 @@
 """`FlexibleLinkSensor` (estimate and world composition in one update, outputs in state) equals the separate
 `FlexibleLinkEstimator` + `FlexibleEndpoint` chain on the same inputs, and serves its vector outputs from state."""
 
+import dataclasses as dc
+
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
+from flexdrake.core.estimator import LinkEstimator
 from flexdrake.core.estimator_config import EstimatorConfig
 from flexdrake.core.paper_study import paper_load_solution
 from flexdrake.sim.models import UR5E_HOME_Q
@@ -19,18 +22,22 @@ Q = np.array(UR5E_HOME_Q) + 0.3
 
 
 @pytest.mark.parametrize(
-    "selfweight, order, jit_kinematics, dropped, inertia",
+    "selfweight, order, jit_kinematics, dropped, inertia, gate",
     [
-        ("none", "second", True, False, "none"),
-        ("model", "second", True, False, "none"),
-        ("model", "second", False, False, "none"),  # Drake's kinematics (the fallback for other plants)
-        ("model", "second", True, True, "none"),  # a dropped reading: the kernel hands the sample to numpy
-        ("model", "exact", True, False, "none"),  # no kernel: the numpy path, then the compiled composition
-        ("model", "second", True, False, "joints"),  # a moving clamp: the body-force model in the kernel
+        ("none", "second", True, False, "none", None),
+        ("model", "second", True, False, "none", None),
+        ("model", "second", False, False, "none", None),  # Drake's kinematics (the fallback for other plants)
+        ("model", "second", True, True, "none", None),  # a dropped reading: the kernel hands the sample to numpy
+        ("model", "exact", True, False, "none", None),  # no kernel: the numpy path, then the compiled composition
+        ("model", "second", True, False, "joints", None),  # a moving clamp: the body-force model in the kernel
+        # The contact gate: the 13 N tip load is above 2 N (held: estimated again without the motion), below 50 N
+        ("model", "second", True, False, "joints", 2.0),
+        ("model", "second", True, False, "joints", 50.0),
+        ("model", "second", True, True, "joints", 2.0),  # held, through the numpy path
     ],
 )
-def test_the_sensor_equals_the_separate_chain(ur5e, link, selfweight, order, jit_kinematics, dropped, inertia):
-    config = EstimatorConfig(selfweight=selfweight, order=order, inertia=inertia)
+def test_the_sensor_equals_the_separate_chain(ur5e, link, selfweight, order, jit_kinematics, dropped, inertia, gate):
+    config = EstimatorConfig(selfweight=selfweight, order=order, inertia=inertia, inertia_contact_force=gate)
     strains = paper_load_solution(link, 1.357).strains().ravel()
     if dropped:
         strains[4] = np.nan
@@ -79,6 +86,12 @@ def test_the_sensor_equals_the_separate_chain(ur5e, link, selfweight, order, jit
                             ("gravity_C0", endpoint, ec), ("valid", estimator, xc)]:  # fmt: skip
         np.testing.assert_allclose(out(sensor, sc, name), out(system, c, name), rtol=0, atol=1e-10, err_msg=name)
     assert out(sensor, sc, "valid")[0] == 1.0
+    if inertia != "none":  # compensated unless held by the contact gate; then equal to the estimate at rest
+        still = LinkEstimator.from_config(link, dc.replace(config, inertia="none")).estimate_packed(
+            strains, gravity_C0=out(sensor, sc, "gravity_C0")
+        )[0][18:]
+        difference = np.abs(out(sensor, sc, "F_Cno_C0") - still).max()
+        assert difference < 1e-10 if gate == 2.0 else difference > 0.1, difference
     # The vector forms are the state, and the Drake-typed outputs are built from it: poses [p; R row-major],
     # wrenches [torque; force], J column-major; and the state's slots are the vector ports.
     state = sensor.GetOutputPort("state").Eval(sc)
