@@ -19,59 +19,12 @@ the target; with Ray already running only the workers' start and imports remain.
 from __future__ import annotations
 
 import argparse
-import os
-import signal
-import socket
-import subprocess
-import sys
 import time
-from contextlib import contextmanager
 
 from benchmarks._common import print_table, write_json
-from flexdrake.station.sweep import Sweep, expand, run_ray, run_sequential
+from flexdrake.station.sweep import Sweep, expand, local_ray_head, run_ray, run_sequential
 
 TARGET = 0.65
-
-
-@contextmanager
-def running_local_ray(workers: int):
-    """A local Ray head (`ray start --head --block`, its own session) for the duration of the block; yields its
-    address. Stopped by signalling its process group (not `ray stop`, which stops every Ray on the machine)."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    ray_cli = os.path.join(os.path.dirname(sys.executable), "ray")
-    command = [ray_cli, "start", "--head", "--block", f"--port={port}", f"--num-cpus={workers}",
-               "--node-ip-address=127.0.0.1", "--include-dashboard=false", "--disable-usage-stats"]  # fmt: skip
-    env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
-    head = subprocess.Popen(
-        command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True, env=env
-    )
-    address = f"127.0.0.1:{port}"
-    try:
-        import ray
-
-        deadline = time.monotonic() + 60.0
-        while True:  # up once a driver can connect
-            try:
-                ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False)
-                ray.shutdown()
-                break
-            except Exception:
-                if head.poll() is not None or time.monotonic() > deadline:
-                    raise RuntimeError(f"bench_sweep: `{' '.join(command)}` did not start") from None
-                time.sleep(0.2)
-        yield address
-    finally:
-        for sig, wait in ((signal.SIGTERM, 10.0), (signal.SIGKILL, 10.0)):
-            try:
-                os.killpg(head.pid, sig)
-                head.wait(timeout=wait)
-                break
-            except ProcessLookupError:
-                break
-            except subprocess.TimeoutExpired:
-                continue
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -97,7 +50,7 @@ def main(argv: list[str] | None = None) -> dict:
     start = time.perf_counter()
     local, info = run_ray(sweep, runs, workers=args.workers, quiet=True)
     t_local = time.perf_counter() - start
-    with running_local_ray(args.workers) as address:
+    with local_ray_head(num_cpus=args.workers) as address:
         start = time.perf_counter()
         running, _ = run_ray(sweep, runs, workers=args.workers, address=address, quiet=True)
         t_running = time.perf_counter() - start

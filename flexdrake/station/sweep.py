@@ -36,6 +36,7 @@ sweep file, every run's parameters, status, error and wall time) and `plots/METR
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses as dc
 import importlib
@@ -44,6 +45,9 @@ import itertools
 import json
 import math
 import os
+import signal
+import socket
+import subprocess
 import sys
 import tempfile
 import time
@@ -465,6 +469,50 @@ def run_tasks_on_ray(
         if started_here:
             ray.shutdown()
     return typing.cast(list[dict], results), info
+
+
+@contextlib.contextmanager
+def local_ray_head(*, num_cpus: int, timeout: float = 60.0) -> typing.Iterator[str]:
+    """A Ray of its own on this machine for the duration of the block, as `ray start --head --num-cpus N` would
+    start one (its own session, on 127.0.0.1, a free port, no dashboard); yields its address for `--address` /
+    `run_tasks_on_ray(address=)`. For a session of many sweeps in Python, and for the tests and benchmarks: the
+    sweeps then skip Ray's start and stop (docs/simulation.md). Stopped at the end by signalling its own process
+    group (not `ray stop`, which would stop every Ray on the machine)."""
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    command = [sys.executable, "-m", "ray.scripts.scripts", "start", "--head", "--block", f"--port={port}",
+               f"--num-cpus={num_cpus}", "--node-ip-address=127.0.0.1", "--include-dashboard=false",
+               "--disable-usage-stats"]  # fmt: skip
+    env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
+    head = subprocess.Popen(
+        command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True, env=env
+    )
+    address = f"127.0.0.1:{port}"
+    try:
+        import ray
+
+        deadline = time.monotonic() + timeout
+        while True:  # up once a driver can connect
+            try:
+                ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False)
+                ray.shutdown()
+                break
+            except Exception:
+                if head.poll() is not None or time.monotonic() > deadline:
+                    raise RuntimeError(f"local_ray_head: `ray start --head` on port {port} did not start") from None
+                time.sleep(0.2)
+        yield address
+    finally:
+        for sig in (signal.SIGTERM, signal.SIGKILL):
+            try:
+                os.killpg(head.pid, sig)
+                head.wait(timeout=10.0)
+                break
+            except ProcessLookupError:
+                break
+            except subprocess.TimeoutExpired:
+                continue
 
 
 def run_ray(

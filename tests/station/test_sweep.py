@@ -12,7 +12,7 @@ import pytest
 from flexdrake.station import cli
 from flexdrake.station.scenario import load_scenario
 from flexdrake.station.suite import load_suite_scenario
-from flexdrake.station.sweep import Sweep, SweepError, expand, flatten, run_one
+from flexdrake.station.sweep import Sweep, SweepError, expand, flatten, local_ray_head, run_one, run_tasks_on_ray
 
 SWEEP = """\
 simulation: hybrid_force
@@ -101,6 +101,19 @@ def test_a_suite_scenario_run_is_scored_against_its_thresholds():
     # cut 0.4 s after the impact, the run has not pressed long enough for the force metrics: failed, by name
     assert flat["flexdrake.pass"] is False
     assert "force_rms_error_N" in result["summary"]["runs"]["flexdrake"]["failed"]
+
+
+@pytest.mark.slow
+def test_a_sweep_starts_its_own_ray_beside_a_running_one_and_joins_it_by_address():
+    # A bare ray.init() joins the Ray that `ray start` left running and then refuses num_cpus (a ValueError before
+    # any run): without --address a sweep starts a Ray of its own; with the address it joins that one. The job is
+    # a run that fails at once (no simulation): the engine's round trip alone.
+    jobs = [("hybrid_force", "link: {probe_radius: null}\n", False, False)]
+    with local_ray_head(num_cpus=1) as address:
+        for where in (None, address):
+            results, info = run_tasks_on_ray(run_one, jobs, workers=1, address=where, quiet=True)
+            assert info["address"] == (where or "local")
+            assert results[0]["status"] == "failed" and "probe_radius" in results[0]["error"], results
 
 
 def test_a_failed_run_is_a_result():
