@@ -11,6 +11,7 @@ while the tip stays in contact). `TaskScheduleSource` evaluates it at the contex
 """
 
 import dataclasses as dc
+import math
 
 import numpy as np
 from pydrake.common.eigen_geometry import AngleAxis
@@ -238,40 +239,50 @@ def _polynomial_column(rows: list[np.ndarray]) -> np.ndarray:
 
 
 class _TaskPose(LeafSystem):
-    """X_WT_desired from the schedule trajectory's row: p_WT and R_WT = R_k · exp(ϑ u_k), k the phase."""
+    """X_WT_desired from the schedule trajectory's row: p_WT and R_WT = R_k · exp(ϑ u_k), k the phase.
+
+    The pose is computed as the vector [p (3); R row-major (9)] with numpy (Rodrigues' formula, R_k and the turn's
+    skew matrix precomputed per phase): the controller reads that vector every control step; the RigidTransform
+    output is built from it only when read."""
 
     def __init__(self, orientations: list[_PhaseOrientation]) -> None:
         super().__init__()
-        self._orientations = orientations
+        # Per phase: R_k, and K, K² of its unit turn axis u_k's skew matrix: exp(ϑ u_k) = I + sin ϑ K + (1 − cos ϑ) K².
+        self._turns = []
+        for turn in orientations:
+            u = np.asarray(turn.axis, dtype=float)
+            K = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
+            self._turns.append((turn.R.matrix(), K, K @ K))
         self._input = self.DeclareVectorInputPort("schedule", _ROWS)
         self._cache = self.DeclareCacheEntry(
             "pose",
-            ValueProducer(allocate=lambda: AbstractValue.Make(RigidTransform()), calc=self._calc_pose),
+            ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(12)), calc=self._calc_pose),
             prerequisites_of_calc={self._input.ticket()},
         )
         pose = {self._cache.ticket()}
         self.DeclareAbstractOutputPort(
             "X_WT_desired",
             lambda: Value(RigidTransform()),
-            lambda c, out: out.set_value(self._cache.Eval(c)),
+            lambda c, out: out.set_value(_pose_from_vector(self._cache.Eval(c))),
             prerequisites_of_calc=pose,
         )
         self.DeclareVectorOutputPort(
             "X_WT_desired_vector",
             12,
-            lambda c, out: out.SetFromVector(_pose_vector(self._cache.Eval(c))),
+            lambda c, out: out.SetFromVector(self._cache.Eval(c)),
             prerequisites_of_calc=pose,
         )
 
     def _calc_pose(self, context: Context, value: AbstractValue) -> None:
         y = self._input.Eval(context)
-        turn = self._orientations[round(y[18])]
-        R = turn.R @ RotationMatrix(AngleAxis(y[22], turn.axis))
-        value.set_value(RigidTransform(R, y[19:22]))
+        R_k, K, K2 = self._turns[round(y[18])]
+        angle = y[22]
+        R = R_k @ (np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * K2)
+        value.set_value(np.concatenate([y[19:22], R.ravel()]))
 
 
-def _pose_vector(X: RigidTransform) -> np.ndarray:
-    return np.concatenate([X.translation(), X.rotation().matrix().ravel()])
+def _pose_from_vector(vector: np.ndarray) -> RigidTransform:
+    return RigidTransform(RotationMatrix(vector[3:].reshape(3, 3)), vector[:3])
 
 
 class TaskScheduleSource(Diagram):

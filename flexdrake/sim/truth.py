@@ -27,6 +27,10 @@ class FramePoseTruth(LeafSystem):
         - body_poses
         output_ports:
         - X_WF
+        - X_WF_vector
+
+    `X_WF_vector` is the same pose as [p_WF (3, m); R_WF row-major (9)], computed from the body pose with numpy (one
+    Python call per evaluation, no RigidTransform made: what the runs' loggers read).
     """
 
     def __init__(self, plant: MultibodyPlant, frame: Frame) -> None:
@@ -40,6 +44,15 @@ class FramePoseTruth(LeafSystem):
             lambda c, out: out.set_value(self._poses.Eval(c)[self._body_index] @ self._X_BF),
             prerequisites_of_calc={self._poses.ticket()},
         )
+        X_BF = self._X_BF.GetAsMatrix34()
+        R_BF, p_BF = X_BF[:, :3].copy(), X_BF[:, 3].copy()
+
+        def calc_vector(context: Context, out) -> None:
+            X_WB = self._poses.Eval(context)[self._body_index].GetAsMatrix34()
+            R_WB = X_WB[:, :3]
+            out.SetFromVector(np.concatenate([X_WB[:, 3] + R_WB @ p_BF, (R_WB @ R_BF).ravel()]))
+
+        self.DeclareVectorOutputPort("X_WF_vector", 12, calc_vector, prerequisites_of_calc={self._poses.ticket()})
 
 
 class ContactForceSensor(LeafSystem):

@@ -17,6 +17,7 @@ controller, named `{instance}.{port}`:
 | `baseline.X_WCn`, `.F_Cno_W`, `.J_WCn`, `.valid` | out | rigid-link kinematics + wrist force/torque sensor |
 | `gauges.strains`, `gauges.strains_true` | out | gauge readings, with and without non-idealities |
 | `truth.X_WCn`, `truth.contact_force_W`, `truth.in_contact` | out | simulation truth, for evaluation only |
+| `truth.X_WCn_vector` | out | the true X_WCn as [p; R row-major] (what the runs log: no RigidTransform made) |
 | `plant.state`, `plant.contact_results`, `plant.body_poses`, `plant.reaction_forces` | out | the plant's own |
 | `loads.mass` | out | the weight hanging on the extension bar now (kg), with `scenario.loads` |
 
@@ -326,7 +327,7 @@ def BuildFlexibleArmStation(
                     meshcat, p_PB=paper.p_CnoB_Cn, publish_period=scenario.visualization.publish_period
                 ),
             )
-            builder.Connect(truth.get_output_port(), weights.GetInputPort("X_WP"))
+            builder.Connect(truth.GetOutputPort("X_WF"), weights.GetInputPort("X_WP"))
             builder.Connect(builder.GetSubsystemByName("loads").GetOutputPort("mass"), weights.GetInputPort("mass"))
         meshcat.SetProperty("/Axes", "visible", rec.show_world_axes)
         # The camera: the scenario's, else beside the link at the start, on the side away from the arm's base.
@@ -385,7 +386,9 @@ def MakeFlexibleArmStation(scenario: Scenario, meshcat: Meshcat | None = None, *
         builder.ExportOutput(sensing.wrist_baseline.GetOutputPort("F_Cno_W"), "baseline.F_Cno_W")
         always_valid = builder.AddNamedSystem("baseline_valid", ConstantVectorSource([1.0]))
         builder.ExportOutput(always_valid.get_output_port(), "baseline.valid")
-    builder.ExportOutput(builder.GetSubsystemByName("truth_endpoint").get_output_port(), "truth.X_WCn")
+    truth = builder.GetSubsystemByName("truth_endpoint")
+    builder.ExportOutput(truth.GetOutputPort("X_WF"), "truth.X_WCn")
+    builder.ExportOutput(truth.GetOutputPort("X_WF_vector"), "truth.X_WCn_vector")
     if parts.link_model.probe_geometry is not None:
         contact = builder.GetSubsystemByName("truth_contact")
         builder.ExportOutput(contact.GetOutputPort("f_W"), "truth.contact_force_W")

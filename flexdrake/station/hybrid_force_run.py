@@ -294,7 +294,7 @@ def build_controlled_diagram(
         return convert(station.GetOutputPort(f"{sensing}.{name}"))
 
     ports = {
-        "X_WCn_true": pose(station.GetOutputPort("truth.X_WCn")),
+        "X_WCn_true": station.GetOutputPort("truth.X_WCn_vector"),  # [p; R], made [xyz, rpy] by `simulate`
         "X_WCn_est": estimate("X_WCn", pose),
         "F_Cno_W_est": estimate("F_Cno_W", wrench),
         "X_WT_desired": schedule.GetOutputPort("X_WT_desired_vector"),  # [p; R], made [xyz, rpy] by `simulate`
@@ -350,7 +350,8 @@ def simulate(
         fps=1.0 / scenario.visualization.publish_period,
         live=live,
     )
-    return pose_logs_as_xyz_rpy(collect_logs(loggers, simulator.get_context()), ("X_WCn_est", "X_WT_desired")), rtf
+    poses = ("X_WCn_est", "X_WT_desired", "X_WCn_true", "X_WCn_true_at_gauges")  # logged as [p; R]
+    return pose_logs_as_xyz_rpy(collect_logs(loggers, simulator.get_context()), poses), rtf
 
 
 def hybrid_force_metrics(scenario: Scenario, log: dict) -> dict:

@@ -42,6 +42,7 @@ EXPECTED_PORTS = {
     "gauges.strains",
     "gauges.strains_true",
     "truth.X_WCn",
+    "truth.X_WCn_vector",
     "truth.contact_force_W",
     "truth.in_contact",
     "plant.state",
