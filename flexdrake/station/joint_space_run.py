@@ -187,7 +187,7 @@ def build_joint_space_diagram(
         return converted(system, port_name)
 
     ports = {
-        "X_WCn_true": converted(PoseToVector(), "truth.X_WCn"),
+        "X_WCn_true": station.GetOutputPort("truth.X_WCn_vector"),  # [p; R], made [xyz, rpy] by `simulate_run`
         "X_WCn_est": estimate(PoseToVector(), "flexdrake.X_WCn"),
         "X_WCn_baseline": converted(PoseToVector(), "baseline.X_WCn"),
         "X_WC0": estimate(PoseToVector(), "flexdrake.X_WC0"),
@@ -269,7 +269,8 @@ def simulate_run(
         live=live,
     )
     logs = collect_logs(run.loggers, simulator.get_context())
-    return pose_logs_as_xyz_rpy(logs, ("X_WCn_est", "X_WC0", "X_C0Cn_est")), rtf
+    poses = ("X_WCn_est", "X_WC0", "X_C0Cn_est", "X_WCn_true", "X_WCn_true_at_gauges")  # logged as [p; R]
+    return pose_logs_as_xyz_rpy(logs, poses), rtf
 
 
 def gravity_W(run: JointSpaceRun) -> np.ndarray:
