@@ -143,8 +143,8 @@ class _SensorUpdate(LeafSystem):
             )
         strains = self._strains.Eval(context)
         out = state.get_mutable_discrete_state().get_mutable_value(self._state)
-        if self._motion is None:
-            self._step(q, strains, self._core._no_motion, out)
+        if self._motion is None or self._core.inertia_contact_force is None:
+            self._step(q, strains, self._core._no_motion if self._motion is None else self._motion.Eval(context), out)
             return
         before = out.copy()
         self._step(q, strains, self._motion.Eval(context), out)
