@@ -204,10 +204,12 @@ class Scenario:
     move with the clamp: its samples are estimated without the motion), arm_motion without it (a free tip).
     Measured: free-motion phantom force 0.69 → 0.15 N RMS (arm_motion, moving), 1.62 → 0.24 N at 21 rad/s²
     (benchmarks/bench_dynamic_wrench.py); the main job's slide unchanged (0.0545 N estimate error, 0.0132 N force
-    error) at ~10 % of its speed (the IMU chain's C++ systems); the suite 12/12; b_touchdown's rebound at impact
-    8 ms (on the 1 ms truth) against 7 ms at rest on 1 seed in 6 (a bounce by the suite's definition), 7 ms on the
-    others. Without the gate, IMU compensation in contact reads the clamp's deceleration at an impact as a load
-    (b_touchdown fails on 6 seeds of 6; the estimate from 20 ms after contact 0.45 N RMS against 0.16 with it)."""
+    error) at 17 % less speed (13.7 → 11.4 % of its bare plant, benchmarks/bench_loop.py: the IMU chain's C++
+    systems, the body-force kernel, the gate's second estimate in contact); the suite 12/12; b_touchdown's
+    rebound at impact 8 ms (on the 1 ms truth) against 7 ms at rest on 1 seed in 6 (a bounce by the suite's
+    definition), 7 ms on the others. Without the gate, IMU compensation in contact reads the clamp's deceleration
+    at an impact as a load (b_touchdown fails on 6 seeds of 6; the estimate from 20 ms after contact 0.45 N RMS
+    against 0.16 with it)."""
     imu: ImuNoiseConfig = dc.field(default_factory=ImuNoiseConfig.mems)
     """The IMU at the clamp (read with `estimator.inertia: imu`): noise and bias per axis of Drake's ideal
     accelerometer and gyroscope. Default: a mid-range MEMS part (`ImuNoiseConfig.mems`, its numbers justified in
