@@ -526,6 +526,7 @@ class LinkEstimator:
         gravity_C0: np.ndarray | None = None,
         tare_strains: np.ndarray | None = None,
         clamp_motion: np.ndarray | None = None,
+        contact_gate: bool = True,
     ) -> tuple[np.ndarray | None, float]:
         """One sample, packed: ([p_C0Cno (3), R_C0Cn row-major (9), F_Cno_Cn (6), F_Cno_C0 (6)] of shape (24,), or
         None if the sample is invalid; its `residual_ratio`).
@@ -542,11 +543,12 @@ class LinkEstimator:
             strains: (N_e, 3) or (3·N_e,), channel order of `estimate`.
             gravity_C0, tare_strains, clamp_motion: as for `estimate`, one sample ((3,), (N_e, 3), (9,)); a sample
                 held by a contact (`held_by_contact`) is estimated again without the motion, as `estimate` does.
+            contact_gate: False: compensated whatever the load (`inertia_contact_force` ignored; for a caller with a
+                contact gate of its own, the modal observer, or one that applies this gate itself, the fused sensor).
         """
-        packed, ratio = self._estimate_packed_ungated(
-            strains, gravity_C0=gravity_C0, tare_strains=tare_strains, clamp_motion=clamp_motion
-        )
-        if clamp_motion is not None and packed is not None and held_by_contact(packed[18:], self.inertia_contact_force):
+        packed, ratio = self._estimate_packed_ungated(strains, gravity_C0, tare_strains, clamp_motion)
+        gate = self.inertia_contact_force if contact_gate else None
+        if clamp_motion is not None and packed is not None and held_by_contact(packed[18:], gate):
             return self._estimate_packed_ungated(strains, gravity_C0=gravity_C0, tare_strains=tare_strains)
         return packed, ratio
 

@@ -217,7 +217,7 @@ class DynamicLinkEstimator(LeafSystem):
             return
         # The static estimate compensated whatever its load: the observer's own contact gate (below) replaces
         # `LinkEstimator.inertia_contact_force`'s, its filter's measurement model being the compensated one.
-        packed, ratio = self._core._estimate_packed_ungated(strains, gravity_C0=gravity, clamp_motion=motion)
+        packed, ratio = self._core.estimate_packed(strains, gravity_C0=gravity, clamp_motion=motion, contact_gate=False)
         nu = motion_input(gravity, motion)[0]
         F_static = None if packed is None else packed[_F_C0]
         F_contact = None

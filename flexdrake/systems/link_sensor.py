@@ -160,10 +160,11 @@ class _SensorUpdate(LeafSystem):
             q, strains, motion, *self._head, step, self._no_packed, False, 0.0, *self._tail, out
         )
         if status == _packed_kernel.GENERAL:  # the numpy path, then the same composition
-            packed, ratio = self._core._estimate_packed_ungated(
+            packed, ratio = self._core.estimate_packed(
                 strains,
                 gravity_C0=out[self.layout["gravity_C0"]].copy() if self._model else None,
                 clamp_motion=motion if motion.size else None,
+                contact_gate=False,  # `_update` applies it, to the kernel's path and this one alike
             )
             valid = packed is not None
             given = packed if valid else self._no_packed
