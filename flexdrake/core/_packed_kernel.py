@@ -27,6 +27,7 @@ import math
 import numba
 import numpy as np
 
+from flexdrake.core.imu_readout import IMU_STATE_SIZE, imu_sample
 from flexdrake.core.serial_chain import flange_kinematics
 
 __all__ = [
@@ -160,8 +161,9 @@ def estimate_one(
     motion_W: np.ndarray,
     motion_const: np.ndarray,
     motion_weights: np.ndarray,
+    contact_force: float,
     out: np.ndarray,
-) -> tuple[int, float, float]:
+) -> tuple[int, float, float, bool]:
     """One sample: `out` (24,) ← [p_C0Cno (3), R_C0Cn row-major (9), F_Cno_Cn (6), F_Cno_C0 (6)].
 
     Args:
@@ -169,16 +171,19 @@ def estimate_one(
         [a_C0, ω, α] in {C0} (9,) (mode 2), or empty for a clamp at rest; mode 0 none, 1 tare, 2 model;
         saturation: full scale (strain), or inf; reach: the farthest a valid tip may lie from the clamp (m; inf
         for first order); motion_W, motion_const, motion_weights: the body-force quadrature (its nodes'
-        position forms and weights), needed with a motion only; the rest: `LinkEstimator._kernel_constants`.
+        position forms and weights), needed with a motion only; contact_force: the contact gate's threshold
+        (N; inf: off): a sample moving with the clamp whose compensated estimate has |(F_y, F_z)| of F_Cno_C0
+        above it is estimated with gravity alone (`held_by_contact`; the wrench is linear in the body-force
+        strains, so both come from one fit and one shape); the rest: `LinkEstimator._kernel_constants`.
     Returns:
-        (status, residual ratio, series error estimate (m)); the ratio is that of the fit on every station (the
-        numpy path's `residual_ratio`, taken before any station is isolated).
+        (status, residual ratio, series error estimate (m), held by a contact); the ratio is that of the fit on
+        every station (the numpy path's `residual_ratio`, taken before any station is isolated).
     """
     n3 = strains.shape[0]
     N = n3 // 3
     for j in range(n3):
         if not (abs(strains[j]) < saturation):  # NaN, ±inf or over range: the numpy path drops the station
-            return GENERAL, 0.0, 0.0
+            return GENERAL, 0.0, 0.0, False
     M = fit_T.shape[1]
     a = np.empty(M)
     _fit(strains, fit_T, a)
@@ -191,7 +196,7 @@ def estimate_one(
         if ratio > 1.0:
             largest = max(sizes[0], max(sizes[1], sizes[2]))
             if N - 1 <= largest:  # no redundancy left to confirm a re-fit
-                return INVALID, ratio, 0.0
+                return INVALID, ratio, 0.0, False
             candidate = np.empty(M)
             found = 0
             for j in range(N):
@@ -204,9 +209,9 @@ def estimate_one(
                     for m in range(M):
                         a[m] = candidate[m]
                     if found > 1:  # ambiguous
-                        return INVALID, ratio, 0.0
+                        return INVALID, ratio, 0.0, False
             if found != 1:
-                return INVALID, ratio, 0.0
+                return INVALID, ratio, 0.0, False
     # Truncation error estimate of the series: L θ^p / c with θ the largest |Θ| at the stations and the tip.
     P = theta_map.shape[1] // 3
     theta2 = 0.0
@@ -220,7 +225,7 @@ def estimate_one(
         theta2 = max(theta2, t)
     series_error = length * math.sqrt(theta2) ** series_power / series_coef
     if series_error > series_limit:
-        return GENERAL, ratio, series_error
+        return GENERAL, ratio, series_error, False
     # Features [a, a ⊗ a] and the forms: positions and rotation vectors at the stations and the tip.
     F = M + M * M
     features = np.empty(F)
@@ -244,20 +249,22 @@ def estimate_one(
     delta = np.empty(n3)
     for j in range(n3):
         delta[j] = strains[j]
+    gate = mode == 2 and motion.shape[0] == 9 and contact_force < math.inf
+    delta_g = np.empty(n3 if gate else 0)  # the strains' endpoint part with gravity alone, for the contact gate
     if mode == 1:
         for j in range(n3):
             delta[j] -= tare[j]
             if not math.isfinite(delta[j]):
-                return GENERAL, ratio, series_error
+                return GENERAL, ratio, series_error, False
     elif mode == 2:
         moving = motion.shape[0] == 9
         for c in range(3):
             if not math.isfinite(gravity[c]):
-                return INVALID, ratio, series_error
+                return INVALID, ratio, series_error, False
         if moving:
             for c in range(9):
                 if not math.isfinite(motion[c]):
-                    return INVALID, ratio, series_error
+                    return INVALID, ratio, series_error, False
         int_p = _feature_map(features, integ_W, integ_const)
         # The uniform load q (g − a_C0): the self-weight term with that gravity (EndpointWrenchSolver.
         # self_weight_strains).
@@ -273,6 +280,15 @@ def estimate_one(
             body[i, 0] = l1 * qg2 - l2 * qg1  # lever × (q g), in {C0}
             body[i, 1] = l2 * qg0 - l0 * qg2
             body[i, 2] = l0 * qg1 - l1 * qg0
+            if gate:  # the same term with gravity alone (the gate's estimate: that of a clamp at rest)
+                h0 = mass_per_length * gravity[0]
+                h1 = mass_per_length * gravity[1]
+                h2 = mass_per_length * gravity[2]
+                b0, b1, b2 = l1 * h2 - l2 * h1, l2 * h0 - l0 * h2, l0 * h1 - l1 * h0
+                for c in range(3):
+                    delta_g[3 * i + c] = (
+                        strains[3 * i + c] - (R[i, 0, c] * b0 + R[i, 1, c] * b1 + R[i, 2, c] * b2) * (inv_ce[c])
+                    )
         if moving:
             # The rotational part: −q Σ_k W[i, k] (p_k − p_i) × (α × p_k + ω × (ω × p_k)) over the quadrature's
             # nodes on the estimated shape (EndpointWrenchSolver.rotating_frame_strains).
@@ -316,6 +332,7 @@ def estimate_one(
     n = N  # the tip's evaluation index
     A = np.zeros((6, 6))
     b = np.zeros(6)
+    b_g = np.zeros(6)
     row = np.empty(6)
     for i in range(N):
         if i == skip:
@@ -333,6 +350,10 @@ def estimate_one(
                 b[k] += row[k] * d
                 for m in range(6):
                     A[k, m] += row[k] * row[m]
+            if gate:
+                d = delta_g[3 * i + c]
+                for k in range(6):
+                    b_g[k] += row[k] * d
     for k in range(6):
         A[k, k] += 1e-14
     if axial_weight > 0.0:
@@ -342,6 +363,10 @@ def estimate_one(
             for m in range(3):
                 A[3 + k, 3 + m] += axial_weight * tt[k] * tt[m]
     x = np.linalg.solve(A, b)
+    held = False
+    if gate and math.hypot(x[4] * scale[4], x[5] * scale[5]) > contact_force:  # held by a contact: at rest
+        held = True
+        x = np.linalg.solve(A, b_g)
     for k in range(6):
         out[18 + k] = x[k] * scale[k]
     # Endpoint pose and the wrench in {Cn}: each 3-vector of F_C0 times R_n (row vector).
@@ -360,8 +385,8 @@ def estimate_one(
         total += out[k]
     limit = reach * (1.0 + 1e-9)  # the link's length (second order) or inf: the numpy path's rule
     if not math.isfinite(total) or out[0] ** 2 + out[1] ** 2 + out[2] ** 2 > limit * limit:
-        return INVALID, ratio, series_error
-    return OK, ratio, series_error
+        return INVALID, ratio, series_error, False
+    return OK, ratio, series_error, held
 
 
 GIVEN, ESTIMATE, GRAVITY_ONLY = 0, 1, 2
@@ -380,20 +405,27 @@ SENSOR_SLOTS = (
     ("F_Cno_C0", 6),
     ("has_valid", 1),
     ("strains", None),  # 3 N_e
+    ("clamp_motion", 9),
+    ("held_by_contact", 1),
+    ("imu", None),  # IMU_STATE_SIZE with an IMU readout, else 0
 )
 """The fused sensor's state vector, in order (`sensor_state_layout`)."""
 
 
-def sensor_state_layout(num_velocities: int, num_stations: int) -> dict[str, slice]:
+def sensor_state_layout(num_velocities: int, num_stations: int, imu: bool = False) -> dict[str, slice]:
     """{name: slice} of `sensor_step`'s state vector: `X_WCn` [p_WCno (3, m); R_WCn row-major (9)], `F_Cno_W` (6,
     [torque; force], on the link at Cno, world), `J_WCn` (6 n_v: the 6 × n_v Jacobian of the point Cn fixed to the
     flange, rows [ω; v], world, column-major), `valid` (1/0), `residual_ratio`, `gravity_C0` (3, m/s²), `X_WC0`
     (12, as X_WCn), then the held estimate (the layout of `flexdrake.systems.link_estimator`'s packed state):
     `X_C0Cn` (12), `F_Cno_Cn` (6), `F_Cno_C0` (6), `has_valid` (1 once a valid estimate is held) and `strains` (3
-    N_e, those of the held estimate). The held estimate is `X_C0Cn`'s start onwards."""
+    N_e, those of the held estimate); then `clamp_motion` (9: the [a_C0, ω, α] in {C0} this sample used, zeros
+    without a motion), `held_by_contact` (1 if the contact gate estimated this sample with gravity alone) and
+    `imu` (the IMU readout's processing state, `imu_readout.IMU_STATE_SIZE` if `imu`, else empty). The held
+    estimate is `X_C0Cn`'s start to `strains`' end."""
+    sizes = {"J_WCn": 6 * num_velocities, "strains": 3 * num_stations, "imu": IMU_STATE_SIZE if imu else 0}
     out, start = {}, 0
     for name, size in SENSOR_SLOTS:
-        size = size if size is not None else (6 * num_velocities if name == "J_WCn" else 3 * num_stations)
+        size = size if size is not None else sizes[name]
         out[name] = slice(start, start + size)
         start += size
     return out
@@ -402,7 +434,8 @@ def sensor_state_layout(num_velocities: int, num_stations: int) -> dict[str, sli
 @numba.njit(cache=True)
 def sensor_step(
     q, strains, motion, use_chain, X_WF_given, J_F_given, fixed, kinds, axes, position_index, velocity_index,
-    X_FC0, gravity_W, estimate, given_packed, given_valid, given_ratio, tare,
+    X_FC0, gravity_W, imu_on, imu_readings, time, imu_params, imu_knots, imu_slopes, contact_force,
+    estimate, given_packed, given_valid, given_ratio, tare,
     mode, saturation, fit_T, reconstruction, sizes, chi2_table, strain_noise, test_consistency, isolation_T,
     isolation_ok, theta_map, series_power, series_coef, series_limit, forms_W, forms_const, integ_W, integ_const,
     arm, mass_per_length, inv_ce, scale, axial_weight, length, reach, motion_W, motion_const, motion_weights,
@@ -412,9 +445,13 @@ def sensor_step(
 
     1. The flange's pose X_WF and its origin's spatial Jacobian J_F at q: `flange_kinematics` on the chain (fixed,
        kinds, axes, position_index, velocity_index) if `use_chain`, else X_WF_given (3, 4) and J_F_given (6, n_v).
-    2. X_WC0 = X_WF · X_FC0 (X_FC0 as [R | p] (3, 4)); gravity in {C0}, R_WC0ᵀ gravity_W.
+    2. X_WC0 = X_WF · X_FC0 (X_FC0 as [R | p] (3, 4)); gravity in {C0}, R_WC0ᵀ gravity_W. With `imu_on`, the
+       clamp's motion from the IMU's `imu_readings` [m; ω] (6,) at `time` (`imu_readout.imu_sample` with
+       `imu_params`, `imu_knots`, `imu_slopes` and the state's `imu` slot) replaces `motion`; the motion used is
+       written into `clamp_motion`.
     3. `estimate` 1 (`ESTIMATE`): `estimate_one` on the strains (gravity in {C0} from 2., `tare`, the clamp's
-       `motion` (9,) or empty, the constants `mode` ... `motion_weights` in its order); a GENERAL status returns at
+       motion (9,) or empty, the constants `mode` ... `motion_weights` in its order, the gate's
+       `contact_force`, N or inf); a GENERAL status returns at
        once, with only `gravity_C0` written (the caller then takes the numpy path and calls again with `GIVEN`).
        `estimate` 2 (`GRAVITY_ONLY`): returns GENERAL at once likewise (for a caller without a kernel, order
        "exact", to read gravity in {C0} first). `estimate` 0 (`GIVEN`): the given estimate, `given_packed` (24,) if
@@ -433,6 +470,9 @@ def sensor_step(
     o_g = o_ratio + 1
     o_WC0 = o_g + 3
     o_held = o_WC0 + 12
+    o_motion = o_held + 25 + n3
+    o_gated = o_motion + 9
+    o_imu = o_gated + 1
     X_WF = np.empty((3, 4))
     J_F = np.empty((6, nv))
     if use_chain:
@@ -448,16 +488,24 @@ def sensor_step(
     for r in range(3):
         gravity_C0[r] = R_WC0[0, r] * gravity_W[0] + R_WC0[1, r] * gravity_W[1] + R_WC0[2, r] * gravity_W[2]
         state[o_g + r] = gravity_C0[r]
+    if imu_on:
+        used = np.empty(9)
+        imu_sample(imu_readings, gravity_C0, time, imu_params, imu_knots, imu_slopes, state[o_imu:], used)
+    else:
+        used = motion
+    for k in range(9):
+        state[o_motion + k] = used[k] if used.shape[0] == 9 else 0.0
     status = OK
     if estimate == GRAVITY_ONLY:
         return GENERAL, 0.0
+    held_by_contact = False
     if estimate == ESTIMATE:
         packed = np.empty(24)
-        status, ratio, _ = estimate_one(
-            strains, gravity_C0, tare, motion, mode, saturation, fit_T, reconstruction, sizes, chi2_table,
+        status, ratio, _, held_by_contact = estimate_one(
+            strains, gravity_C0, tare, used, mode, saturation, fit_T, reconstruction, sizes, chi2_table,
             strain_noise, test_consistency, isolation_T, isolation_ok, theta_map, series_power, series_coef,
             series_limit, forms_W, forms_const, integ_W, integ_const, arm, mass_per_length, inv_ce, scale,
-            axial_weight, length, reach, motion_W, motion_const, motion_weights, packed,
+            axial_weight, length, reach, motion_W, motion_const, motion_weights, contact_force, packed,
         )  # fmt: skip
         if status == GENERAL:
             return status, ratio
@@ -467,6 +515,7 @@ def sensor_step(
         valid = given_valid
         ratio = given_ratio
         status = OK if valid else INVALID
+    state[o_gated] = 1.0 if held_by_contact else 0.0
     held = state[o_held:]
     if valid:
         for k in range(24):

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses as dc
 import itertools
+import math
 import typing
 
 import numpy as np
@@ -470,11 +471,15 @@ class LinkEstimator:
         if tare is not None and np.ndim(tare) == 3:
             tare = np.broadcast_to(np.asarray(tare, dtype=float), eps.shape)
         motion = self._check_motion(clamp_motion, T)
+        return self._gated_batch(eps, mask, g, tare, with_covariance, motion, self.inertia_contact_force)
+
+    def _gated_batch(self, eps, mask, g, tare, with_covariance, motion, gate: float | None) -> LinkEstimate:
+        """`_estimate_batch` and the contact gate with threshold `gate` (N; None: off), as `estimate` applies it."""
         est = self._estimate_batch(eps, mask, g, tare, with_covariance, motion)
         if motion is None:
             return est
         # A tip held by a contact does not move with the clamp: those samples again without the motion.
-        held = est.valid & held_by_contact(est.F_Cno_C0, self.inertia_contact_force)
+        held = est.valid & held_by_contact(est.F_Cno_C0, gate)
         est.held_by_contact = held
         if held.any():
             rows = np.nonzero(held)[0]
@@ -546,14 +551,27 @@ class LinkEstimator:
             contact_gate: False: compensated whatever the load (`inertia_contact_force` ignored; for a caller with a
                 contact gate of its own, the modal observer, or one that applies this gate itself, the fused sensor).
         """
-        packed, ratio = self._estimate_packed_ungated(strains, gravity_C0, tare_strains, clamp_motion)
-        gate = self.inertia_contact_force if contact_gate else None
-        if clamp_motion is not None and packed is not None and held_by_contact(packed[18:], gate):
-            return self._estimate_packed_ungated(strains, gravity_C0=gravity_C0, tare_strains=tare_strains)
+        packed, ratio, _ = self.estimate_packed_with_gate(
+            strains,
+            gravity_C0=gravity_C0,
+            tare_strains=tare_strains,
+            clamp_motion=clamp_motion,
+            contact_force=self.inertia_contact_force if contact_gate else None,
+        )
         return packed, ratio
 
-    def _estimate_packed_ungated(self, strains, gravity_C0=None, tare_strains=None, clamp_motion=None):
-        """`estimate_packed` without the contact gate (the same arguments); returns (packed or None, ratio)."""
+    def estimate_packed_with_gate(
+        self,
+        strains: np.ndarray,
+        *,
+        gravity_C0: np.ndarray | None = None,
+        tare_strains: np.ndarray | None = None,
+        clamp_motion: np.ndarray | None = None,
+        contact_force: float | None = None,
+    ) -> tuple[np.ndarray | None, float, bool]:
+        """`estimate_packed` with the contact gate's threshold given (N; None: off) and whether it held the sample:
+        (packed or None, ratio, held by a contact). The kernel decides the gate in the same call (the wrench is
+        linear in the body-force strains: one fit, one shape, two right-hand sides)."""
         flat = np.asarray(strains, dtype=float).reshape(-1)
         if flat.shape[0] != 3 * self.num_stations:
             raise ValueError(
@@ -561,7 +579,9 @@ class LinkEstimator:
             )
         motion = None if clamp_motion is None else self._check_motion(clamp_motion, 1)
         if self.order == "exact":
-            return self._estimate_packed_general(flat.reshape(1, -1, 3), gravity_C0, tare_strains, motion)
+            return self._estimate_packed_general(
+                flat.reshape(1, -1, 3), gravity_C0, tare_strains, motion, contact_force
+            )
         if tare_strains is not None:
             tare = np.asarray(tare_strains, dtype=float).reshape(-1)
         elif self._tare is not None:
@@ -581,26 +601,37 @@ class LinkEstimator:
         else:
             moving, quadrature = np.array(motion[0], dtype=float), self._kernel_motion_constants()  # a (9,) copy
         out = np.empty(24)
-        status, ratio, _ = _packed_kernel.estimate_one(
-            flat, gravity, tare, moving, *self._kernel_constants, *quadrature, out
-        )
+        status, ratio, _, held = _packed_kernel.estimate_one(
+            flat, gravity, tare, moving, *self._kernel_constants, *quadrature,
+            math.inf if contact_force is None else contact_force, out,
+        )  # fmt: skip
         if status == _packed_kernel.GENERAL:  # dropped or over-range readings, a large bend: the numpy path
-            return self._estimate_packed_general(flat.reshape(1, -1, 3), gravity_C0, tare_strains, motion)
-        return (out if status == _packed_kernel.OK else None), ratio
+            return self._estimate_packed_general(
+                flat.reshape(1, -1, 3), gravity_C0, tare_strains, motion, contact_force
+            )
+        return (out if status == _packed_kernel.OK else None), ratio, held
 
     def _estimate_packed_general(
         self,
         strains: np.ndarray,
         gravity_C0: np.ndarray | None,
         tare_strains: np.ndarray | None,
-        clamp_motion: np.ndarray | None = None,
-    ) -> tuple[np.ndarray | None, float]:
-        """`estimate_packed` through `estimate` (any case); strains (1, N_e, 3)."""
-        est = self.estimate(strains, gravity_C0=gravity_C0, tare_strains=tare_strains, clamp_motion=clamp_motion)
+        clamp_motion: np.ndarray | None,
+        contact_force: float | None,
+    ) -> tuple[np.ndarray | None, float, bool]:
+        """`estimate_packed_with_gate` through the batch path (any case); strains (1, N_e, 3)."""
+        eps = self._drop_over_range(strains)
+        g = None if gravity_C0 is None else np.broadcast_to(np.asarray(gravity_C0, dtype=float), (1, 3))
+        tare = tare_strains
+        if tare is not None and np.ndim(tare) == 3:
+            tare = np.broadcast_to(np.asarray(tare, dtype=float), eps.shape)
+        est = self._gated_batch(eps, None, g, tare, False, clamp_motion, contact_force)
         ratio = float(est.residual_ratio[0])
+        held = bool(est.held_by_contact is not None and est.held_by_contact[0])
         if not est.valid[0]:
-            return None, ratio
-        return np.concatenate([est.p_C0Cno[0], est.R_C0Cn[0].ravel(), est.F_Cno_Cn[0], est.F_Cno_C0[0]]), ratio
+            return None, ratio, held
+        packed = np.concatenate([est.p_C0Cno[0], est.R_C0Cn[0].ravel(), est.F_Cno_Cn[0], est.F_Cno_C0[0]])
+        return packed, ratio, held
 
     def _estimate_chunk(
         self,

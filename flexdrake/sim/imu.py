@@ -66,11 +66,30 @@ from pydrake.systems.primitives import (
 )
 
 from flexdrake.core.checks import is_finite_real, is_real
+from flexdrake.core.imu_readout import (
+    MRG32K3A_A12,
+    MRG32K3A_A13,
+    MRG32K3A_A21,
+    MRG32K3A_A23,
+    MRG32K3A_M1,
+    MRG32K3A_M2,
+    ImuReadout,
+    lower_half_pwl,
+    mrg32k3a_start_states,
+    pwl_normal_stddev,
+)
 
-__all__ = ["G0", "ImuNoise", "ImuNoiseConfig", "imu_noise_problem", "mrg32k3a_start_states"]
+__all__ = [
+    "G0",
+    "ImuNoise",
+    "ImuNoiseConfig",
+    "imu_noise_problem",
+    "imu_readout",
+    "mrg32k3a_start_states",
+    "pwl_normal_stddev",
+]
 
 _FloatOrList = list[float] | float  # list first: yaml_load_typed tries the union members in order
-_STREAM = 0x1A0  # the IMU's seed-sequence key, so that its draws are independent of the gauges' for one seed
 G0 = 9.80665
 """Standard gravity (m/s²): 1 g, the unit of accelerometer data sheets."""
 _DEG = math.pi / 180.0
@@ -110,6 +129,55 @@ class ImuNoiseConfig:
         )
 
 
+def _sigma_and_bias(config: ImuNoiseConfig, period: float) -> tuple[np.ndarray, np.ndarray]:
+    """(σ per sample, bias), each (6,) [accelerometer x, y, z; gyroscope x, y, z], of a valid `config` sampled at
+    `period` (s): σ = N·√(1/(2T)) (module docstring)."""
+    scale = math.sqrt(1.0 / (2.0 * period))
+    sigma = np.concatenate(
+        [
+            scale * _per_axis("", "", config.accelerometer_noise_density, non_negative=True),
+            scale * _per_axis("", "", config.gyroscope_noise_density, non_negative=True),
+        ]
+    )
+    bias = np.concatenate(
+        [
+            _per_axis("", "", config.accelerometer_bias, non_negative=False),
+            _per_axis("", "", config.gyroscope_bias, non_negative=False),
+        ]
+    )
+    return sigma, bias
+
+
+def imu_readout(
+    config: ImuNoiseConfig | None,
+    *,
+    sample_period: float,
+    alpha_filter_time_constant: float,
+    gyro_prefilter_time_constant: float,
+    aligned: bool = False,
+) -> ImuReadout:
+    """The fused sensor's IMU readout (`flexdrake.core.imu_readout.ImuReadout`) that simulates this IMU: its bias
+    and white noise added in the sensor's own update, from the same generator and seed as `ImuNoise` (so the
+    readings equal that chain's); an ideal IMU if `config` is None; `aligned` as `ImuReadout.aligned`. Raises
+    ValueError naming a bad field."""
+    if config is None:
+        config = ImuNoiseConfig()
+    if (problem := imu_noise_problem(config)) is not None:
+        raise ValueError(problem)
+    if not (is_finite_real(sample_period) and sample_period > 0):
+        raise ValueError(f"imu_readout: sample_period={sample_period!r}; expected a positive time (s)")
+    sigma, bias = _sigma_and_bias(config, float(sample_period))
+    return ImuReadout(
+        sample_period=float(sample_period),
+        alpha_filter_time_constant=alpha_filter_time_constant,
+        gyro_prefilter_time_constant=gyro_prefilter_time_constant,
+        noise_stddev=tuple(float(v) for v in sigma),
+        bias=tuple(float(v) for v in bias),
+        seed=config.seed,
+        aligned=aligned,
+    )
+
+
 def _per_axis(where: str, key: str, value: object, *, non_negative: bool) -> np.ndarray | str:
     """`value` as (3,) floats, or the one-line problem."""
     items = value if isinstance(value, (list, tuple)) else [value]
@@ -135,29 +203,6 @@ def imu_noise_problem(config: object, where: str = "ImuNoiseConfig") -> str | No
             if isinstance(result, str):
                 return result
     return None
-
-
-# L'Ecuyer's MRG32k3a (module docstring): x1,n = (A12 x1,n−2 + A13 x1,n−3) mod M1, x2,n = (A21 x2,n−1 + A23 x2,n−3)
-# mod M2, output u = ((x1,n − x2,n) mod M1) / (M1 + 1) (0 with probability 2e-10: then the −6 σ end knot).
-MRG32K3A_M1 = 4294967087.0
-MRG32K3A_M2 = 4294944443.0
-_A12, _A13, _A21, _A23 = 1403580.0, -810728.0, 527612.0, -1370589.0
-_PWL_SEGMENTS = 64  # segments of the piecewise-linear inverse normal CDF (module docstring)
-_PWL_Z = 6.0  # its range: z in [−6, 6] (|z| > 6 has probability 2e-9)
-
-
-def mrg32k3a_start_states(seed: int, streams: int) -> np.ndarray:
-    """(streams, 6) start states [x1,n−1, x1,n−2, x1,n−3, x2,n−1, x2,n−2, x2,n−3] of independent MRG32k3a streams,
-    drawn from (seed, the IMU's stream key): each component's three values in [0, m), not all zero."""
-    rng = np.random.default_rng([seed, _STREAM])
-    states = np.empty((streams, 6))
-    for j in range(streams):
-        for k, m in ((0, MRG32K3A_M1), (3, MRG32K3A_M2)):
-            x = np.zeros(3)
-            while not np.any(x):
-                x = rng.integers(0, int(m), size=3).astype(float)
-            states[j, k : k + 3] = x
-    return states
 
 
 class ImuNoise(Diagram):
@@ -199,19 +244,7 @@ class ImuNoise(Diagram):
             raise ValueError(f"ImuNoise: sample_period={sample_period!r}; expected a positive time (s)")
         self._period = float(sample_period)
         self._seed = config.seed
-        scale = math.sqrt(1.0 / (2.0 * self._period))
-        self._sigma = np.concatenate(
-            [
-                scale * _per_axis("", "", config.accelerometer_noise_density, non_negative=True),
-                scale * _per_axis("", "", config.gyroscope_noise_density, non_negative=True),
-            ]
-        )
-        self._bias = np.concatenate(
-            [
-                _per_axis("", "", config.accelerometer_bias, non_negative=False),
-                _per_axis("", "", config.gyroscope_bias, non_negative=False),
-            ]
-        )
+        self._sigma, self._bias = _sigma_and_bias(config, self._period)
         builder = DiagramBuilder()
         generator = builder.AddNamedSystem("generator", _mrg32k3a_generator(6, self._period))
         generator.configure_default_state(mrg32k3a_start_states(self._seed, 6).ravel())
@@ -229,7 +262,7 @@ class ImuNoise(Diagram):
         # the knots v_0 < ... < v_h = 1/2 (F = 0 from v = 1/2 on, so one of the two terms is always zero). The
         # complement's "+ 1/(m1 + 1)" moves into its clip limits: clip(v' + c, a, b) − a = clip(v', a − c, b − c)
         # − (a − c), so `replicate` is a plain sparse gain.
-        v_knots, slopes = _lower_half_pwl()
+        v_knots, slopes = lower_half_pwl()
         h, c = len(slopes), 1.0 / (MRG32K3A_M1 + 1.0)
         rows, cols = np.arange(12 * h), np.empty(12 * h, dtype=int)
         for j in range(6):
@@ -290,8 +323,8 @@ def _mrg32k3a_generator(streams: int, period: float) -> LinearSystem:
             B[s + c, 2 * j + c // 3] = 1.0
             A[s + c + 1, s + c] = 1.0
             A[s + c + 2, s + c + 1] = 1.0
-        C[2 * j, s + 1], C[2 * j, s + 2] = _A12, _A13
-        C[2 * j + 1, s + 3], C[2 * j + 1, s + 5] = _A21, _A23
+        C[2 * j, s + 1], C[2 * j, s + 2] = MRG32K3A_A12, MRG32K3A_A13
+        C[2 * j + 1, s + 3], C[2 * j + 1, s + 5] = MRG32K3A_A21, MRG32K3A_A23
         C[2 * streams + j, s], C[2 * streams + j, s + 3] = 1.0, -1.0
         C[3 * streams + j, s], C[3 * streams + j, s + 3] = -1.0, 1.0
     return LinearSystem(A, B, C, np.zeros((m, m)), period)
@@ -300,23 +333,3 @@ def _mrg32k3a_generator(streams: int, period: float) -> LinearSystem:
 def _stateless_affine(D: np.ndarray, y0: np.ndarray) -> AffineSystem:
     """y = D u + y0, no state (Drake's AffineSystem with zero states)."""
     return AffineSystem(np.zeros((0, 0)), np.zeros((0, D.shape[1])), np.zeros(0), np.zeros((D.shape[0], 0)), D, y0)
-
-
-def _lower_half_pwl() -> tuple[np.ndarray, np.ndarray]:
-    """(v knots, slopes) of the lower half of the piecewise-linear inverse normal CDF: v_i = Φ(ζ_i) for ζ evenly
-    spaced on [−Z, 0] (half of `_PWL_SEGMENTS` segments), z_i = ζ_i / `pwl_normal_stddev()` (unit variance)."""
-    zeta = np.linspace(-_PWL_Z, 0.0, _PWL_SEGMENTS // 2 + 1)
-    v = np.array([0.5 * (1.0 + math.erf(x / math.sqrt(2.0))) for x in zeta])
-    v[-1] = 0.5
-    return v, np.diff(zeta / pwl_normal_stddev()) / np.diff(v)
-
-
-def pwl_normal_stddev() -> float:
-    """σ of the piecewise-linear inverse CDF's samples before its rescaling (z evenly spaced knots): each segment
-    [z_i, z_(i+1)] holds the normal's probability p_i, spread uniformly, so E[z²] = Σ p_i (z_i² + z_i z_(i+1) +
-    z_(i+1)²) / 3 (the clamped tails, probability 2e-9, at the end knots)."""
-    z = np.linspace(-_PWL_Z, _PWL_Z, _PWL_SEGMENTS + 1)
-    cdf = np.array([0.5 * (1.0 + math.erf(v / math.sqrt(2.0))) for v in z])
-    p = np.diff(cdf)
-    second = float(np.sum(p * (z[:-1] ** 2 + z[:-1] * z[1:] + z[1:] ** 2) / 3) + 2 * cdf[0] * _PWL_Z**2)
-    return math.sqrt(second)

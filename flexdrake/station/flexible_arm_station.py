@@ -14,6 +14,7 @@ controller, named `{instance}.{port}`:
 | `flexdrake.gravity_C0` | out | gravity in {C0} as the estimator uses it (held at the gauge instants for "model") |
 | `flexdrake.X_WCn_vector`, `.F_Cno_W_vector`, `.J_WCn_vector` | out | the same as vectors, served by C++ (below) |
 | `flexdrake.X_WC0_vector`, `.X_C0Cn_vector`, `.F_Cno_Cn_vector`, `.F_Cno_C0_vector` | out | likewise, other frames |
+| `flexdrake.clamp_motion_used`, `.held_by_contact` | out | the [a_C0, ω, α] used; 1 if the contact gate held it |
 | `baseline.X_WCn`, `.F_Cno_W`, `.J_WCn`, `.valid` | out | rigid-link kinematics + wrist force/torque sensor |
 | `gauges.strains`, `gauges.strains_true` | out | gauge readings, with and without non-idealities |
 | `truth.X_WCn`, `truth.contact_force_W`, `truth.in_contact` | out | simulation truth, for evaluation only |
@@ -376,7 +377,7 @@ def MakeFlexibleArmStation(scenario: Scenario, meshcat: Meshcat | None = None, *
             builder.ExportOutput(sensing.sensing.GetOutputPort(port), f"flexdrake.{port}")
         if sensing.sensing.sensor is not None:  # the fused sensor's vector forms, C++ slices of its state
             for port in ("X_WCn_vector", "F_Cno_W_vector", "J_WCn_vector", "X_WC0_vector", "X_C0Cn_vector",
-                         "F_Cno_Cn_vector", "F_Cno_C0_vector"):  # fmt: skip
+                         "F_Cno_Cn_vector", "F_Cno_C0_vector", "clamp_motion_used", "held_by_contact"):  # fmt: skip
                 builder.ExportOutput(sensing.sensing.sensor.GetOutputPort(port), f"flexdrake.{port}")
         builder.ExportOutput(sensing.gauges.GetOutputPort("strains"), "gauges.strains")
         builder.ExportOutput(sensing.gauges.GetOutputPort("strains_true"), "gauges.strains_true")

@@ -21,23 +21,31 @@ import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, ModelInstanceIndex
-from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import Demultiplexer, LinearSystem
+from pydrake.systems.framework import DiagramBuilder, OutputPort
+from pydrake.systems.primitives import Demultiplexer, LinearSystem, Multiplexer
 from pydrake.systems.sensors import Accelerometer, Gyroscope
 
 from flexdrake.core.estimator_config import EstimatorConfig
-from flexdrake.sim.imu import ImuNoise, ImuNoiseConfig
+from flexdrake.core.imu_readout import ImuReadout
+from flexdrake.sim.imu import ImuNoise, ImuNoiseConfig, imu_readout
 from flexdrake.sim.simulated_link import FlexibleLinkModel
 from flexdrake.sim.strain_gauges import GaugeNoiseConfig, StrainGaugeArray
 from flexdrake.systems.baselines import RigidLinkBaseline, WristForceTorqueBaseline
 from flexdrake.systems.clamp_motion import ClampMotionFromImu, ClampMotionFromJoints
 from flexdrake.systems.sensing import AddFlexibleLinkSensing, FlexibleLinkSensing
 
-__all__ = ["GYRO_PREFILTER_TIME_CONSTANT", "AddSimulatedFlexibleLinkSensing", "SimulatedFlexibleLinkSensing"]
+__all__ = [
+    "ALPHA_FILTER_TIME_CONSTANT",
+    "GYRO_PREFILTER_TIME_CONSTANT",
+    "AddSimulatedFlexibleLinkSensing",
+    "SimulatedFlexibleLinkSensing",
+]
 
 GYRO_PREFILTER_TIME_CONSTANT = 0.005
 """s: the IMU's ω is low-passed (first order, this time constant, at the gauges' period) before
 `ClampMotionFromImu` differentiates it, so that α sees a second-order filter (docs/math.md section 3.8)."""
+ALPHA_FILTER_TIME_CONSTANT = 0.005
+"""s: the low-pass on the difference of ω (`ClampMotionFromImu`'s default), the fused sensor's IMU readout alike."""
 
 
 @dc.dataclass(frozen=True, eq=False)
@@ -116,23 +124,11 @@ def _add_clamp_motion(
         builder.Connect(plant.get_state_output_port(arm), source.GetInputPort("arm_state"))
         return source
     if estimator.inertia == "imu":
-        X_BS = link_model.base_frame.GetFixedPoseInBodyFrame()
-        body = link_model.base_body
-        accelerometer = builder.AddNamedSystem(
-            f"{name}_accelerometer", Accelerometer(body, X_BS, plant.gravity_field().gravity_vector())
-        )
-        gyroscope = builder.AddNamedSystem(f"{name}_gyroscope", Gyroscope(body, X_BS))
-        for sensor in (accelerometer, gyroscope):
-            builder.Connect(plant.get_body_poses_output_port(), sensor.get_body_poses_input_port())
-            builder.Connect(plant.get_body_spatial_velocities_output_port(), sensor.get_body_velocities_input_port())
-        builder.Connect(
-            plant.get_body_spatial_accelerations_output_port(), accelerometer.get_body_accelerations_input_port()
-        )
+        specific_force, angular_velocity = _add_ideal_imu(builder, plant, link_model, name)
         source = builder.AddNamedSystem(
-            f"{name}_clamp_motion", ClampMotionFromImu(sample_period=estimator.sample_period)
+            f"{name}_clamp_motion",
+            ClampMotionFromImu(sample_period=estimator.sample_period, filter_time_constant=ALPHA_FILTER_TIME_CONSTANT),
         )
-        specific_force = accelerometer.get_measurement_output_port()
-        angular_velocity = gyroscope.get_measurement_output_port()
         if imu is not None and imu != ImuNoiseConfig(seed=imu.seed):  # an ideal IMU needs no noise system
             noise = builder.AddNamedSystem(f"{name}_imu_noise", ImuNoise(imu, sample_period=estimator.sample_period))
             builder.Connect(specific_force, noise.GetInputPort("specific_force_true"))
@@ -155,6 +151,49 @@ def _add_clamp_motion(
     return None
 
 
+def _add_ideal_imu(
+    builder: DiagramBuilder, plant: MultibodyPlant, link_model: FlexibleLinkModel, name: str
+) -> tuple[OutputPort, OutputPort]:
+    """Drake's `Accelerometer` and `Gyroscope` on the link's base body with the sensor frame at {C0}; returns their
+    measurement ports (the specific force a − g and ω at C0, in {C0}: ideal readings)."""
+    X_BS = link_model.base_frame.GetFixedPoseInBodyFrame()
+    body = link_model.base_body
+    accelerometer = builder.AddNamedSystem(
+        f"{name}_accelerometer", Accelerometer(body, X_BS, plant.gravity_field().gravity_vector())
+    )
+    gyroscope = builder.AddNamedSystem(f"{name}_gyroscope", Gyroscope(body, X_BS))
+    for sensor in (accelerometer, gyroscope):
+        builder.Connect(plant.get_body_poses_output_port(), sensor.get_body_poses_input_port())
+        builder.Connect(plant.get_body_spatial_velocities_output_port(), sensor.get_body_velocities_input_port())
+    builder.Connect(
+        plant.get_body_spatial_accelerations_output_port(), accelerometer.get_body_accelerations_input_port()
+    )
+    return accelerometer.get_measurement_output_port(), gyroscope.get_measurement_output_port()
+
+
+def _add_imu_readings(
+    builder: DiagramBuilder,
+    plant: MultibodyPlant,
+    link_model: FlexibleLinkModel,
+    estimator: EstimatorConfig,
+    name: str,
+    imu: ImuNoiseConfig | None,
+) -> tuple[OutputPort, ImuReadout]:
+    """For the fused sensor: the ideal IMU's readings multiplexed into one [m; ω] port, and the readout that adds
+    the IMU's noise and bias and filters ω as the separate chain does (`imu_readout`), in the sensor's own update."""
+    specific_force, angular_velocity = _add_ideal_imu(builder, plant, link_model, name)
+    readings = builder.AddNamedSystem(f"{name}_imu_readings", Multiplexer([3, 3]))
+    builder.Connect(specific_force, readings.get_input_port(0))
+    builder.Connect(angular_velocity, readings.get_input_port(1))
+    readout = imu_readout(
+        imu,
+        sample_period=estimator.sample_period,
+        alpha_filter_time_constant=ALPHA_FILTER_TIME_CONSTANT,
+        gyro_prefilter_time_constant=GYRO_PREFILTER_TIME_CONSTANT,
+    )
+    return readings.get_output_port(), readout
+
+
 def _add_flexdrake(
     builder: DiagramBuilder,
     plant: MultibodyPlant,
@@ -175,9 +214,13 @@ def _add_flexdrake(
     gauge_array = StrainGaugeArray.AddToBuilder(
         builder=builder, plant=plant, link_model=link_model, noise=gauges, sample_period=estimator.sample_period
     )
-    motion = _add_clamp_motion(
-        builder, plant, link_model, control_plant, control_flange, X_FC0, arm, estimator, name=prefix, imu=imu
-    )
+    readings = readout = motion = None
+    if fused and estimator.inertia == "imu":  # the fused sensor reads the IMU itself: no systems per sample
+        readings, readout = _add_imu_readings(builder, plant, link_model, estimator, prefix, imu)
+    else:
+        motion = _add_clamp_motion(
+            builder, plant, link_model, control_plant, control_flange, X_FC0, arm, estimator, name=prefix, imu=imu
+        )
     sensing = AddFlexibleLinkSensing(
         builder=builder,
         link=link_model.link,
@@ -193,6 +236,8 @@ def _add_flexdrake(
         clamp_motion_port=None if motion is None else motion.GetOutputPort("clamp_motion"),
         name=prefix,
         fused=fused,
+        imu_readings_port=readings,
+        imu_readout=readout,
     )
     if isinstance(motion, ClampMotionFromImu):  # the IMU's a_C0 = m + g_C0 with the estimator's own gravity
         builder.Connect(sensing.gravity_C0_port(), motion.GetInputPort("gravity_C0"))

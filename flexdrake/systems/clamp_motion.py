@@ -174,19 +174,28 @@ class ClampMotionFromImu(Diagram):
         super().__init__()
         gain = _FilteredDerivative(3, sample_period, filter_time_constant, "ClampMotionFromImu").gain
         builder = DiagramBuilder()
-        difference = builder.AddNamedSystem("difference", DiscreteDerivative(3, sample_period, True))
-        inputs = builder.AddNamedSystem("inputs", Multiplexer([3, 3, 3, 3]))
         I, Z = np.eye(3), np.zeros((3, 3))
-        A = np.block([[Z, Z, Z], [Z, Z, Z], [Z, Z, (1 - gain) * I]])
-        B = np.block([[I, I, Z, Z], [Z, Z, I, Z], [Z, Z, Z, gain * I]])
-        C = np.block([[I, Z, Z], [Z, I, Z], [Z, Z, (1 - gain) * I]])
-        D = np.block([[Z, Z, Z, Z], [Z, Z, Z, Z], [Z, Z, Z, gain * I]])
-        motion = builder.AddNamedSystem("motion", LinearSystem(A, B, C, D, sample_period))
-        builder.Connect(difference.get_output_port(), inputs.get_input_port(3))
-        builder.Connect(inputs.get_output_port(), motion.get_input_port())
+        # [a_C0; ω] held: x⁺ = [m + g_C0; ω], y = x (no feedthrough, so reading the output never evaluates the IMU).
+        held = builder.AddNamedSystem(
+            "held",
+            LinearSystem(
+                np.zeros((6, 6)), np.block([[I, I, Z], [Z, Z, I]]), np.eye(6), np.zeros((6, 9)), sample_period
+            ),
+        )
+        inputs = builder.AddNamedSystem("inputs", Multiplexer([3, 3, 3]))
+        builder.Connect(inputs.get_output_port(), held.get_input_port())
+        difference = builder.AddNamedSystem("difference", DiscreteDerivative(3, sample_period, True))
+        # α: state α_(k−1); output (1 − γ) α_(k−1) + γ Δ_k, fed through from the difference's state-held output.
+        alpha = builder.AddNamedSystem(
+            "alpha", LinearSystem((1 - gain) * I, gain * I, (1 - gain) * I, gain * I, sample_period)
+        )
+        builder.Connect(difference.get_output_port(), alpha.get_input_port())
+        outputs = builder.AddNamedSystem("outputs", Multiplexer([6, 3]))
+        builder.Connect(held.get_output_port(), outputs.get_input_port(0))
+        builder.Connect(alpha.get_output_port(), outputs.get_input_port(1))
         builder.ExportInput(inputs.get_input_port(0), "specific_force")
         builder.ExportInput(inputs.get_input_port(1), "gravity_C0")
         omega = builder.ExportInput(inputs.get_input_port(2), "angular_velocity")
         builder.ConnectInput(omega, difference.get_input_port())
-        builder.ExportOutput(motion.get_output_port(), "clamp_motion")
+        builder.ExportOutput(outputs.get_output_port(), "clamp_motion")
         builder.BuildInto(self)

@@ -51,8 +51,9 @@ from pydrake.systems.framework import Context, Diagram, DiagramBuilder, InputPor
 from pydrake.systems.primitives import Demultiplexer
 
 from flexdrake.core import _packed_kernel
-from flexdrake.core.estimator import LinkEstimator, held_by_contact
+from flexdrake.core.estimator import LinkEstimator
 from flexdrake.core.estimator_config import EstimatorConfig
+from flexdrake.core.imu_readout import ImuReadout, lower_half_pwl
 from flexdrake.core.params import FlexibleLinkParams
 from flexdrake.systems.link_estimator import shape_arc_lengths_for, shape_poses, wrench_std
 from flexdrake.systems.serial_chain import serial_chain_from_plant
@@ -70,6 +71,8 @@ _VECTOR_PORTS = {  # output port name: the state vector's slot (`sensor_state_la
     "X_C0Cn_vector": "X_C0Cn",
     "F_Cno_Cn_vector": "F_Cno_Cn",
     "F_Cno_C0_vector": "F_Cno_C0",
+    "clamp_motion_used": "clamp_motion",
+    "held_by_contact": "held_by_contact",
 }
 
 
@@ -81,7 +84,7 @@ def _pose(vector: np.ndarray) -> RigidTransform:
 class _SensorUpdate(LeafSystem):
     """The sensor's one update per gauge sample and its state vector (`FlexibleLinkSensor`)."""
 
-    def __init__(self, link, control_plant, flange_frame, X_FC0, config, offset, core, jit_kinematics) -> None:
+    def __init__(self, link, control_plant, flange_frame, X_FC0, config, offset, core, jit_kinematics, imu) -> None:
         super().__init__()
         self._core = core
         self._config = config
@@ -90,14 +93,18 @@ class _SensorUpdate(LeafSystem):
         self._flange = flange_frame
         self._world = control_plant.world_frame()
         nv = control_plant.num_velocities()
-        self.layout = _packed_kernel.sensor_state_layout(nv, link.num_stations)
+        self.layout = _packed_kernel.sensor_state_layout(nv, link.num_stations, imu=imu is not None)
         self._chain = serial_chain_from_plant(control_plant, flange_frame) if jit_kinematics else None
         self._model = config.selfweight == "model"
         self._strains = self.DeclareVectorInputPort("strains", 3 * link.num_stations)
         self._arm_position = self.DeclareVectorInputPort("arm_position", control_plant.num_positions())
-        self._motion = None if config.inertia == "none" else self.DeclareVectorInputPort("clamp_motion", 9)
+        self._imu = None if imu is None else self.DeclareVectorInputPort("imu_readings", 6)
+        moving = config.inertia != "none" and imu is None
+        self._motion = self.DeclareVectorInputPort("clamp_motion", 9) if moving else None
         L = self.layout
-        initial = np.zeros(L["strains"].stop)
+        initial = np.zeros(L["imu"].stop)
+        if imu is not None:
+            initial[L["imu"]] = imu.initial_state()
         identity = np.concatenate([np.zeros(3), np.eye(3).ravel()])
         initial[L["X_WCn"]] = identity
         initial[L["X_WC0"]] = identity
@@ -122,10 +129,18 @@ class _SensorUpdate(LeafSystem):
         constants = core._kernel_constants
         if constants is None:  # placeholders of the right types (never evaluated: `estimate` is False)
             constants = LinkEstimator.from_config(link, dc.replace(config, order="second"))._kernel_constants
-        quadrature = core._no_motion_constants if self._motion is None else core._kernel_motion_constants()
+        moves = self._motion is not None or self._imu is not None
+        quadrature = core._kernel_motion_constants() if moves else core._no_motion_constants
         self._X_FC0 = np.ascontiguousarray(RigidTransform(X_FC0).GetAsMatrix34())
         self._gravity_W = np.array(control_plant.gravity_field().gravity_vector(), dtype=float)
         self._head = (chain is not None, self._X_WF, self._J_F, *chain_arrays, self._X_FC0, self._gravity_W)
+        if imu is None:
+            self._imu_args = (np.zeros(0), np.zeros(0), np.zeros(0))
+        else:
+            self._imu_args = (imu.kernel_params(), *lower_half_pwl())
+        self._no_readings = np.zeros(6)
+        gate = core.inertia_contact_force
+        self._contact_force = math.inf if gate is None or not moves else gate
         self._no_packed = np.zeros(24)
         self._tail = (tare, *constants, *quadrature)
 
@@ -143,34 +158,30 @@ class _SensorUpdate(LeafSystem):
             )
         strains = self._strains.Eval(context)
         out = state.get_mutable_discrete_state().get_mutable_value(self._state)
-        if self._motion is None or self._core.inertia_contact_force is None:
-            self._step(q, strains, self._core._no_motion if self._motion is None else self._motion.Eval(context), out)
-            return
-        before = out.copy()
-        self._step(q, strains, self._motion.Eval(context), out)
-        L = self.layout
-        if out[L["valid"]][0] > 0.5 and held_by_contact(out[L["F_Cno_C0"]], self._core.inertia_contact_force):
-            out[:] = before  # held by a contact: the sample again without the clamp's motion (LinkEstimator)
-            self._step(q, strains, self._core._no_motion, out)
-
-    def _step(self, q: np.ndarray, strains: np.ndarray, motion: np.ndarray, out: np.ndarray) -> None:
-        """One sample into the state vector `out`: the compiled step, or the numpy path and the same composition."""
+        motion = self._core._no_motion if self._motion is None else self._motion.Eval(context)
+        readings = self._no_readings if self._imu is None else self._imu.Eval(context)
         step = _packed_kernel.ESTIMATE if self._estimates else _packed_kernel.GRAVITY_ONLY
-        status, _ = _packed_kernel.sensor_step(
-            q, strains, motion, *self._head, step, self._no_packed, False, 0.0, *self._tail, out
-        )
+        status, _ = self._call(q, strains, motion, readings, context.get_time(), step, self._no_packed, False, 0.0, out)
         if status == _packed_kernel.GENERAL:  # the numpy path, then the same composition
-            packed, ratio = self._core.estimate_packed(
+            L = self.layout
+            used = out[L["clamp_motion"]].copy() if self._imu is not None or self._motion is not None else None
+            packed, ratio, held = self._core.estimate_packed_with_gate(
                 strains,
-                gravity_C0=out[self.layout["gravity_C0"]].copy() if self._model else None,
-                clamp_motion=motion if motion.size else None,
-                contact_gate=False,  # `_update` applies it, to the kernel's path and this one alike
+                gravity_C0=out[L["gravity_C0"]].copy() if self._model else None,
+                clamp_motion=used,
+                contact_force=None if math.isinf(self._contact_force) else self._contact_force,
             )
             valid = packed is not None
             given = packed if valid else self._no_packed
-            _packed_kernel.sensor_step(
-                q, strains, motion, *self._head, _packed_kernel.GIVEN, given, valid, ratio, *self._tail, out
-            )
+            self._call(q, strains, motion, readings, context.get_time(), _packed_kernel.GIVEN, given, valid, ratio, out)
+            out[L["held_by_contact"]] = 1.0 if held else 0.0
+
+    def _call(self, q, strains, motion, readings, time, step, given, valid, ratio, out) -> tuple[int, float]:
+        """`sensor_step` with this sensor's constants."""
+        return _packed_kernel.sensor_step(
+            q, strains, motion, *self._head, self._imu is not None, readings, time, *self._imu_args,
+            self._contact_force, step, given, valid, ratio, *self._tail, out,
+        )  # fmt: skip
 
 
 class _DrakeTypedOutputs(LeafSystem):
@@ -181,8 +192,8 @@ class _DrakeTypedOutputs(LeafSystem):
         self._layout = layout
         self._core = core
         self._shape_s = shape_s
-        self._held = slice(layout["X_C0Cn"].start, None)
-        self._state = self.DeclareVectorInputPort("state", layout["strains"].stop)
+        self._held = slice(layout["X_C0Cn"].start, layout["strains"].stop)
+        self._state = self.DeclareVectorInputPort("state", layout["imu"].stop)
         on = {self._state.ticket()}
         L = layout
 
@@ -225,7 +236,8 @@ class FlexibleLinkSensor(Diagram):
         input_ports:
         - strains
         - arm_position
-        - clamp_motion (config.inertia "imu" or "joints")
+        - clamp_motion (config.inertia "imu" or "joints", without imu)
+        - imu_readings (with imu)
         output_ports:
         - X_WCn
         - F_Cno_W
@@ -240,6 +252,8 @@ class FlexibleLinkSensor(Diagram):
         - X_C0Cn_vector
         - F_Cno_Cn_vector
         - F_Cno_C0_vector
+        - clamp_motion_used
+        - held_by_contact
         - state
         - X_WC0
         - X_C0Cn
@@ -260,7 +274,11 @@ class FlexibleLinkSensor(Diagram):
     - The vector forms, served by C++ from the state vector: poses `X_WCn_vector`, `X_WC0_vector`, `X_C0Cn_vector`
       as [p (3, m); R row-major (9)]; wrenches `F_Cno_W_vector`, `F_Cno_Cn_vector`, `F_Cno_C0_vector` as
       [torque; force] (6); `J_WCn_vector` the 6 × n_v Jacobian column-major (6·n_v: column c, the velocity v_c,
-      at [6c, 6c + 6), rows [ω; v]); `state` the whole state vector (`sensor_state_layout`, `state_layout`).
+      at [6c, 6c + 6), rows [ω; v]); `clamp_motion_used` the [a_C0, ω, α] in {C0} (9) the last sample was
+      compensated with (zeros with inertia "none"), `held_by_contact` 1 if the contact gate estimated it with
+      gravity alone; `state` the whole state vector (`sensor_state_layout`, `state_layout`).
+    - `imu_readings` (with `imu`): the IMU's [m; ω] (6) at the update's instant; the motion of that instant is
+      used (no sample of delay, unlike a `clamp_motion` source sampled at the same instants).
     """
 
     def __init__(
@@ -276,6 +294,7 @@ class FlexibleLinkSensor(Diagram):
         tare_strains: np.ndarray | None = None,
         shape_arc_lengths: np.ndarray | None = None,
         jit_kinematics: bool = True,
+        imu: ImuReadout | None = None,
     ) -> None:
         """Args:
         link: the link and its gauge stations.
@@ -288,6 +307,11 @@ class FlexibleLinkSensor(Diagram):
         jit_kinematics: the arm's kinematics compiled (`core.serial_chain`) when the path from the world to the
             flange is a serial chain of revolute, prismatic and weld joints; False, or any other plant: Drake's
             (`CalcPoseInWorld`, `CalcJacobianSpatialVelocity`, from Python: ~2 crossings more per sample).
+        imu: with config.inertia "imu", read the IMU itself: an `imu_readings` input [m (3, m/s²); ω (3, rad/s)]
+            in {C0} (the specific force and the angular velocity, e.g. Drake's `Accelerometer` and `Gyroscope` at
+            C0) instead of `clamp_motion`, turned into the clamp's motion in the same update as the estimate
+            (`flexdrake.core.imu_readout`: in simulation also the IMU's noise and bias). None: the motion comes
+            from the `clamp_motion` input.
         """
         super().__init__()
         config = EstimatorConfig() if config is None else config
@@ -301,6 +325,16 @@ class FlexibleLinkSensor(Diagram):
                 f"FlexibleLinkSensor: offset={offset!r}; expected a time in [0, sample_period="
                 f"{config.sample_period!r}) s"
             )
+        if imu is not None:
+            if config.inertia != "imu":
+                raise ValueError(
+                    f"FlexibleLinkSensor: imu given with config.inertia={config.inertia!r}; expected 'imu'"
+                )
+            if not isinstance(imu, ImuReadout) or imu.sample_period != config.sample_period:
+                raise ValueError(
+                    f"FlexibleLinkSensor: imu={imu!r}; expected an ImuReadout with sample_period="
+                    f"config.sample_period={config.sample_period!r}"
+                )
         link.validate()
         self._link = link
         self._config = config
@@ -313,11 +347,11 @@ class FlexibleLinkSensor(Diagram):
         builder = DiagramBuilder()
         update = builder.AddNamedSystem(
             "update",
-            _SensorUpdate(link, control_plant, flange_frame, X_FC0, config, offset, self._core, jit_kinematics),
+            _SensorUpdate(link, control_plant, flange_frame, X_FC0, config, offset, self._core, jit_kinematics, imu),
         )
         self._update = update
         layout = update.layout
-        names = [name for name, _ in _packed_kernel.SENSOR_SLOTS]
+        names = [name for name, _ in _packed_kernel.SENSOR_SLOTS if layout[name].stop > layout[name].start]
         split = builder.AddNamedSystem(
             "split", Demultiplexer([layout[name].stop - layout[name].start for name in names])
         )
@@ -326,7 +360,9 @@ class FlexibleLinkSensor(Diagram):
         builder.Connect(update.GetOutputPort("state"), typed.GetInputPort("state"))
         builder.ExportInput(update.GetInputPort("strains"), "strains")
         builder.ExportInput(update.GetInputPort("arm_position"), "arm_position")
-        if config.inertia != "none":
+        if imu is not None:
+            builder.ExportInput(update.GetInputPort("imu_readings"), "imu_readings")
+        elif config.inertia != "none":
             builder.ExportInput(update.GetInputPort("clamp_motion"), "clamp_motion")
         for name in ("X_WCn", "F_Cno_W", "J_WCn"):
             builder.ExportOutput(typed.GetOutputPort(name), name)

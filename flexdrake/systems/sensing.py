@@ -29,6 +29,7 @@ from pydrake.multibody.tree import Frame
 from pydrake.systems.framework import DiagramBuilder, OutputPort
 
 from flexdrake.core.estimator_config import EstimatorConfig
+from flexdrake.core.imu_readout import ImuReadout
 from flexdrake.core.params import FlexibleLinkParams
 from flexdrake.systems.dynamic_link_estimator import DynamicLinkEstimator
 from flexdrake.systems.endpoint import FlexibleEndpoint
@@ -90,6 +91,8 @@ def AddFlexibleLinkSensing(
     clamp_motion_port: OutputPort | None = None,
     name: str = "flexible_link",
     fused: bool = False,
+    imu_readings_port: OutputPort | None = None,
+    imu_readout: ImuReadout | None = None,
 ) -> FlexibleLinkSensing:
     """Adds `FlexibleLinkEstimator` and `FlexibleEndpoint` (and the gravity hold for "model") and connects them;
     or, with `fused`, one `FlexibleLinkSensor`.
@@ -114,6 +117,9 @@ def AddFlexibleLinkSensing(
             estimate of the update's instant (see its docstring for the timing: `strains_port` should read the
             gauges at the sample instants, as `StrainGaugeArray.strains_now` does; a held port such as
             `StrainGaugeArray.strains` would be one sample old there).
+        imu_readings_port, imu_readout: with `fused` and `config.inertia` "imu", instead of `clamp_motion_port`:
+            the IMU's [m; ω] at C0 in {C0} (size 6, e.g. Drake's `Accelerometer` and `Gyroscope` multiplexed) and
+            how the sensor turns them into the clamp's motion in its own update (`FlexibleLinkSensor`'s `imu`).
 
     Raises:
         ValueError: if `flange_frame` is not a frame of the finalised `control_plant`, or the ports' sizes do not
@@ -133,7 +139,24 @@ def AddFlexibleLinkSensing(
     ):
         if port.size() != size:
             raise ValueError(f"AddFlexibleLinkSensing: {port.get_name()!r} has size {port.size()}; expected {what}")
-    if (clamp_motion_port is None) != (config.inertia == "none"):
+    if (imu_readings_port is None) != (imu_readout is None) or (imu_readout is not None and not fused):
+        raise ValueError(
+            "AddFlexibleLinkSensing: imu_readings_port and imu_readout go together, with fused=True; got "
+            f"imu_readings_port={'None' if imu_readings_port is None else 'a port'}, imu_readout={imu_readout!r}, "
+            f"fused={fused!r}"
+        )
+    if imu_readings_port is not None:
+        if clamp_motion_port is not None or config.inertia != "imu":
+            raise ValueError(
+                f"AddFlexibleLinkSensing: imu_readings_port needs config.inertia='imu' (got {config.inertia!r}) and "
+                "no clamp_motion_port"
+            )
+        if imu_readings_port.size() != 6:
+            raise ValueError(
+                f"AddFlexibleLinkSensing: {imu_readings_port.get_name()!r} has size {imu_readings_port.size()}; "
+                "expected the IMU's 6 readings [m; ω]"
+            )
+    elif (clamp_motion_port is None) != (config.inertia == "none"):
         raise ValueError(
             f"AddFlexibleLinkSensing: config.inertia={config.inertia!r} "
             + ("needs clamp_motion_port" if clamp_motion_port is None else "takes no clamp_motion_port")
@@ -155,12 +178,15 @@ def AddFlexibleLinkSensing(
                 saturation_limit=saturation_limit,
                 tare_strains=tare_strains,
                 shape_arc_lengths=shape_arc_lengths,
+                imu=imu_readout,
             ),
         )
         builder.Connect(strains_port, sensor.get_strains_input_port())
         builder.Connect(arm_position_port, sensor.get_arm_position_input_port())
         if clamp_motion_port is not None:
             builder.Connect(clamp_motion_port, sensor.GetInputPort("clamp_motion"))
+        if imu_readings_port is not None:
+            builder.Connect(imu_readings_port, sensor.GetInputPort("imu_readings"))
         return FlexibleLinkSensing(
             estimator=sensor, endpoint=sensor, X_FC0=RigidTransform(X_FC0), gravity_hold=None, sensor=sensor
         )

@@ -8,6 +8,7 @@ sample silently handed back to the numpy path cannot pass for the kernel's. The 
 each output's scale (the same equations summed in another order: round-off, measured ≤ 1e-13)."""
 
 import dataclasses as dc
+import math
 
 import numpy as np
 import pytest
@@ -35,13 +36,14 @@ def _kernel(estimator: LinkEstimator, strains, gravity=G, motion=None, tare=None
         moving, quadrature = estimator._no_motion, estimator._no_motion_constants
     else:
         moving, quadrature = np.array(motion, dtype=float), estimator._kernel_motion_constants()
-    status, ratio, _ = _packed_kernel.estimate_one(
+    status, ratio, _, _ = _packed_kernel.estimate_one(
         np.ascontiguousarray(strains, dtype=float).ravel(),
         np.asarray(gravity, dtype=float),
         tare,
         moving,
         *estimator._kernel_constants,
         *quadrature,
+        math.inf,  # the contact gate off (tests/core/test_body_forces.py tests it)
         out,
     )
     return status, out, ratio

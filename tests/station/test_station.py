@@ -35,6 +35,8 @@ EXPECTED_PORTS = {
     "flexdrake.X_C0Cn_vector",
     "flexdrake.F_Cno_Cn_vector",
     "flexdrake.F_Cno_C0_vector",
+    "flexdrake.clamp_motion_used",
+    "flexdrake.held_by_contact",
     "baseline.X_WCn",
     "baseline.F_Cno_W",
     "baseline.J_WCn",

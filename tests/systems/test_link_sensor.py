@@ -6,13 +6,18 @@ import dataclasses as dc
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import ConstantVectorSource, LinearSystem, Multiplexer
 
 from flexdrake.core.estimator import LinkEstimator
 from flexdrake.core.estimator_config import EstimatorConfig
+from flexdrake.core.imu_readout import ImuReadout
 from flexdrake.core.paper_study import paper_load_solution
+from flexdrake.sim.imu import ImuNoise, ImuNoiseConfig, imu_readout
 from flexdrake.sim.models import UR5E_HOME_Q
+from flexdrake.station.simulated_sensing import ALPHA_FILTER_TIME_CONSTANT, GYRO_PREFILTER_TIME_CONSTANT
+from flexdrake.systems.clamp_motion import ClampMotionFromImu
 from flexdrake.systems.endpoint import FlexibleEndpoint
 from flexdrake.systems.link_estimator import FlexibleLinkEstimator
 from flexdrake.systems.link_sensor import FlexibleLinkSensor
@@ -92,6 +97,10 @@ def test_the_sensor_equals_the_separate_chain(ur5e, link, selfweight, order, jit
         )[0][18:]
         difference = np.abs(out(sensor, sc, "F_Cno_C0") - still).max()
         assert difference < 1e-10 if gate == 2.0 else difference > 0.1, difference
+        assert out(sensor, sc, "held_by_contact")[0] == (1.0 if gate == 2.0 else 0.0)
+        np.testing.assert_array_equal(
+            out(sensor, sc, "clamp_motion_used"), [0.4, -1.1, 0.3, 0.5, -0.2, 0.8, 2.0, 1.0, -3.0]
+        )
     # The vector forms are the state, and the Drake-typed outputs are built from it: poses [p; R row-major],
     # wrenches [torque; force], J column-major; and the state's slots are the vector ports.
     state = sensor.GetOutputPort("state").Eval(sc)
@@ -177,3 +186,110 @@ def test_a_dropout_flags_invalid_and_holds_and_a_same_instant_update_sees_the_ne
         R_WC0 = R_WC0.reshape(3, 3)
         expected = np.concatenate([R_WC0 @ packed[18:21], R_WC0 @ packed[21:24]])
         np.testing.assert_allclose(F[k], expected, rtol=0, atol=1e-10 * np.abs(expected).max())
+
+
+class _Signals(LeafSystem):
+    """Time-varying strains (the paper's load, scaled) and IMU readings [m; ω] in {C0}: a moving, loaded link."""
+
+    def __init__(self, strains: np.ndarray) -> None:
+        super().__init__()
+        self._strains = strains
+        self.DeclareVectorOutputPort(
+            "strains",
+            strains.size,
+            lambda c, out: out.SetFromVector(strains * (1.0 + 0.2 * np.sin(9.0 * c.get_time()))),
+        )
+        self.DeclareVectorOutputPort("m", 3, lambda c, out: out.SetFromVector(self.readings(c.get_time())[:3]))
+        self.DeclareVectorOutputPort("w", 3, lambda c, out: out.SetFromVector(self.readings(c.get_time())[3:]))
+
+    @staticmethod
+    def readings(t: float) -> np.ndarray:
+        return np.array(
+            [1.0 + 2.0 * np.sin(6.0 * t), -9.6 + np.cos(4.0 * t), 0.5 * t, 0.6 * np.sin(8.0 * t), -0.4, 0.9 * t]
+        )
+
+
+class _Sampler(LeafSystem):
+    """Records its inputs at the middle of each sample period (the values held since the last sample)."""
+
+    def __init__(self, sizes: dict[str, int], period: float) -> None:
+        super().__init__()
+        self.inputs = {name: self.DeclareVectorInputPort(name, size) for name, size in sizes.items()}
+        self.samples: dict[str, list[np.ndarray]] = {name: [] for name in sizes}
+
+        def record(context):
+            for name, port in self.inputs.items():
+                self.samples[name].append(port.Eval(context).copy())
+
+        self.DeclarePeriodicPublishEvent(period, period / 2, record)
+
+
+@pytest.mark.parametrize("gate", [None, 2.0])
+def test_the_sensor_reading_the_imu_itself_equals_it_fed_by_the_cpp_chain(ur5e, link, gate):
+    """The `imu` readout (noise, pre-filter, α filter in the sensor's update) against the same sensor fed by the
+    separate C++ chain `ImuNoise` → pre-filter → `ClampMotionFromImu`, in a simulation: the same motion (by
+    default one sample older than the strains, as the chain's) and so the same estimates, sample by sample."""
+    period = 0.002
+    config = EstimatorConfig(selfweight="model", inertia="imu", inertia_contact_force=gate, sample_period=period)
+    imu = ImuNoiseConfig.mems(seed=4)
+    readout = imu_readout(imu, sample_period=period, alpha_filter_time_constant=ALPHA_FILTER_TIME_CONSTANT,
+                          gyro_prefilter_time_constant=GYRO_PREFILTER_TIME_CONSTANT)  # fmt: skip
+    builder = DiagramBuilder()
+    signals = builder.AddSystem(_Signals(paper_load_solution(link, 1.357).strains().ravel()))
+    q = builder.AddSystem(ConstantVectorSource(Q))
+    flange = ur5e.GetFrameByName("flange")
+    sensors = {}
+    for name, kwargs in (("own", {"imu": readout}), ("chain", {})):
+        sensor = builder.AddNamedSystem(
+            name, FlexibleLinkSensor(link, ur5e, flange_frame=flange, X_FC0=X_FC0, config=config, **kwargs)
+        )
+        builder.Connect(signals.GetOutputPort("strains"), sensor.get_strains_input_port())
+        builder.Connect(q.get_output_port(), sensor.get_arm_position_input_port())
+        sensors[name] = sensor
+    readings = builder.AddSystem(Multiplexer([3, 3]))
+    builder.Connect(signals.GetOutputPort("m"), readings.get_input_port(0))
+    builder.Connect(signals.GetOutputPort("w"), readings.get_input_port(1))
+    builder.Connect(readings.get_output_port(), sensors["own"].GetInputPort("imu_readings"))
+    noise = builder.AddSystem(ImuNoise(imu, sample_period=period))
+    builder.Connect(signals.GetOutputPort("m"), noise.GetInputPort("specific_force_true"))
+    builder.Connect(signals.GetOutputPort("w"), noise.GetInputPort("angular_velocity_true"))
+    a = np.exp(-period / GYRO_PREFILTER_TIME_CONSTANT)
+    prefilter = builder.AddSystem(
+        LinearSystem(a * np.eye(3), (1 - a) * np.eye(3), a * np.eye(3), (1 - a) * np.eye(3), period)
+    )
+    builder.Connect(noise.GetOutputPort("angular_velocity"), prefilter.get_input_port())
+    motion = builder.AddSystem(
+        ClampMotionFromImu(sample_period=period, filter_time_constant=ALPHA_FILTER_TIME_CONSTANT)
+    )
+    builder.Connect(noise.GetOutputPort("specific_force"), motion.GetInputPort("specific_force"))
+    builder.Connect(prefilter.get_output_port(), motion.GetInputPort("angular_velocity"))
+    builder.Connect(sensors["chain"].GetOutputPort("gravity_C0"), motion.GetInputPort("gravity_C0"))
+    builder.Connect(motion.GetOutputPort("clamp_motion"), sensors["chain"].GetInputPort("clamp_motion"))
+    ports = {"F_Cno_W_vector": 6, "X_WCn_vector": 12, "clamp_motion_used": 9, "held_by_contact": 1, "valid": 1}
+    samplers = {}
+    for name, sensor in sensors.items():
+        samplers[name] = builder.AddSystem(_Sampler(ports, period))
+        for port in ports:
+            builder.Connect(sensor.GetOutputPort(port), samplers[name].inputs[port])
+    simulator = Simulator(builder.Build())
+    simulator.AdvanceTo(0.2)
+    own, chain = samplers["own"].samples, samplers["chain"].samples
+    assert len(own["valid"]) == 100 and np.all(np.array(own["valid"]) == 1.0)
+    # Round-off only: the same equations evaluated by Drake's primitives and by the kernel; α = Δω/T amplifies ω's
+    # 1e-16 relative round-off by 1/T (~1e-12 rad/s²), which moves the compensated wrench by far less than 1e-10 N.
+    for port in ports:
+        np.testing.assert_allclose(np.array(own[port]), np.array(chain[port]), rtol=0, atol=1e-10, err_msg=port)
+    held = np.array(own["held_by_contact"])[:, 0]
+    assert np.all(held == 1.0) if gate == 2.0 else np.all(held == 0.0)  # the paper's 13 N tip load: held at 2 N
+    assert np.abs(np.array(own["clamp_motion_used"])[1:]).max() > 0.1  # the motion is really there
+
+
+def test_the_sensor_refuses_an_imu_readout_it_cannot_use(ur5e, link):
+    flange = ur5e.GetFrameByName("flange")
+    readout = ImuReadout(sample_period=0.002)
+    with pytest.raises(ValueError, match=r"config.inertia='joints'; expected 'imu'"):
+        FlexibleLinkSensor(link, ur5e, flange_frame=flange, X_FC0=X_FC0, imu=readout,
+                           config=EstimatorConfig(inertia="joints", selfweight="model"))  # fmt: skip
+    with pytest.raises(ValueError, match=r"sample_period=config.sample_period=0.001"):
+        FlexibleLinkSensor(link, ur5e, flange_frame=flange, X_FC0=X_FC0, imu=readout,
+                           config=EstimatorConfig(inertia="imu", selfweight="model", sample_period=0.001))  # fmt: skip
