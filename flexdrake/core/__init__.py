@@ -5,3 +5,7 @@ the endpoint wrench, the estimator that composes them, the exact static rod (the
 maths, argument checks, the paper's load cases, and the gauge-log CSV I/O with the `flexdrake` command line.
 Everything here runs without Drake installed-in-the-process: `tests/core/test_no_drake.py` holds that.
 """
+
+from flexdrake.core import _kernel_cache
+
+_kernel_cache.configure()  # before any kernel module is imported (their cache folder: `_kernel_cache`)

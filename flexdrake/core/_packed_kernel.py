@@ -16,7 +16,8 @@ the arm's kinematics (`core.serial_chain.flange_kinematics`, or the flange's pos
 {C0}, `estimate_one`, and the composition with the arm (X_WCn, the wrench in the world, J_WCn), written into one
 state vector (`sensor_state_layout`).
 
-Compiled with `cache=True` (the machine code is kept in `__pycache__`, so a process does not recompile); the
+Compiled with `cache=True` (the machine code is kept in the folder `core._kernel_cache` names after the kernels'
+source, so a process does not recompile and an edit to any kernel module recompiles); the
 kernels close over no array, as caching requires.
 """
 
@@ -28,7 +29,7 @@ import numba
 import numpy as np
 
 from flexdrake.core.imu_readout import IMU_STATE_SIZE, imu_sample
-from flexdrake.core.serial_chain import flange_kinematics
+from flexdrake.core.serial_chain import jacobian_from_frames, joint_frames, motion_from_frames
 
 __all__ = [
     "ESTIMATE",
@@ -434,7 +435,7 @@ def sensor_state_layout(num_velocities: int, num_stations: int, imu: bool = Fals
 @numba.njit(cache=True)
 def sensor_step(
     q, strains, motion, use_chain, X_WF_given, J_F_given, fixed, kinds, axes, position_index, velocity_index,
-    X_FC0, gravity_W, imu_on, imu_readings, time, imu_params, imu_knots, imu_slopes, contact_force,
+    X_FC0, gravity_W, imu_on, imu_readings, v, vdot, time, imu_params, imu_knots, imu_slopes, contact_force,
     estimate, given_packed, given_valid, given_ratio, tare,
     mode, saturation, fit_T, reconstruction, sizes, chi2_table, strain_noise, test_consistency, isolation_T,
     isolation_ok, theta_map, series_power, series_coef, series_limit, forms_W, forms_const, integ_W, integ_const,
@@ -446,7 +447,8 @@ def sensor_step(
     1. The flange's pose X_WF and its origin's spatial Jacobian J_F at q: `flange_kinematics` on the chain (fixed,
        kinds, axes, position_index, velocity_index) if `use_chain`, else X_WF_given (3, 4) and J_F_given (6, n_v).
     2. X_WC0 = X_WF · X_FC0 (X_FC0 as [R | p] (3, 4)); gravity in {C0}, R_WC0ᵀ gravity_W. With `imu_on`, the
-       clamp's motion from the IMU's `imu_readings` [m; ω] (6,) at `time` (`imu_readout.imu_sample` with
+       clamp's motion from the IMU's `imu_readings` [m; ω] (6,) (or, if `v` (n_v,) is not empty, the ideal
+       readings at C0 from (q, v, `vdot`) on the chain: `serial_chain.motion_from_frames`) at `time` (`imu_sample` with
        `imu_params`, `imu_knots`, `imu_slopes` and the state's `imu` slot) replaces `motion`; the motion used is
        written into `clamp_motion`.
     3. `estimate` 1 (`ESTIMATE`): `estimate_one` on the strains (gravity in {C0} from 2., `tare`, the clamp's
@@ -475,8 +477,12 @@ def sensor_step(
     o_imu = o_gated + 1
     X_WF = np.empty((3, 4))
     J_F = np.empty((6, nv))
+    n_joints = kinds.shape[0]
+    w = np.empty((n_joints, 3))  # the pose pass's joint axes and origins, for the Jacobian and the IMU alike
+    o = np.empty((n_joints, 3))
     if use_chain:
-        flange_kinematics(q, fixed, kinds, axes, position_index, velocity_index, X_WF, J_F)
+        joint_frames(q, fixed, kinds, axes, position_index, w, o, X_WF)
+        jacobian_from_frames(w, o, X_WF, kinds, velocity_index, J_F)
     else:
         X_WF[:, :] = X_WF_given
         J_F[:, :] = J_F_given
@@ -490,7 +496,22 @@ def sensor_step(
         state[o_g + r] = gravity_C0[r]
     if imu_on:
         used = np.empty(9)
-        imu_sample(imu_readings, gravity_C0, time, imu_params, imu_knots, imu_slopes, state[o_imu:], used)
+        readings = imu_readings
+        if v.shape[0] > 0:  # the ideal IMU at C0 from the arm's (q, v, v̇): what Drake's Accelerometer reads
+            readings = np.empty(6)
+            moving = np.empty(12)
+            p_FC0 = np.empty(3)
+            for r in range(3):
+                p_FC0[r] = X_FC0[r, 3]
+            motion_from_frames(w, o, X_WF, q, v, vdot, kinds, position_index, velocity_index, p_FC0, moving)
+            for r in range(3):  # m = R_WC0ᵀ (a − g), ω in {C0}
+                readings[r] = (
+                    R_WC0[0, r] * (moving[9] - gravity_W[0])
+                    + R_WC0[1, r] * (moving[10] - gravity_W[1])
+                    + R_WC0[2, r] * (moving[11] - gravity_W[2])
+                )
+                readings[3 + r] = R_WC0[0, r] * moving[0] + R_WC0[1, r] * moving[1] + R_WC0[2, r] * moving[2]
+        imu_sample(readings, gravity_C0, time, imu_params, imu_knots, imu_slopes, state[o_imu:], used)
     else:
         used = motion
     for k in range(9):

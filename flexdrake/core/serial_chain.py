@@ -28,7 +28,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["PRISMATIC", "REVOLUTE", "SerialChain", "flange_kinematics"]
+__all__ = ["PRISMATIC", "REVOLUTE", "SerialChain", "flange_kinematics", "point_motion"]
 
 REVOLUTE, PRISMATIC = 0, 1
 """Joint kinds of `SerialChain.kinds`."""
@@ -41,6 +41,54 @@ def _compose_into(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
         for c in range(3):
             out[r, c] = A[r, 0] * B[0, c] + A[r, 1] * B[1, c] + A[r, 2] * B[2, c]
         out[r, 3] = A[r, 3] + A[r, 0] * B[0, 3] + A[r, 1] * B[1, 3] + A[r, 2] * B[2, 3]
+
+
+@numba.njit(cache=True)
+def joint_frames(
+    q: np.ndarray,
+    fixed: np.ndarray,
+    kinds: np.ndarray,
+    axes: np.ndarray,
+    position_index: np.ndarray,
+    w: np.ndarray,
+    o: np.ndarray,
+    X_WF: np.ndarray,
+) -> None:
+    """The pose pass: w (n, 3) ← the joints' axes in the world, o (n, 3) ← their frames' origins, X_WF (3, 4) ← F's
+    pose [R | p], at q."""
+    n = kinds.shape[0]
+    X = np.empty((3, 4))
+    T = np.empty((3, 4))
+    M = np.empty((3, 4))  # one buffer for every joint's motion (allocations dominate a loop this small)
+    for r in range(3):
+        for c in range(4):
+            X[r, c] = fixed[0, r, c]
+    for i in range(n):
+        a0, a1, a2 = axes[i, 0], axes[i, 1], axes[i, 2]
+        for r in range(3):
+            w[i, r] = X[r, 0] * a0 + X[r, 1] * a1 + X[r, 2] * a2
+            o[i, r] = X[r, 3]
+        x = q[position_index[i]]
+        M[:, :] = 0.0
+        if kinds[i] == REVOLUTE:  # Rodrigues: R = I + sin x [a]× + (1 − cos x) [a]×²
+            s, v = math.sin(x), 1.0 - math.cos(x)
+            M[0, 0] = 1.0 - v * (a1 * a1 + a2 * a2)
+            M[0, 1] = -s * a2 + v * a0 * a1
+            M[0, 2] = s * a1 + v * a0 * a2
+            M[1, 0] = s * a2 + v * a0 * a1
+            M[1, 1] = 1.0 - v * (a0 * a0 + a2 * a2)
+            M[1, 2] = -s * a0 + v * a1 * a2
+            M[2, 0] = -s * a1 + v * a0 * a2
+            M[2, 1] = s * a0 + v * a1 * a2
+            M[2, 2] = 1.0 - v * (a0 * a0 + a1 * a1)
+        else:
+            M[0, 0] = M[1, 1] = M[2, 2] = 1.0
+            M[0, 3], M[1, 3], M[2, 3] = x * a0, x * a1, x * a2
+        _compose_into(X, M, T)
+        _compose_into(T, fixed[i + 1], X)
+    for r in range(3):
+        for c in range(4):
+            X_WF[r, c] = X[r, c]
 
 
 @numba.njit(cache=True)
@@ -61,52 +109,135 @@ def flange_kinematics(
     position_index (n,), velocity_index (n,).
     """
     n = kinds.shape[0]
-    X = np.empty((3, 4))
-    T = np.empty((3, 4))
-    for r in range(3):
-        for c in range(4):
-            X[r, c] = fixed[0, r, c]
     w = np.empty((n, 3))  # the joints' axes in the world
     o = np.empty((n, 3))  # their frames' origins
-    for i in range(n):
-        a0, a1, a2 = axes[i, 0], axes[i, 1], axes[i, 2]
-        for r in range(3):
-            w[i, r] = X[r, 0] * a0 + X[r, 1] * a1 + X[r, 2] * a2
-            o[i, r] = X[r, 3]
-        x = q[position_index[i]]
-        M = np.zeros((3, 4))
-        if kinds[i] == REVOLUTE:  # Rodrigues: R = I + sin x [a]× + (1 − cos x) [a]×²
-            s, v = math.sin(x), 1.0 - math.cos(x)
-            M[0, 0] = 1.0 - v * (a1 * a1 + a2 * a2)
-            M[0, 1] = -s * a2 + v * a0 * a1
-            M[0, 2] = s * a1 + v * a0 * a2
-            M[1, 0] = s * a2 + v * a0 * a1
-            M[1, 1] = 1.0 - v * (a0 * a0 + a2 * a2)
-            M[1, 2] = -s * a0 + v * a1 * a2
-            M[2, 0] = -s * a1 + v * a0 * a2
-            M[2, 1] = s * a0 + v * a1 * a2
-            M[2, 2] = 1.0 - v * (a0 * a0 + a1 * a1)
-        else:
-            M[0, 0] = M[1, 1] = M[2, 2] = 1.0
-            M[0, 3], M[1, 3], M[2, 3] = x * a0, x * a1, x * a2
-        _compose_into(X, M, T)
-        _compose_into(T, fixed[i + 1], X)
-    for r in range(3):
-        for c in range(4):
-            X_WF[r, c] = X[r, c]
+    joint_frames(q, fixed, kinds, axes, position_index, w, o, X_WF)
+    jacobian_from_frames(w, o, X_WF, kinds, velocity_index, J_F)
+
+
+@numba.njit(cache=True)
+def jacobian_from_frames(
+    w: np.ndarray, o: np.ndarray, X_WF: np.ndarray, kinds: np.ndarray, velocity_index: np.ndarray, J_F: np.ndarray
+) -> None:
+    """J_F (6, n_v) ← the spatial Jacobian of F's origin from the pose pass's joint axes w, origins o and X_WF."""
+    n = kinds.shape[0]
     for k in range(6):
         for c in range(J_F.shape[1]):
             J_F[k, c] = 0.0
     for i in range(n):
         c = velocity_index[i]
         if kinds[i] == REVOLUTE:
-            d0, d1, d2 = X[0, 3] - o[i, 0], X[1, 3] - o[i, 1], X[2, 3] - o[i, 2]
+            d0, d1, d2 = X_WF[0, 3] - o[i, 0], X_WF[1, 3] - o[i, 1], X_WF[2, 3] - o[i, 2]
             J_F[0, c], J_F[1, c], J_F[2, c] = w[i, 0], w[i, 1], w[i, 2]
             J_F[3, c] = w[i, 1] * d2 - w[i, 2] * d1
             J_F[4, c] = w[i, 2] * d0 - w[i, 0] * d2
             J_F[5, c] = w[i, 0] * d1 - w[i, 1] * d0
         else:
             J_F[3, c], J_F[4, c], J_F[5, c] = w[i, 0], w[i, 1], w[i, 2]
+
+
+@numba.njit(cache=True)
+def _rigid_shift(omega: np.ndarray, alpha: np.ndarray, d: np.ndarray, v: np.ndarray, a: np.ndarray) -> None:
+    """In place: (v, a) of a body's point ← those of the point at offset d from it on a body turning at (ω, α):
+    v + ω × d, a + α × d + ω × (ω × d)."""
+    w0, w1, w2 = omega[0], omega[1], omega[2]
+    d0, d1, d2 = d[0], d[1], d[2]
+    x0, x1, x2 = w1 * d2 - w2 * d1, w2 * d0 - w0 * d2, w0 * d1 - w1 * d0  # ω × d
+    v[0] += x0
+    v[1] += x1
+    v[2] += x2
+    a[0] += alpha[1] * d2 - alpha[2] * d1 + (w1 * x2 - w2 * x1)
+    a[1] += alpha[2] * d0 - alpha[0] * d2 + (w2 * x0 - w0 * x2)
+    a[2] += alpha[0] * d1 - alpha[1] * d0 + (w0 * x1 - w1 * x0)
+
+
+@numba.njit(cache=True)
+def point_motion(
+    q: np.ndarray,
+    v: np.ndarray,
+    vdot: np.ndarray,
+    fixed: np.ndarray,
+    kinds: np.ndarray,
+    axes: np.ndarray,
+    position_index: np.ndarray,
+    velocity_index: np.ndarray,
+    p_FP: np.ndarray,
+    X_WF: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """The motion of a point P fixed to F at (q, v, v̇): X_WF (3, 4) ← F's pose; out (12,) ← [ω_WF, α_WF, v_WP,
+    a_WP] in the world (rad/s, rad/s², m/s, m/s²): Drake's `CalcJacobianSpatialVelocity` · v and its
+    `CalcBiasSpatialAcceleration` + J · v̇ for the point, by one outward pass. Each moving body carries a reference
+    point (the last joint frame's origin) with its velocity and acceleration; a joint frame's origin o_i, fixed in
+    its parent, moves rigidly with it (`_rigid_shift`); a revolute joint adds â q̇ to ω and â q̈ + ω × â q̇ to α
+    (its axis turns with the parent); a prismatic joint moves the child's origin by â q relative to o_i, adding
+    â q̇ + ω × â q to its velocity and â q̈ + 2 ω × â q̇ + α × â q + ω × (ω × â q) to its acceleration.
+
+    Args: q (n_q,), v (n_v,), vdot (n_v,); the chain's arrays (`flange_kinematics`); p_FP (3,) P in F (m).
+    """
+    n = kinds.shape[0]
+    w = np.empty((n, 3))
+    o = np.empty((n, 3))
+    joint_frames(q, fixed, kinds, axes, position_index, w, o, X_WF)
+    motion_from_frames(w, o, X_WF, q, v, vdot, kinds, position_index, velocity_index, p_FP, out)
+
+
+@numba.njit(cache=True)
+def motion_from_frames(
+    w: np.ndarray,
+    o: np.ndarray,
+    X_WF: np.ndarray,
+    q: np.ndarray,
+    v: np.ndarray,
+    vdot: np.ndarray,
+    kinds: np.ndarray,
+    position_index: np.ndarray,
+    velocity_index: np.ndarray,
+    p_FP: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """`point_motion`'s out (12,) from the pose pass's joint axes w, origins o and X_WF (for a caller that also
+    needs the Jacobian: one pose pass for both)."""
+    n = kinds.shape[0]
+    buffers = np.zeros((6, 3))  # ω, α, the reference point, its velocity and acceleration; an offset d
+    omega, alpha, ref, v_ref, a_ref, d = buffers[0], buffers[1], buffers[2], buffers[3], buffers[4], buffers[5]
+    for i in range(n):
+        for r in range(3):
+            d[r] = o[i, r] - ref[r]
+            ref[r] = o[i, r]
+        _rigid_shift(omega, alpha, d, v_ref, a_ref)  # the joint frame's origin o_i, fixed in the parent
+        x, xd, xdd = q[position_index[i]], v[velocity_index[i]], vdot[velocity_index[i]]
+        u0, u1, u2 = w[i, 0], w[i, 1], w[i, 2]
+        c0 = omega[1] * u2 - omega[2] * u1  # ω × â (â fixed in the parent)
+        c1 = omega[2] * u0 - omega[0] * u2
+        c2 = omega[0] * u1 - omega[1] * u0
+        if kinds[i] == REVOLUTE:
+            alpha[0] += u0 * xdd + c0 * xd
+            alpha[1] += u1 * xdd + c1 * xd
+            alpha[2] += u2 * xdd + c2 * xd
+            omega[0] += u0 * xd
+            omega[1] += u1 * xd
+            omega[2] += u2 * xd
+        else:  # the child's origin at o_i + â q: moved rigidly with the parent, then sliding along â
+            d[0], d[1], d[2] = u0 * x, u1 * x, u2 * x
+            _rigid_shift(omega, alpha, d, v_ref, a_ref)
+            ref[0] += d[0]
+            ref[1] += d[1]
+            ref[2] += d[2]
+            v_ref[0] += u0 * xd
+            v_ref[1] += u1 * xd
+            v_ref[2] += u2 * xd
+            a_ref[0] += u0 * xdd + 2.0 * c0 * xd
+            a_ref[1] += u1 * xdd + 2.0 * c1 * xd
+            a_ref[2] += u2 * xdd + 2.0 * c2 * xd
+    for r in range(3):
+        d[r] = X_WF[r, 3] + X_WF[r, 0] * p_FP[0] + X_WF[r, 1] * p_FP[1] + X_WF[r, 2] * p_FP[2] - ref[r]
+    _rigid_shift(omega, alpha, d, v_ref, a_ref)
+    for r in range(3):
+        out[r] = omega[r]
+        out[3 + r] = alpha[r]
+        out[6 + r] = v_ref[r]
+        out[9 + r] = a_ref[r]
 
 
 @dc.dataclass(frozen=True)
@@ -158,3 +289,17 @@ class SerialChain:
         J_F = np.empty((6, self.num_velocities))
         flange_kinematics(q, *self.arrays, X_WF, J_F)
         return X_WF, J_F
+
+    def motion(self, q: np.ndarray, v: np.ndarray, vdot: np.ndarray, p_FP: np.ndarray) -> tuple[np.ndarray, ...]:
+        """(X_WF (3, 4), ω_WF, α_WF, v_WP, a_WP (each (3,), world)) of the point P at p_FP (m) fixed to F, at (q, v,
+        v̇) (`point_motion`)."""
+        q, v, vdot = (np.ascontiguousarray(x, dtype=float) for x in (q, v, vdot))
+        if q.shape != (self.num_positions,) or v.shape != (self.num_velocities,) or vdot.shape != v.shape:
+            raise ValueError(
+                f"SerialChain: q, v, vdot have shapes {q.shape}, {v.shape}, {vdot.shape}; expected "
+                f"({self.num_positions},), ({self.num_velocities},) twice"
+            )
+        X_WF = np.empty((3, 4))
+        out = np.empty(12)
+        point_motion(q, v, vdot, *self.arrays, np.ascontiguousarray(p_FP, dtype=float), X_WF, out)
+        return X_WF, out[:3], out[3:6], out[6:9], out[9:]

@@ -22,11 +22,10 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, ModelInstanceIndex
 from pydrake.systems.framework import DiagramBuilder, OutputPort
-from pydrake.systems.primitives import Demultiplexer, LinearSystem, Multiplexer
+from pydrake.systems.primitives import Demultiplexer, LinearSystem
 from pydrake.systems.sensors import Accelerometer, Gyroscope
 
 from flexdrake.core.estimator_config import EstimatorConfig
-from flexdrake.core.imu_readout import ImuReadout
 from flexdrake.sim.imu import ImuNoise, ImuNoiseConfig, imu_readout
 from flexdrake.sim.simulated_link import FlexibleLinkModel
 from flexdrake.sim.strain_gauges import GaugeNoiseConfig, StrainGaugeArray
@@ -171,29 +170,6 @@ def _add_ideal_imu(
     return accelerometer.get_measurement_output_port(), gyroscope.get_measurement_output_port()
 
 
-def _add_imu_readings(
-    builder: DiagramBuilder,
-    plant: MultibodyPlant,
-    link_model: FlexibleLinkModel,
-    estimator: EstimatorConfig,
-    name: str,
-    imu: ImuNoiseConfig | None,
-) -> tuple[OutputPort, ImuReadout]:
-    """For the fused sensor: the ideal IMU's readings multiplexed into one [m; ω] port, and the readout that adds
-    the IMU's noise and bias and filters ω as the separate chain does (`imu_readout`), in the sensor's own update."""
-    specific_force, angular_velocity = _add_ideal_imu(builder, plant, link_model, name)
-    readings = builder.AddNamedSystem(f"{name}_imu_readings", Multiplexer([3, 3]))
-    builder.Connect(specific_force, readings.get_input_port(0))
-    builder.Connect(angular_velocity, readings.get_input_port(1))
-    readout = imu_readout(
-        imu,
-        sample_period=estimator.sample_period,
-        alpha_filter_time_constant=ALPHA_FILTER_TIME_CONSTANT,
-        gyro_prefilter_time_constant=GYRO_PREFILTER_TIME_CONSTANT,
-    )
-    return readings.get_output_port(), readout
-
-
 def _add_flexdrake(
     builder: DiagramBuilder,
     plant: MultibodyPlant,
@@ -214,9 +190,14 @@ def _add_flexdrake(
     gauge_array = StrainGaugeArray.AddToBuilder(
         builder=builder, plant=plant, link_model=link_model, noise=gauges, sample_period=estimator.sample_period
     )
-    readings = readout = motion = None
-    if fused and estimator.inertia == "imu":  # the fused sensor reads the IMU itself: no systems per sample
-        readings, readout = _add_imu_readings(builder, plant, link_model, estimator, prefix, imu)
+    readout = motion = None
+    if fused and estimator.inertia == "imu":  # the fused sensor simulates the IMU itself: no systems per sample
+        readout = imu_readout(
+            imu,
+            sample_period=estimator.sample_period,
+            alpha_filter_time_constant=ALPHA_FILTER_TIME_CONSTANT,
+            gyro_prefilter_time_constant=GYRO_PREFILTER_TIME_CONSTANT,
+        )
     else:
         motion = _add_clamp_motion(
             builder, plant, link_model, control_plant, control_flange, X_FC0, arm, estimator, name=prefix, imu=imu
@@ -236,8 +217,9 @@ def _add_flexdrake(
         clamp_motion_port=None if motion is None else motion.GetOutputPort("clamp_motion"),
         name=prefix,
         fused=fused,
-        imu_readings_port=readings,
         imu_readout=readout,
+        arm_velocity_port=None if readout is None else split.get_output_port(1),
+        arm_acceleration_port=None if readout is None else plant.get_generalized_acceleration_output_port(arm),
     )
     if isinstance(motion, ClampMotionFromImu):  # the IMU's a_C0 = m + g_C0 with the estimator's own gravity
         builder.Connect(sensing.gravity_C0_port(), motion.GetInputPort("gravity_C0"))

@@ -84,7 +84,9 @@ def _pose(vector: np.ndarray) -> RigidTransform:
 class _SensorUpdate(LeafSystem):
     """The sensor's one update per gauge sample and its state vector (`FlexibleLinkSensor`)."""
 
-    def __init__(self, link, control_plant, flange_frame, X_FC0, config, offset, core, jit_kinematics, imu) -> None:
+    def __init__(
+        self, link, control_plant, flange_frame, X_FC0, config, offset, core, jit_kinematics, imu, imu_from_kinematics
+    ) -> None:
         super().__init__()
         self._core = core
         self._config = config
@@ -95,10 +97,21 @@ class _SensorUpdate(LeafSystem):
         nv = control_plant.num_velocities()
         self.layout = _packed_kernel.sensor_state_layout(nv, link.num_stations, imu=imu is not None)
         self._chain = serial_chain_from_plant(control_plant, flange_frame) if jit_kinematics else None
+        if imu_from_kinematics and self._chain is None:
+            raise ValueError(
+                "FlexibleLinkSensor: imu_from_kinematics=True needs the path from the world to flange_frame to be a "
+                "serial chain of revolute, prismatic and weld joints"
+            )
         self._model = config.selfweight == "model"
         self._strains = self.DeclareVectorInputPort("strains", 3 * link.num_stations)
         self._arm_position = self.DeclareVectorInputPort("arm_position", control_plant.num_positions())
-        self._imu = None if imu is None else self.DeclareVectorInputPort("imu_readings", 6)
+        self._imu = self._velocity = self._acceleration = None
+        if imu_from_kinematics:
+            self._velocity = self.DeclareVectorInputPort("arm_velocity", nv)
+            self._acceleration = self.DeclareVectorInputPort("arm_acceleration", nv)
+        elif imu is not None:
+            self._imu = self.DeclareVectorInputPort("imu_readings", 6)
+        self._reads_imu = imu is not None
         moving = config.inertia != "none" and imu is None
         self._motion = self.DeclareVectorInputPort("clamp_motion", 9) if moving else None
         L = self.layout
@@ -129,7 +142,7 @@ class _SensorUpdate(LeafSystem):
         constants = core._kernel_constants
         if constants is None:  # placeholders of the right types (never evaluated: `estimate` is False)
             constants = LinkEstimator.from_config(link, dc.replace(config, order="second"))._kernel_constants
-        moves = self._motion is not None or self._imu is not None
+        moves = self._motion is not None or self._reads_imu
         quadrature = core._kernel_motion_constants() if moves else core._no_motion_constants
         self._X_FC0 = np.ascontiguousarray(RigidTransform(X_FC0).GetAsMatrix34())
         self._gravity_W = np.array(control_plant.gravity_field().gravity_vector(), dtype=float)
@@ -139,6 +152,7 @@ class _SensorUpdate(LeafSystem):
         else:
             self._imu_args = (imu.kernel_params(), *lower_half_pwl())
         self._no_readings = np.zeros(6)
+        self._no_velocity = np.zeros(0)
         gate = core.inertia_contact_force
         self._contact_force = math.inf if gate is None or not moves else gate
         self._no_packed = np.zeros(24)
@@ -160,11 +174,16 @@ class _SensorUpdate(LeafSystem):
         out = state.get_mutable_discrete_state().get_mutable_value(self._state)
         motion = self._core._no_motion if self._motion is None else self._motion.Eval(context)
         readings = self._no_readings if self._imu is None else self._imu.Eval(context)
+        if self._velocity is None:
+            v = vdot = self._no_velocity
+        else:
+            v, vdot = self._velocity.Eval(context), self._acceleration.Eval(context)
+        t = context.get_time()
         step = _packed_kernel.ESTIMATE if self._estimates else _packed_kernel.GRAVITY_ONLY
-        status, _ = self._call(q, strains, motion, readings, context.get_time(), step, self._no_packed, False, 0.0, out)
+        status, _ = self._call(q, strains, motion, readings, v, vdot, t, step, self._no_packed, False, 0.0, out)
         if status == _packed_kernel.GENERAL:  # the numpy path, then the same composition
             L = self.layout
-            used = out[L["clamp_motion"]].copy() if self._imu is not None or self._motion is not None else None
+            used = out[L["clamp_motion"]].copy() if self._reads_imu or self._motion is not None else None
             packed, ratio, held = self._core.estimate_packed_with_gate(
                 strains,
                 gravity_C0=out[L["gravity_C0"]].copy() if self._model else None,
@@ -173,13 +192,13 @@ class _SensorUpdate(LeafSystem):
             )
             valid = packed is not None
             given = packed if valid else self._no_packed
-            self._call(q, strains, motion, readings, context.get_time(), _packed_kernel.GIVEN, given, valid, ratio, out)
+            self._call(q, strains, motion, readings, v, vdot, t, _packed_kernel.GIVEN, given, valid, ratio, out)
             out[L["held_by_contact"]] = 1.0 if held else 0.0
 
-    def _call(self, q, strains, motion, readings, time, step, given, valid, ratio, out) -> tuple[int, float]:
+    def _call(self, q, strains, motion, readings, v, vdot, time, step, given, valid, ratio, out) -> tuple[int, float]:
         """`sensor_step` with this sensor's constants."""
         return _packed_kernel.sensor_step(
-            q, strains, motion, *self._head, self._imu is not None, readings, time, *self._imu_args,
+            q, strains, motion, *self._head, self._reads_imu, readings, v, vdot, time, *self._imu_args,
             self._contact_force, step, given, valid, ratio, *self._tail, out,
         )  # fmt: skip
 
@@ -238,6 +257,8 @@ class FlexibleLinkSensor(Diagram):
         - arm_position
         - clamp_motion (config.inertia "imu" or "joints", without imu)
         - imu_readings (with imu)
+        - arm_velocity (with imu_from_kinematics)
+        - arm_acceleration (with imu_from_kinematics)
         output_ports:
         - X_WCn
         - F_Cno_W
@@ -295,6 +316,7 @@ class FlexibleLinkSensor(Diagram):
         shape_arc_lengths: np.ndarray | None = None,
         jit_kinematics: bool = True,
         imu: ImuReadout | None = None,
+        imu_from_kinematics: bool = False,
     ) -> None:
         """Args:
         link: the link and its gauge stations.
@@ -312,6 +334,11 @@ class FlexibleLinkSensor(Diagram):
             C0) instead of `clamp_motion`, turned into the clamp's motion in the same update as the estimate
             (`flexdrake.core.imu_readout`: in simulation also the IMU's noise and bias). None: the motion comes
             from the `clamp_motion` input.
+        imu_from_kinematics: with `imu`, in simulation: the IMU's ideal readings computed in the update from the
+            arm's `arm_velocity` v and `arm_acceleration` v̇ inputs (e.g. the plant's state and its generalized
+            acceleration output) and q, on the compiled chain (`core.serial_chain.point_motion`): what Drake's
+            `Accelerometer` and `Gyroscope` at C0 on a body welded to the flange read, without their systems
+            (`imu_readings` is then absent). Needs the compiled kinematics (a serial chain, `jit_kinematics`).
         """
         super().__init__()
         config = EstimatorConfig() if config is None else config
@@ -335,6 +362,11 @@ class FlexibleLinkSensor(Diagram):
                     f"FlexibleLinkSensor: imu={imu!r}; expected an ImuReadout with sample_period="
                     f"config.sample_period={config.sample_period!r}"
                 )
+        if imu_from_kinematics and (imu is None or not jit_kinematics):
+            raise ValueError(
+                f"FlexibleLinkSensor: imu_from_kinematics=True needs an imu readout and jit_kinematics=True (got "
+                f"imu={imu!r}, jit_kinematics={jit_kinematics!r})"
+            )
         link.validate()
         self._link = link
         self._config = config
@@ -347,7 +379,18 @@ class FlexibleLinkSensor(Diagram):
         builder = DiagramBuilder()
         update = builder.AddNamedSystem(
             "update",
-            _SensorUpdate(link, control_plant, flange_frame, X_FC0, config, offset, self._core, jit_kinematics, imu),
+            _SensorUpdate(
+                link,
+                control_plant,
+                flange_frame,
+                X_FC0,
+                config,
+                offset,
+                self._core,
+                jit_kinematics,
+                imu,
+                imu_from_kinematics,
+            ),
         )
         self._update = update
         layout = update.layout
@@ -360,7 +403,10 @@ class FlexibleLinkSensor(Diagram):
         builder.Connect(update.GetOutputPort("state"), typed.GetInputPort("state"))
         builder.ExportInput(update.GetInputPort("strains"), "strains")
         builder.ExportInput(update.GetInputPort("arm_position"), "arm_position")
-        if imu is not None:
+        if imu_from_kinematics:
+            builder.ExportInput(update.GetInputPort("arm_velocity"), "arm_velocity")
+            builder.ExportInput(update.GetInputPort("arm_acceleration"), "arm_acceleration")
+        elif imu is not None:
             builder.ExportInput(update.GetInputPort("imu_readings"), "imu_readings")
         elif config.inertia != "none":
             builder.ExportInput(update.GetInputPort("clamp_motion"), "clamp_motion")

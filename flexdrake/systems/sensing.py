@@ -93,6 +93,8 @@ def AddFlexibleLinkSensing(
     fused: bool = False,
     imu_readings_port: OutputPort | None = None,
     imu_readout: ImuReadout | None = None,
+    arm_velocity_port: OutputPort | None = None,
+    arm_acceleration_port: OutputPort | None = None,
 ) -> FlexibleLinkSensing:
     """Adds `FlexibleLinkEstimator` and `FlexibleEndpoint` (and the gravity hold for "model") and connects them;
     or, with `fused`, one `FlexibleLinkSensor`.
@@ -120,6 +122,9 @@ def AddFlexibleLinkSensing(
         imu_readings_port, imu_readout: with `fused` and `config.inertia` "imu", instead of `clamp_motion_port`:
             the IMU's [m; ω] at C0 in {C0} (size 6, e.g. Drake's `Accelerometer` and `Gyroscope` multiplexed) and
             how the sensor turns them into the clamp's motion in its own update (`FlexibleLinkSensor`'s `imu`).
+        arm_velocity_port, arm_acceleration_port: in simulation, with `imu_readout` and no `imu_readings_port`:
+            the arm's v and v̇ (the plant's), from which the sensor computes the IMU's ideal readings itself
+            (`FlexibleLinkSensor`'s `imu_from_kinematics`).
 
     Raises:
         ValueError: if `flange_frame` is not a frame of the finalised `control_plant`, or the ports' sizes do not
@@ -139,24 +144,38 @@ def AddFlexibleLinkSensing(
     ):
         if port.size() != size:
             raise ValueError(f"AddFlexibleLinkSensing: {port.get_name()!r} has size {port.size()}; expected {what}")
-    if (imu_readings_port is None) != (imu_readout is None) or (imu_readout is not None and not fused):
+    kinematic = arm_velocity_port is not None and arm_acceleration_port is not None
+    if (arm_velocity_port is None) != (arm_acceleration_port is None) or (kinematic and imu_readings_port is not None):
         raise ValueError(
-            "AddFlexibleLinkSensing: imu_readings_port and imu_readout go together, with fused=True; got "
-            f"imu_readings_port={'None' if imu_readings_port is None else 'a port'}, imu_readout={imu_readout!r}, "
-            f"fused={fused!r}"
+            "AddFlexibleLinkSensing: arm_velocity_port and arm_acceleration_port go together, instead of "
+            "imu_readings_port"
         )
-    if imu_readings_port is not None:
-        if clamp_motion_port is not None or config.inertia != "imu":
-            raise ValueError(
-                f"AddFlexibleLinkSensing: imu_readings_port needs config.inertia='imu' (got {config.inertia!r}) and "
-                "no clamp_motion_port"
-            )
-        if imu_readings_port.size() != 6:
-            raise ValueError(
-                f"AddFlexibleLinkSensing: {imu_readings_port.get_name()!r} has size {imu_readings_port.size()}; "
-                "expected the IMU's 6 readings [m; ω]"
-            )
-    elif (clamp_motion_port is None) != (config.inertia == "none"):
+    if (imu_readings_port is None and not kinematic) != (imu_readout is None) or (
+        imu_readout is not None and not fused
+    ):
+        raise ValueError(
+            "AddFlexibleLinkSensing: imu_readout goes with imu_readings_port (or the arm's velocity and acceleration "
+            f"ports), with fused=True; got imu_readings_port={'None' if imu_readings_port is None else 'a port'}, "
+            f"imu_readout={imu_readout!r}, fused={fused!r}"
+        )
+    if kinematic:
+        for port in (arm_velocity_port, arm_acceleration_port):
+            if port.size() != control_plant.num_velocities():
+                raise ValueError(
+                    f"AddFlexibleLinkSensing: {port.get_name()!r} has size {port.size()}; expected control_plant's "
+                    f"{control_plant.num_velocities()} velocities"
+                )
+    if imu_readout is not None and (clamp_motion_port is not None or config.inertia != "imu"):
+        raise ValueError(
+            f"AddFlexibleLinkSensing: imu_readout needs config.inertia='imu' (got {config.inertia!r}) and no "
+            "clamp_motion_port"
+        )
+    if imu_readings_port is not None and imu_readings_port.size() != 6:
+        raise ValueError(
+            f"AddFlexibleLinkSensing: {imu_readings_port.get_name()!r} has size {imu_readings_port.size()}; expected "
+            "the IMU's 6 readings [m; ω]"
+        )
+    if imu_readout is None and (clamp_motion_port is None) != (config.inertia == "none"):
         raise ValueError(
             f"AddFlexibleLinkSensing: config.inertia={config.inertia!r} "
             + ("needs clamp_motion_port" if clamp_motion_port is None else "takes no clamp_motion_port")
@@ -179,6 +198,7 @@ def AddFlexibleLinkSensing(
                 tare_strains=tare_strains,
                 shape_arc_lengths=shape_arc_lengths,
                 imu=imu_readout,
+                imu_from_kinematics=kinematic,
             ),
         )
         builder.Connect(strains_port, sensor.get_strains_input_port())
@@ -187,6 +207,9 @@ def AddFlexibleLinkSensing(
             builder.Connect(clamp_motion_port, sensor.GetInputPort("clamp_motion"))
         if imu_readings_port is not None:
             builder.Connect(imu_readings_port, sensor.GetInputPort("imu_readings"))
+        if kinematic:
+            builder.Connect(arm_velocity_port, sensor.GetInputPort("arm_velocity"))
+            builder.Connect(arm_acceleration_port, sensor.GetInputPort("arm_acceleration"))
         return FlexibleLinkSensing(
             estimator=sensor, endpoint=sensor, X_FC0=RigidTransform(X_FC0), gravity_hold=None, sensor=sensor
         )

@@ -93,6 +93,42 @@ def test_a_chain_with_prismatic_joints_welds_and_a_branch_equals_drakes_kinemati
     assert not np.any(chain.kinematics(q)[1][:, plant.GetJointByName("branch").velocity_start()])
 
 
+def _check_motion(plant, frame, q, v, vdot, p_FP):
+    """`point_motion` against Drake's J · v and J · v̇ + bias acceleration of the point P fixed to `frame`."""
+    chain = serial_chain_from_plant(plant, frame)
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    plant.SetVelocities(context, v)
+    world = plant.world_frame()
+    J = plant.CalcJacobianSpatialVelocity(context, JacobianWrtVariable.kV, frame, p_FP, world, world)
+    bias = plant.CalcBiasSpatialAcceleration(context, JacobianWrtVariable.kV, frame, p_FP, world, world).get_coeffs()
+    V, A = J @ v, J @ vdot + bias  # [ω; v], [α; a] of P
+    X_WF, omega, alpha, v_P, a_P = chain.motion(q, v, vdot, p_FP)
+    np.testing.assert_allclose(X_WF, plant.CalcRelativeTransform(context, world, frame).GetAsMatrix34(), atol=TOLERANCE)
+    # Velocities ≤ 3 rad/s, accelerations ≤ 20 rad/s², lengths ≤ 2 m: terms up to ~100 m/s², summed in another order.
+    np.testing.assert_allclose(np.concatenate([omega, v_P]), V, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(np.concatenate([alpha, a_P]), A, rtol=0, atol=1e-10)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_the_motion_of_a_point_on_the_flange_equals_drakes_bias_acceleration_and_jacobian(ur5e, seed):
+    rng = np.random.default_rng(seed)
+    q, v, vdot = rng.uniform(-np.pi, np.pi, 6), rng.uniform(-3, 3, 6), rng.uniform(-20, 20, 6)
+    _check_motion(ur5e, ur5e.GetFrameByName("flange"), q, v, vdot, rng.uniform(-0.5, 0.5, 3))
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_the_motion_through_prismatic_joints_and_welds_equals_drakes(seed):
+    plant, target = _MIXED
+    rng = np.random.default_rng(seed)
+    q = rng.uniform(-np.pi, np.pi, 5)
+    q[[2, 4]] *= 0.1  # the prismatic joints: ±0.3 m
+    v, vdot = rng.uniform(-3, 3, 5), rng.uniform(-20, 20, 5)
+    _check_motion(plant, target, q, v, vdot, rng.uniform(-0.5, 0.5, 3))
+
+
 def test_what_is_not_a_serial_chain_is_refused(ur5e):
     inertia = SpatialInertia(1.0, np.zeros(3), UnitInertia.SolidSphere(0.1))
     floating = MultibodyPlant(0.0)

@@ -1,0 +1,117 @@
+"""The fused sensor's simulated IMU (`imu_from_kinematics`: the ideal readings at C0 computed in its update from the
+arm's q, v and the plant's v̇) against Drake's `Accelerometer` and `Gyroscope` at C0 on the link's base body, on an
+arm moving through a fast joint move: the same readings, so the same motion and the same estimates, sample by
+sample, with the station's MEMS noise on both."""
+
+import numpy as np
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.controllers import InverseDynamicsController
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import Demultiplexer, Multiplexer, TrajectorySource
+from pydrake.systems.sensors import Accelerometer, Gyroscope
+from pydrake.trajectories import PiecewisePolynomial
+
+from flexdrake.core.estimator_config import EstimatorConfig
+from flexdrake.core.params import FlexibleLinkParams
+from flexdrake.sim.imu import ImuNoiseConfig, imu_readout
+from flexdrake.sim.models import UR5E_HOME_Q, AddUr5e
+from flexdrake.sim.simulated_link import AddFlexibleLink
+from flexdrake.sim.strain_gauges import GaugeNoiseConfig, StrainGaugeArray
+from flexdrake.station.scenario import Scenario
+from flexdrake.station.simulated_sensing import ALPHA_FILTER_TIME_CONSTANT, GYRO_PREFILTER_TIME_CONSTANT
+from flexdrake.systems.sensing import AddFlexibleLinkSensing
+
+PERIOD = 0.002
+
+
+class _Sampler(LeafSystem):
+    """Records its inputs at the middle of each sample period (the values held since the last sample)."""
+
+    def __init__(self, sizes: dict[str, int]) -> None:
+        super().__init__()
+        self.inputs = {name: self.DeclareVectorInputPort(name, size) for name, size in sizes.items()}
+        self.samples: dict[str, list[np.ndarray]] = {name: [] for name in sizes}
+
+        def record(context):
+            for name, port in self.inputs.items():
+                self.samples[name].append(port.Eval(context).copy())
+
+        self.DeclarePeriodicPublishEvent(PERIOD, PERIOD / 2, record)
+
+
+def test_the_kinematic_imu_reads_what_drakes_accelerometer_and_gyroscope_read():
+    scenario = Scenario()
+    link = FlexibleLinkParams.paper_link()
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlant(scenario.plant_config, builder)
+    arm = AddUr5e(plant)
+    flange = plant.GetFrameByName("flange", arm)
+    X_FC0 = scenario.link.X_FC0.GetDeterministicValue()
+    model = AddFlexibleLink(plant, link, flange_frame=flange, X_FC0=X_FC0)
+    plant.Finalize()
+    control_plant = MultibodyPlant(0.0)
+    AddUr5e(control_plant)
+    control_plant.Finalize()
+    w = 12.0  # rad/s: the PID's triple pole
+    controller = builder.AddSystem(
+        InverseDynamicsController(control_plant, np.full(6, 3 * w**2), np.full(6, w**3), np.full(6, 3 * w), False)
+    )
+    q_end = UR5E_HOME_Q + np.array([0.8, -0.3, 0.4, 0.2, 0.5, 0.6])  # ~10 rad/s² peaks over 0.5 s
+    move = PiecewisePolynomial.CubicShapePreserving([0.0, 0.5], np.column_stack([UR5E_HOME_Q, q_end]), True)
+    reference = builder.AddSystem(TrajectorySource(move, output_derivative_order=1))
+    builder.Connect(plant.get_state_output_port(arm), controller.get_input_port_estimated_state())
+    builder.Connect(reference.get_output_port(), controller.get_input_port_desired_state())
+    builder.Connect(controller.get_output_port_control(), plant.get_actuation_input_port(arm))
+    gauges = StrainGaugeArray.AddToBuilder(
+        builder=builder, plant=plant, link_model=model, noise=GaugeNoiseConfig(white_noise_stddev=1e-6),
+        sample_period=PERIOD,
+    )  # fmt: skip
+    split = builder.AddSystem(Demultiplexer([6, 6]))
+    builder.Connect(plant.get_state_output_port(arm), split.get_input_port())
+    X_BS = model.base_frame.GetFixedPoseInBodyFrame()
+    accelerometer = builder.AddSystem(Accelerometer(model.base_body, X_BS, plant.gravity_field().gravity_vector()))
+    gyroscope = builder.AddSystem(Gyroscope(model.base_body, X_BS))
+    for sensor in (accelerometer, gyroscope):
+        builder.Connect(plant.get_body_poses_output_port(), sensor.get_body_poses_input_port())
+        builder.Connect(plant.get_body_spatial_velocities_output_port(), sensor.get_body_velocities_input_port())
+    builder.Connect(
+        plant.get_body_spatial_accelerations_output_port(), accelerometer.get_body_accelerations_input_port()
+    )
+    readings = builder.AddSystem(Multiplexer([3, 3]))
+    builder.Connect(accelerometer.get_measurement_output_port(), readings.get_input_port(0))
+    builder.Connect(gyroscope.get_measurement_output_port(), readings.get_input_port(1))
+    config = EstimatorConfig(sample_period=PERIOD, inertia="imu")
+    readout = imu_readout(
+        ImuNoiseConfig.mems(seed=2), sample_period=PERIOD, alpha_filter_time_constant=ALPHA_FILTER_TIME_CONSTANT,
+        gyro_prefilter_time_constant=GYRO_PREFILTER_TIME_CONSTANT,
+    )  # fmt: skip
+    common = dict(
+        builder=builder, link=link, control_plant=control_plant, flange_frame=control_plant.GetFrameByName("flange"),
+        X_FC0=X_FC0, strains_port=gauges.GetOutputPort("strains_now"), arm_position_port=split.get_output_port(0),
+        config=config, fused=True, imu_readout=readout,
+    )  # fmt: skip
+    kinematic = AddFlexibleLinkSensing(
+        **common, name="kinematic", arm_velocity_port=split.get_output_port(1),
+        arm_acceleration_port=plant.get_generalized_acceleration_output_port(arm),
+    ).sensor  # fmt: skip
+    drake = AddFlexibleLinkSensing(**common, name="drake", imu_readings_port=readings.get_output_port()).sensor
+    ports = {"clamp_motion_used": 9, "F_Cno_W_vector": 6, "valid": 1}
+    samplers = {}
+    for name, sensor in (("kinematic", kinematic), ("drake", drake)):
+        samplers[name] = builder.AddSystem(_Sampler(ports))
+        for port in ports:
+            builder.Connect(sensor.GetOutputPort(port), samplers[name].inputs[port])
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), arm, UR5E_HOME_Q)
+    simulator.AdvanceTo(0.3)
+    ours, theirs = samplers["kinematic"].samples, samplers["drake"].samples
+    motion = np.array(ours["clamp_motion_used"])
+    assert len(motion) == 150 and np.all(np.array(ours["valid"]) == 1.0)
+    assert np.abs(motion[:, :3] - motion[0, :3]).max() > 1.0  # the clamp really accelerates (m/s²)
+    # The same kinematics (Drake's CalcSpatialAccelerationsFromVdot against the compiled chain, 1e-12 on their own:
+    # tests/core/test_serial_chain.py); α = Δω/T scales ω's round-off by 1/T; the wrench moves by ~1e-9 of that.
+    np.testing.assert_allclose(motion[:, :6], np.array(theirs["clamp_motion_used"])[:, :6], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(motion[:, 6:], np.array(theirs["clamp_motion_used"])[:, 6:], rtol=0, atol=1e-7)
+    np.testing.assert_allclose(ours["F_Cno_W_vector"], theirs["F_Cno_W_vector"], rtol=0, atol=1e-8)
