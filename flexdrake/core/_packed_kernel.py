@@ -29,6 +29,7 @@ import numba
 import numpy as np
 
 from flexdrake.core.imu_readout import IMU_STATE_SIZE, imu_sample
+from flexdrake.core.joint_motion import filtered_joint_acceleration, joint_state_size
 from flexdrake.core.serial_chain import jacobian_from_frames, joint_frames, motion_from_frames
 
 __all__ = [
@@ -409,11 +410,14 @@ SENSOR_SLOTS = (
     ("clamp_motion", 9),
     ("held_by_contact", 1),
     ("imu", None),  # IMU_STATE_SIZE with an IMU readout, else 0
+    ("joints", None),  # joint_state_size(n_v) with a joint-motion readout, else 0
 )
 """The fused sensor's state vector, in order (`sensor_state_layout`)."""
 
 
-def sensor_state_layout(num_velocities: int, num_stations: int, imu: bool = False) -> dict[str, slice]:
+def sensor_state_layout(
+    num_velocities: int, num_stations: int, imu: bool = False, joints: bool = False
+) -> dict[str, slice]:
     """{name: slice} of `sensor_step`'s state vector: `X_WCn` [p_WCno (3, m); R_WCn row-major (9)], `F_Cno_W` (6,
     [torque; force], on the link at Cno, world), `J_WCn` (6 n_v: the 6 × n_v Jacobian of the point Cn fixed to the
     flange, rows [ω; v], world, column-major), `valid` (1/0), `residual_ratio`, `gravity_C0` (3, m/s²), `X_WC0`
@@ -421,9 +425,15 @@ def sensor_state_layout(num_velocities: int, num_stations: int, imu: bool = Fals
     `X_C0Cn` (12), `F_Cno_Cn` (6), `F_Cno_C0` (6), `has_valid` (1 once a valid estimate is held) and `strains` (3
     N_e, those of the held estimate); then `clamp_motion` (9: the [a_C0, ω, α] in {C0} this sample used, zeros
     without a motion), `held_by_contact` (1 if the contact gate estimated this sample with gravity alone) and
-    `imu` (the IMU readout's processing state, `imu_readout.IMU_STATE_SIZE` if `imu`, else empty). The held
-    estimate is `X_C0Cn`'s start to `strains`' end."""
-    sizes = {"J_WCn": 6 * num_velocities, "strains": 3 * num_stations, "imu": IMU_STATE_SIZE if imu else 0}
+    `imu` (the IMU readout's processing state, `imu_readout.IMU_STATE_SIZE` if `imu`, else empty) and `joints`
+    (the joint-motion readout's, `joint_motion.joint_state_size` if `joints`). The held estimate is `X_C0Cn`'s
+    start to `strains`' end."""
+    sizes = {
+        "J_WCn": 6 * num_velocities,
+        "strains": 3 * num_stations,
+        "imu": IMU_STATE_SIZE if imu else 0,
+        "joints": joint_state_size(num_velocities) if joints else 0,
+    }
     out, start = {}, 0
     for name, size in SENSOR_SLOTS:
         size = size if size is not None else sizes[name]
@@ -435,7 +445,8 @@ def sensor_state_layout(num_velocities: int, num_stations: int, imu: bool = Fals
 @numba.njit(cache=True)
 def sensor_step(
     q, strains, motion, use_chain, X_WF_given, J_F_given, fixed, kinds, axes, position_index, velocity_index,
-    X_FC0, gravity_W, imu_on, imu_readings, v, vdot, time, imu_params, imu_knots, imu_slopes, contact_force,
+    X_FC0, gravity_W, imu_on, imu_readings, v, vdot, time, imu_params, imu_knots, imu_slopes, joints_on,
+    joint_params, contact_force,
     estimate, given_packed, given_valid, given_ratio, tare,
     mode, saturation, fit_T, reconstruction, sizes, chi2_table, strain_noise, test_consistency, isolation_T,
     isolation_ok, theta_map, series_power, series_coef, series_limit, forms_W, forms_const, integ_W, integ_const,
@@ -450,7 +461,8 @@ def sensor_step(
        clamp's motion from the IMU's `imu_readings` [m; ω] (6,) (or, if `v` (n_v,) is not empty, the ideal
        readings at C0 from (q, v, `vdot`) on the chain: `serial_chain.motion_from_frames`) at `time` (`imu_sample` with
        `imu_params`, `imu_knots`, `imu_slopes` and the state's `imu` slot) replaces `motion`; the motion used is
-       written into `clamp_motion`.
+       written into `clamp_motion`. With `joints_on`, the motion from (q, v) and v̇ the filtered difference of v
+       (`joint_motion.filtered_joint_acceleration` with `joint_params` and the state's `joints` slot).
     3. `estimate` 1 (`ESTIMATE`): `estimate_one` on the strains (gravity in {C0} from 2., `tare`, the clamp's
        motion (9,) or empty, the constants `mode` ... `motion_weights` in its order, the gate's
        `contact_force`, N or inf); a GENERAL status returns at
@@ -475,6 +487,7 @@ def sensor_step(
     o_motion = o_held + 25 + n3
     o_gated = o_motion + 9
     o_imu = o_gated + 1
+    o_joints = o_imu + (IMU_STATE_SIZE if imu_on else 0)
     X_WF = np.empty((3, 4))
     J_F = np.empty((6, nv))
     n_joints = kinds.shape[0]
@@ -512,6 +525,24 @@ def sensor_step(
                 )
                 readings[3 + r] = R_WC0[0, r] * moving[0] + R_WC0[1, r] * moving[1] + R_WC0[2, r] * moving[2]
         imu_sample(readings, gravity_C0, time, imu_params, imu_knots, imu_slopes, state[o_imu:], used)
+    elif joints_on:  # from the joints: v̇ the filtered difference of v, then the chain's motion of C0
+        used = np.empty(9)
+        accelerations = np.empty(v.shape[0])
+        held = filtered_joint_acceleration(v, time, joint_params, state[o_joints:], accelerations)
+        moving = np.empty(12)
+        p_FC0 = np.empty(3)
+        for r in range(3):
+            p_FC0[r] = X_FC0[r, 3]
+        motion_from_frames(w, o, X_WF, q, v, accelerations, kinds, position_index, velocity_index, p_FC0, moving)
+        for r in range(3):  # [a_C0, ω, α] in {C0}
+            used[r] = R_WC0[0, r] * moving[9] + R_WC0[1, r] * moving[10] + R_WC0[2, r] * moving[11]
+            used[3 + r] = R_WC0[0, r] * moving[0] + R_WC0[1, r] * moving[1] + R_WC0[2, r] * moving[2]
+            used[6 + r] = R_WC0[0, r] * moving[3] + R_WC0[1, r] * moving[4] + R_WC0[2, r] * moving[5]
+        if joint_params[2] < 0.5:  # not aligned: this sample's motion is held, the previous one used
+            for k in range(9):
+                previous = held[k]
+                held[k] = used[k]
+                used[k] = previous
     else:
         used = motion
     for k in range(9):

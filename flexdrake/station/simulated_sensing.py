@@ -26,6 +26,7 @@ from pydrake.systems.primitives import Demultiplexer, LinearSystem
 from pydrake.systems.sensors import Accelerometer, Gyroscope
 
 from flexdrake.core.estimator_config import EstimatorConfig
+from flexdrake.core.joint_motion import JointMotionReadout
 from flexdrake.sim.imu import ImuNoise, ImuNoiseConfig, imu_readout
 from flexdrake.sim.simulated_link import FlexibleLinkModel
 from flexdrake.sim.strain_gauges import GaugeNoiseConfig, StrainGaugeArray
@@ -36,6 +37,7 @@ from flexdrake.systems.sensing import AddFlexibleLinkSensing, FlexibleLinkSensin
 __all__ = [
     "ALPHA_FILTER_TIME_CONSTANT",
     "GYRO_PREFILTER_TIME_CONSTANT",
+    "JOINTS_FILTER_TIME_CONSTANT",
     "AddSimulatedFlexibleLinkSensing",
     "SimulatedFlexibleLinkSensing",
 ]
@@ -43,6 +45,8 @@ __all__ = [
 GYRO_PREFILTER_TIME_CONSTANT = 0.005
 """s: the IMU's ω is low-passed (first order, this time constant, at the gauges' period) before
 `ClampMotionFromImu` differentiates it, so that α sees a second-order filter (docs/math.md section 3.8)."""
+JOINTS_FILTER_TIME_CONSTANT = 0.01
+"""s: the low-pass on the joints' v̇ (`ClampMotionFromJoints`' default), the fused sensor's joint readout alike."""
 ALPHA_FILTER_TIME_CONSTANT = 0.005
 """s: the low-pass on the difference of ω (`ClampMotionFromImu`'s default), the fused sensor's IMU readout alike."""
 
@@ -117,7 +121,11 @@ def _add_clamp_motion(
         source = builder.AddNamedSystem(
             f"{name}_clamp_motion",
             ClampMotionFromJoints(
-                control_plant, flange_frame=control_flange, X_FC0=X_FC0, sample_period=estimator.sample_period
+                control_plant,
+                flange_frame=control_flange,
+                X_FC0=X_FC0,
+                sample_period=estimator.sample_period,
+                filter_time_constant=JOINTS_FILTER_TIME_CONSTANT,
             ),
         )
         builder.Connect(plant.get_state_output_port(arm), source.GetInputPort("arm_state"))
@@ -190,8 +198,12 @@ def _add_flexdrake(
     gauge_array = StrainGaugeArray.AddToBuilder(
         builder=builder, plant=plant, link_model=link_model, noise=gauges, sample_period=estimator.sample_period
     )
-    readout = motion = None
-    if fused and estimator.inertia == "imu":  # the fused sensor simulates the IMU itself: no systems per sample
+    readout = motion = joint_motion = None
+    if fused and estimator.inertia == "joints":  # the fused sensor differentiates the joints itself
+        joint_motion = JointMotionReadout(
+            sample_period=estimator.sample_period, filter_time_constant=JOINTS_FILTER_TIME_CONSTANT
+        )
+    elif fused and estimator.inertia == "imu":  # the fused sensor simulates the IMU itself: no systems per sample
         readout = imu_readout(
             imu,
             sample_period=estimator.sample_period,
@@ -218,8 +230,9 @@ def _add_flexdrake(
         name=prefix,
         fused=fused,
         imu_readout=readout,
-        arm_velocity_port=None if readout is None else split.get_output_port(1),
+        arm_velocity_port=None if readout is None and joint_motion is None else split.get_output_port(1),
         arm_acceleration_port=None if readout is None else plant.get_generalized_acceleration_output_port(arm),
+        joint_motion=joint_motion,
     )
     if isinstance(motion, ClampMotionFromImu):  # the IMU's a_C0 = m + g_C0 with the estimator's own gravity
         builder.Connect(sensing.gravity_C0_port(), motion.GetInputPort("gravity_C0"))

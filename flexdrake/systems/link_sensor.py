@@ -54,6 +54,7 @@ from flexdrake.core import _packed_kernel
 from flexdrake.core.estimator import LinkEstimator
 from flexdrake.core.estimator_config import EstimatorConfig
 from flexdrake.core.imu_readout import ImuReadout, lower_half_pwl
+from flexdrake.core.joint_motion import JointMotionReadout
 from flexdrake.core.params import FlexibleLinkParams
 from flexdrake.systems.link_estimator import shape_arc_lengths_for, shape_poses, wrench_std
 from flexdrake.systems.serial_chain import serial_chain_from_plant
@@ -85,7 +86,18 @@ class _SensorUpdate(LeafSystem):
     """The sensor's one update per gauge sample and its state vector (`FlexibleLinkSensor`)."""
 
     def __init__(
-        self, link, control_plant, flange_frame, X_FC0, config, offset, core, jit_kinematics, imu, imu_from_kinematics
+        self,
+        link,
+        control_plant,
+        flange_frame,
+        X_FC0,
+        config,
+        offset,
+        core,
+        jit_kinematics,
+        imu,
+        imu_from_kinematics,
+        joint_motion,
     ) -> None:
         super().__init__()
         self._core = core
@@ -95,29 +107,35 @@ class _SensorUpdate(LeafSystem):
         self._flange = flange_frame
         self._world = control_plant.world_frame()
         nv = control_plant.num_velocities()
-        self.layout = _packed_kernel.sensor_state_layout(nv, link.num_stations, imu=imu is not None)
+        self.layout = _packed_kernel.sensor_state_layout(
+            nv, link.num_stations, imu=imu is not None, joints=joint_motion is not None
+        )
         self._chain = serial_chain_from_plant(control_plant, flange_frame) if jit_kinematics else None
-        if imu_from_kinematics and self._chain is None:
+        if (imu_from_kinematics or joint_motion is not None) and self._chain is None:
             raise ValueError(
-                "FlexibleLinkSensor: imu_from_kinematics=True needs the path from the world to flange_frame to be a "
-                "serial chain of revolute, prismatic and weld joints"
+                "FlexibleLinkSensor: imu_from_kinematics and joint_motion need the path from the world to "
+                "flange_frame to be a serial chain of revolute, prismatic and weld joints"
             )
         self._model = config.selfweight == "model"
         self._strains = self.DeclareVectorInputPort("strains", 3 * link.num_stations)
         self._arm_position = self.DeclareVectorInputPort("arm_position", control_plant.num_positions())
         self._imu = self._velocity = self._acceleration = None
-        if imu_from_kinematics:
+        if imu_from_kinematics or joint_motion is not None:
             self._velocity = self.DeclareVectorInputPort("arm_velocity", nv)
+        if imu_from_kinematics:
             self._acceleration = self.DeclareVectorInputPort("arm_acceleration", nv)
         elif imu is not None:
             self._imu = self.DeclareVectorInputPort("imu_readings", 6)
         self._reads_imu = imu is not None
-        moving = config.inertia != "none" and imu is None
+        self._joints = joint_motion is not None
+        moving = config.inertia != "none" and imu is None and joint_motion is None
         self._motion = self.DeclareVectorInputPort("clamp_motion", 9) if moving else None
         L = self.layout
-        initial = np.zeros(L["imu"].stop)
+        initial = np.zeros(max(part.stop for part in L.values()))
         if imu is not None:
             initial[L["imu"]] = imu.initial_state()
+        if joint_motion is not None:
+            initial[L["joints"]] = joint_motion.initial_state(nv)
         identity = np.concatenate([np.zeros(3), np.eye(3).ravel()])
         initial[L["X_WCn"]] = identity
         initial[L["X_WC0"]] = identity
@@ -142,7 +160,7 @@ class _SensorUpdate(LeafSystem):
         constants = core._kernel_constants
         if constants is None:  # placeholders of the right types (never evaluated: `estimate` is False)
             constants = LinkEstimator.from_config(link, dc.replace(config, order="second"))._kernel_constants
-        moves = self._motion is not None or self._reads_imu
+        moves = self._motion is not None or self._reads_imu or self._joints
         quadrature = core._kernel_motion_constants() if moves else core._no_motion_constants
         self._X_FC0 = np.ascontiguousarray(RigidTransform(X_FC0).GetAsMatrix34())
         self._gravity_W = np.array(control_plant.gravity_field().gravity_vector(), dtype=float)
@@ -151,6 +169,7 @@ class _SensorUpdate(LeafSystem):
             self._imu_args = (np.zeros(0), np.zeros(0), np.zeros(0))
         else:
             self._imu_args = (imu.kernel_params(), *lower_half_pwl())
+        self._joint_params = np.zeros(0) if joint_motion is None else joint_motion.kernel_params()
         self._no_readings = np.zeros(6)
         self._no_velocity = np.zeros(0)
         gate = core.inertia_contact_force
@@ -174,16 +193,18 @@ class _SensorUpdate(LeafSystem):
         out = state.get_mutable_discrete_state().get_mutable_value(self._state)
         motion = self._core._no_motion if self._motion is None else self._motion.Eval(context)
         readings = self._no_readings if self._imu is None else self._imu.Eval(context)
-        if self._velocity is None:
-            v = vdot = self._no_velocity
-        else:
-            v, vdot = self._velocity.Eval(context), self._acceleration.Eval(context)
+        v = vdot = self._no_velocity
+        if self._velocity is not None:
+            v = self._velocity.Eval(context)
+        if self._acceleration is not None:
+            vdot = self._acceleration.Eval(context)
         t = context.get_time()
         step = _packed_kernel.ESTIMATE if self._estimates else _packed_kernel.GRAVITY_ONLY
         status, _ = self._call(q, strains, motion, readings, v, vdot, t, step, self._no_packed, False, 0.0, out)
         if status == _packed_kernel.GENERAL:  # the numpy path, then the same composition
             L = self.layout
-            used = out[L["clamp_motion"]].copy() if self._reads_imu or self._motion is not None else None
+            moves = self._reads_imu or self._joints or self._motion is not None
+            used = out[L["clamp_motion"]].copy() if moves else None
             packed, ratio, held = self._core.estimate_packed_with_gate(
                 strains,
                 gravity_C0=out[L["gravity_C0"]].copy() if self._model else None,
@@ -199,7 +220,7 @@ class _SensorUpdate(LeafSystem):
         """`sensor_step` with this sensor's constants."""
         return _packed_kernel.sensor_step(
             q, strains, motion, *self._head, self._reads_imu, readings, v, vdot, time, *self._imu_args,
-            self._contact_force, step, given, valid, ratio, *self._tail, out,
+            self._joints, self._joint_params, self._contact_force, step, given, valid, ratio, *self._tail, out,
         )  # fmt: skip
 
 
@@ -212,7 +233,7 @@ class _DrakeTypedOutputs(LeafSystem):
         self._core = core
         self._shape_s = shape_s
         self._held = slice(layout["X_C0Cn"].start, layout["strains"].stop)
-        self._state = self.DeclareVectorInputPort("state", layout["imu"].stop)
+        self._state = self.DeclareVectorInputPort("state", max(part.stop for part in layout.values()))
         on = {self._state.ticket()}
         L = layout
 
@@ -255,9 +276,9 @@ class FlexibleLinkSensor(Diagram):
         input_ports:
         - strains
         - arm_position
-        - clamp_motion (config.inertia "imu" or "joints", without imu)
+        - clamp_motion (config.inertia "imu" or "joints", without imu or joint_motion)
         - imu_readings (with imu)
-        - arm_velocity (with imu_from_kinematics)
+        - arm_velocity (with imu_from_kinematics or joint_motion)
         - arm_acceleration (with imu_from_kinematics)
         output_ports:
         - X_WCn
@@ -317,6 +338,7 @@ class FlexibleLinkSensor(Diagram):
         jit_kinematics: bool = True,
         imu: ImuReadout | None = None,
         imu_from_kinematics: bool = False,
+        joint_motion: JointMotionReadout | None = None,
     ) -> None:
         """Args:
         link: the link and its gauge stations.
@@ -339,6 +361,9 @@ class FlexibleLinkSensor(Diagram):
             acceleration output) and q, on the compiled chain (`core.serial_chain.point_motion`): what Drake's
             `Accelerometer` and `Gyroscope` at C0 on a body welded to the flange read, without their systems
             (`imu_readings` is then absent). Needs the compiled kinematics (a serial chain, `jit_kinematics`).
+        joint_motion: with config.inertia "joints", the clamp's motion from the arm's joints in the same update:
+            an `arm_velocity` input (v) instead of `clamp_motion`, v̇ its filtered difference
+            (`flexdrake.core.joint_motion`: `ClampMotionFromJoints`' equations). Needs the compiled kinematics.
         """
         super().__init__()
         config = EstimatorConfig() if config is None else config
@@ -362,6 +387,17 @@ class FlexibleLinkSensor(Diagram):
                     f"FlexibleLinkSensor: imu={imu!r}; expected an ImuReadout with sample_period="
                     f"config.sample_period={config.sample_period!r}"
                 )
+        if joint_motion is not None and (
+            config.inertia != "joints"
+            or not isinstance(joint_motion, JointMotionReadout)
+            or joint_motion.sample_period != config.sample_period
+            or not jit_kinematics
+        ):
+            raise ValueError(
+                f"FlexibleLinkSensor: joint_motion={joint_motion!r}; expected a JointMotionReadout with sample_period="
+                f"config.sample_period={config.sample_period!r}, config.inertia='joints' (got {config.inertia!r}) and "
+                "jit_kinematics=True"
+            )
         if imu_from_kinematics and (imu is None or not jit_kinematics):
             raise ValueError(
                 f"FlexibleLinkSensor: imu_from_kinematics=True needs an imu readout and jit_kinematics=True (got "
@@ -390,6 +426,7 @@ class FlexibleLinkSensor(Diagram):
                 jit_kinematics,
                 imu,
                 imu_from_kinematics,
+                joint_motion,
             ),
         )
         self._update = update
@@ -403,12 +440,13 @@ class FlexibleLinkSensor(Diagram):
         builder.Connect(update.GetOutputPort("state"), typed.GetInputPort("state"))
         builder.ExportInput(update.GetInputPort("strains"), "strains")
         builder.ExportInput(update.GetInputPort("arm_position"), "arm_position")
-        if imu_from_kinematics:
+        if imu_from_kinematics or joint_motion is not None:
             builder.ExportInput(update.GetInputPort("arm_velocity"), "arm_velocity")
+        if imu_from_kinematics:
             builder.ExportInput(update.GetInputPort("arm_acceleration"), "arm_acceleration")
         elif imu is not None:
             builder.ExportInput(update.GetInputPort("imu_readings"), "imu_readings")
-        elif config.inertia != "none":
+        elif config.inertia != "none" and joint_motion is None:
             builder.ExportInput(update.GetInputPort("clamp_motion"), "clamp_motion")
         for name in ("X_WCn", "F_Cno_W", "J_WCn"):
             builder.ExportOutput(typed.GetOutputPort(name), name)

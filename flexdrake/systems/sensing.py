@@ -30,6 +30,7 @@ from pydrake.systems.framework import DiagramBuilder, OutputPort
 
 from flexdrake.core.estimator_config import EstimatorConfig
 from flexdrake.core.imu_readout import ImuReadout
+from flexdrake.core.joint_motion import JointMotionReadout
 from flexdrake.core.params import FlexibleLinkParams
 from flexdrake.systems.dynamic_link_estimator import DynamicLinkEstimator
 from flexdrake.systems.endpoint import FlexibleEndpoint
@@ -95,6 +96,7 @@ def AddFlexibleLinkSensing(
     imu_readout: ImuReadout | None = None,
     arm_velocity_port: OutputPort | None = None,
     arm_acceleration_port: OutputPort | None = None,
+    joint_motion: JointMotionReadout | None = None,
 ) -> FlexibleLinkSensing:
     """Adds `FlexibleLinkEstimator` and `FlexibleEndpoint` (and the gravity hold for "model") and connects them;
     or, with `fused`, one `FlexibleLinkSensor`.
@@ -125,6 +127,9 @@ def AddFlexibleLinkSensing(
         arm_velocity_port, arm_acceleration_port: in simulation, with `imu_readout` and no `imu_readings_port`:
             the arm's v and v̇ (the plant's), from which the sensor computes the IMU's ideal readings itself
             (`FlexibleLinkSensor`'s `imu_from_kinematics`).
+        joint_motion: with `fused` and `config.inertia` "joints", instead of `clamp_motion_port`: the clamp's motion
+            from the joints in the sensor's own update (`FlexibleLinkSensor`'s `joint_motion`), v from
+            `arm_velocity_port`.
 
     Raises:
         ValueError: if `flange_frame` is not a frame of the finalised `control_plant`, or the ports' sizes do not
@@ -144,8 +149,24 @@ def AddFlexibleLinkSensing(
     ):
         if port.size() != size:
             raise ValueError(f"AddFlexibleLinkSensing: {port.get_name()!r} has size {port.size()}; expected {what}")
+    if joint_motion is not None and (
+        not fused or config.inertia != "joints" or clamp_motion_port is not None or arm_velocity_port is None
+        or arm_acceleration_port is not None or imu_readout is not None
+    ):  # fmt: skip
+        raise ValueError(
+            "AddFlexibleLinkSensing: joint_motion needs fused=True, config.inertia='joints' and arm_velocity_port "
+            f"alone (no clamp_motion_port, arm_acceleration_port or imu_readout); got config.inertia="
+            f"{config.inertia!r}, fused={fused!r}"
+        )
+    if joint_motion is not None and arm_velocity_port.size() != control_plant.num_velocities():
+        raise ValueError(
+            f"AddFlexibleLinkSensing: {arm_velocity_port.get_name()!r} has size {arm_velocity_port.size()}; "
+            f"expected control_plant's {control_plant.num_velocities()} velocities"
+        )
     kinematic = arm_velocity_port is not None and arm_acceleration_port is not None
-    if (arm_velocity_port is None) != (arm_acceleration_port is None) or (kinematic and imu_readings_port is not None):
+    if joint_motion is None and (
+        (arm_velocity_port is None) != (arm_acceleration_port is None) or (kinematic and imu_readings_port is not None)
+    ):
         raise ValueError(
             "AddFlexibleLinkSensing: arm_velocity_port and arm_acceleration_port go together, instead of "
             "imu_readings_port"
@@ -175,7 +196,7 @@ def AddFlexibleLinkSensing(
             f"AddFlexibleLinkSensing: {imu_readings_port.get_name()!r} has size {imu_readings_port.size()}; expected "
             "the IMU's 6 readings [m; ω]"
         )
-    if imu_readout is None and (clamp_motion_port is None) != (config.inertia == "none"):
+    if imu_readout is None and joint_motion is None and (clamp_motion_port is None) != (config.inertia == "none"):
         raise ValueError(
             f"AddFlexibleLinkSensing: config.inertia={config.inertia!r} "
             + ("needs clamp_motion_port" if clamp_motion_port is None else "takes no clamp_motion_port")
@@ -199,6 +220,7 @@ def AddFlexibleLinkSensing(
                 shape_arc_lengths=shape_arc_lengths,
                 imu=imu_readout,
                 imu_from_kinematics=kinematic,
+                joint_motion=joint_motion,
             ),
         )
         builder.Connect(strains_port, sensor.get_strains_input_port())
@@ -207,8 +229,9 @@ def AddFlexibleLinkSensing(
             builder.Connect(clamp_motion_port, sensor.GetInputPort("clamp_motion"))
         if imu_readings_port is not None:
             builder.Connect(imu_readings_port, sensor.GetInputPort("imu_readings"))
-        if kinematic:
+        if kinematic or joint_motion is not None:
             builder.Connect(arm_velocity_port, sensor.GetInputPort("arm_velocity"))
+        if kinematic:
             builder.Connect(arm_acceleration_port, sensor.GetInputPort("arm_acceleration"))
         return FlexibleLinkSensing(
             estimator=sensor, endpoint=sensor, X_FC0=RigidTransform(X_FC0), gravity_hold=None, sensor=sensor

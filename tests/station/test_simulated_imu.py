@@ -1,7 +1,8 @@
-"""The fused sensor's simulated IMU (`imu_from_kinematics`: the ideal readings at C0 computed in its update from the
-arm's q, v and the plant's v̇) against Drake's `Accelerometer` and `Gyroscope` at C0 on the link's base body, on an
-arm moving through a fast joint move: the same readings, so the same motion and the same estimates, sample by
-sample, with the station's MEMS noise on both."""
+"""The fused sensor's clamp motion computed in its own update against the separate systems, on an arm moving
+through a fast joint move: the simulated IMU (`imu_from_kinematics`: the ideal readings at C0 from the arm's q, v
+and the plant's v̇) against Drake's `Accelerometer` and `Gyroscope` at C0 on the link's base body, with the
+station's MEMS noise on both; the joint readout against `ClampMotionFromJoints`. The same motion, so the same
+estimates, sample by sample."""
 
 import numpy as np
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
@@ -13,13 +14,19 @@ from pydrake.systems.sensors import Accelerometer, Gyroscope
 from pydrake.trajectories import PiecewisePolynomial
 
 from flexdrake.core.estimator_config import EstimatorConfig
+from flexdrake.core.joint_motion import JointMotionReadout
 from flexdrake.core.params import FlexibleLinkParams
 from flexdrake.sim.imu import ImuNoiseConfig, imu_readout
 from flexdrake.sim.models import UR5E_HOME_Q, AddUr5e
 from flexdrake.sim.simulated_link import AddFlexibleLink
 from flexdrake.sim.strain_gauges import GaugeNoiseConfig, StrainGaugeArray
 from flexdrake.station.scenario import Scenario
-from flexdrake.station.simulated_sensing import ALPHA_FILTER_TIME_CONSTANT, GYRO_PREFILTER_TIME_CONSTANT
+from flexdrake.station.simulated_sensing import (
+    ALPHA_FILTER_TIME_CONSTANT,
+    GYRO_PREFILTER_TIME_CONSTANT,
+    JOINTS_FILTER_TIME_CONSTANT,
+)
+from flexdrake.systems.clamp_motion import ClampMotionFromJoints
 from flexdrake.systems.sensing import AddFlexibleLinkSensing
 
 PERIOD = 0.002
@@ -40,7 +47,9 @@ class _Sampler(LeafSystem):
         self.DeclarePeriodicPublishEvent(PERIOD, PERIOD / 2, record)
 
 
-def test_the_kinematic_imu_reads_what_drakes_accelerometer_and_gyroscope_read():
+def _moving_rig():
+    """The UR5e carrying the paper link through a fast joint move under Drake's C++ InverseDynamicsController, the
+    noisy gauges, the arm's [q; v] split; returns what the tests wire their sensors to."""
     scenario = Scenario()
     link = FlexibleLinkParams.paper_link()
     builder = DiagramBuilder()
@@ -69,6 +78,25 @@ def test_the_kinematic_imu_reads_what_drakes_accelerometer_and_gyroscope_read():
     )  # fmt: skip
     split = builder.AddSystem(Demultiplexer([6, 6]))
     builder.Connect(plant.get_state_output_port(arm), split.get_input_port())
+    return builder, plant, arm, model, link, control_plant, X_FC0, gauges, split
+
+
+def _run(builder, plant, arm, sensors, duration=0.3):
+    """Simulates with a sampler on each sensor; returns {name: {port: (samples, size) array}}."""
+    ports = {"clamp_motion_used": 9, "F_Cno_W_vector": 6, "valid": 1}
+    samplers = {}
+    for name, sensor in sensors.items():
+        samplers[name] = builder.AddSystem(_Sampler(ports))
+        for port in ports:
+            builder.Connect(sensor.GetOutputPort(port), samplers[name].inputs[port])
+    simulator = Simulator(builder.Build())
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), arm, UR5E_HOME_Q)
+    simulator.AdvanceTo(duration)
+    return {name: {k: np.array(v) for k, v in sampler.samples.items()} for name, sampler in samplers.items()}
+
+
+def test_the_kinematic_imu_reads_what_drakes_accelerometer_and_gyroscope_read():
+    builder, plant, arm, model, link, control_plant, X_FC0, gauges, split = _moving_rig()
     X_BS = model.base_frame.GetFixedPoseInBodyFrame()
     accelerometer = builder.AddSystem(Accelerometer(model.base_body, X_BS, plant.gravity_field().gravity_vector()))
     gyroscope = builder.AddSystem(Gyroscope(model.base_body, X_BS))
@@ -96,22 +124,42 @@ def test_the_kinematic_imu_reads_what_drakes_accelerometer_and_gyroscope_read():
         arm_acceleration_port=plant.get_generalized_acceleration_output_port(arm),
     ).sensor  # fmt: skip
     drake = AddFlexibleLinkSensing(**common, name="drake", imu_readings_port=readings.get_output_port()).sensor
-    ports = {"clamp_motion_used": 9, "F_Cno_W_vector": 6, "valid": 1}
-    samplers = {}
-    for name, sensor in (("kinematic", kinematic), ("drake", drake)):
-        samplers[name] = builder.AddSystem(_Sampler(ports))
-        for port in ports:
-            builder.Connect(sensor.GetOutputPort(port), samplers[name].inputs[port])
-    diagram = builder.Build()
-    simulator = Simulator(diagram)
-    plant.SetPositions(plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), arm, UR5E_HOME_Q)
-    simulator.AdvanceTo(0.3)
-    ours, theirs = samplers["kinematic"].samples, samplers["drake"].samples
-    motion = np.array(ours["clamp_motion_used"])
+    runs = _run(builder, plant, arm, {"kinematic": kinematic, "drake": drake})
+    ours, theirs = runs["kinematic"], runs["drake"]
+    motion = ours["clamp_motion_used"]
     assert len(motion) == 150 and np.all(np.array(ours["valid"]) == 1.0)
     assert np.abs(motion[:, :3] - motion[0, :3]).max() > 1.0  # the clamp really accelerates (m/s²)
     # The same kinematics (Drake's CalcSpatialAccelerationsFromVdot against the compiled chain, 1e-12 on their own:
     # tests/core/test_serial_chain.py); α = Δω/T scales ω's round-off by 1/T; the wrench moves by ~1e-9 of that.
     np.testing.assert_allclose(motion[:, :6], np.array(theirs["clamp_motion_used"])[:, :6], rtol=0, atol=1e-9)
     np.testing.assert_allclose(motion[:, 6:], np.array(theirs["clamp_motion_used"])[:, 6:], rtol=0, atol=1e-7)
+    np.testing.assert_allclose(ours["F_Cno_W_vector"], theirs["F_Cno_W_vector"], rtol=0, atol=1e-8)
+
+
+def test_the_joint_motion_in_the_sensor_equals_clamp_motion_from_joints():
+    """The fused sensor's own joint readout (v̇ the filtered difference of v, the compiled chain) against the same
+    sensor fed by the separate Python `ClampMotionFromJoints` (Drake's Jacobian and bias acceleration)."""
+    builder, plant, arm, _, link, control_plant, X_FC0, gauges, split = _moving_rig()
+    config = EstimatorConfig(sample_period=PERIOD, inertia="joints")
+    flange = control_plant.GetFrameByName("flange")
+    common = dict(
+        builder=builder, link=link, control_plant=control_plant, flange_frame=flange, X_FC0=X_FC0,
+        strains_port=gauges.GetOutputPort("strains_now"), arm_position_port=split.get_output_port(0), config=config,
+        fused=True,
+    )  # fmt: skip
+    readout = JointMotionReadout(sample_period=PERIOD, filter_time_constant=JOINTS_FILTER_TIME_CONSTANT)
+    own = AddFlexibleLinkSensing(**common, name="own", arm_velocity_port=split.get_output_port(1), joint_motion=readout)
+    source = builder.AddSystem(
+        ClampMotionFromJoints(control_plant, flange_frame=flange, X_FC0=X_FC0, sample_period=PERIOD,
+                              filter_time_constant=JOINTS_FILTER_TIME_CONSTANT)
+    )  # fmt: skip
+    builder.Connect(plant.get_state_output_port(arm), source.GetInputPort("arm_state"))
+    separate = AddFlexibleLinkSensing(**common, name="separate", clamp_motion_port=source.GetOutputPort("clamp_motion"))
+    runs = _run(builder, plant, arm, {"own": own.sensor, "separate": separate.sensor})
+    ours, theirs = runs["own"], runs["separate"]
+    assert len(ours["valid"]) == 150 and np.all(ours["valid"] == 1.0)
+    assert np.abs(ours["clamp_motion_used"][:, :3]).max() > 1.0  # the clamp really accelerates (m/s²)
+    # The compiled chain against Drake's Jacobian and bias acceleration (1e-10 on their own), through the same
+    # filter: round-off amplified by 1/T in v̇.
+    np.testing.assert_allclose(ours["clamp_motion_used"], theirs["clamp_motion_used"], rtol=0, atol=1e-8)
     np.testing.assert_allclose(ours["F_Cno_W_vector"], theirs["F_Cno_W_vector"], rtol=0, atol=1e-8)
