@@ -1,5 +1,10 @@
-"""Cost of the station's IMU chain (issue 12's `inertia: imu`) inside a running simulation, before and after its
-move to Drake's C++ primitives.
+"""Cost of the separate IMU chain (issue 12's `inertia: imu` with the separate systems) inside a running
+simulation, before and after its move to Drake's C++ primitives.
+
+The station's fused sensing no longer uses this chain: `FlexibleLinkSensor` computes the IMU's readings, noise and
+filters in its own update (`imu_from_kinematics`, `core.imu_readout`), and `bench_dynamic_wrench.py` measures that
+compensation's cost against the target. This benchmark stays for the chain that the separate systems and users'
+own diagrams wire (`station.simulated_sensing._add_clamp_motion`).
 
 The diagram: the UR5e carrying the paper link (the default segment count) on the sims' plant (1 ms "lagged" steps,
 unsampled output ports), driven by Drake's C++ InverseDynamicsController through a joint move (as
@@ -285,7 +290,8 @@ def main() -> None:
         f"\nafter / before (chain): {r['after_over_before_chain']:.2f}; per 2 ms sample: before "
         f"{r['before_us_per_sample']:.0f} µs, after {r['after_us_per_sample']:.0f} µs; target (whole compensation "
         f"≤ 5 % of the plant step): the IMU chain alone is {100 * r['after_chain_fraction_of_plant']:.1f} % -> "
-        f"{'pass' if r['after_chain_le_5pct_of_plant'] else 'FAIL'}"
+        f"{'pass' if r['after_chain_le_5pct_of_plant'] else 'FAIL'} (the separate chain; the station's fused sensor "
+        "reads its IMU in its own update: benchmarks/bench_dynamic_wrench.py)"
     )
     write_json("imu_chain", {"period_s": PERIOD, "repeats": args.repeats, "duration_s": args.duration, **r})
 
