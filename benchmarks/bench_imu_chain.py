@@ -54,13 +54,12 @@ from pydrake.systems.primitives import (
     RandomSource,
     ZeroOrderHold,
 )
-from pydrake.systems.sensors import Accelerometer, Gyroscope
 
 from benchmarks._common import moving_ur5e_with_link, print_table, write_json
 from flexdrake.core.params import FlexibleLinkParams
 from flexdrake.sim.imu import ImuNoise, ImuNoiseConfig
 from flexdrake.sim.models import UR5E_HOME_Q
-from flexdrake.station.simulated_sensing import GYRO_PREFILTER_TIME_CONSTANT
+from flexdrake.station.simulated_sensing import GYRO_PREFILTER_TIME_CONSTANT, AddIdealImu
 from flexdrake.systems.clamp_motion import ClampMotionFromImu
 
 PERIOD = 2e-3  # s, the main job's gauges
@@ -144,16 +143,7 @@ def build(variant: str, duration: float):
     link = FlexibleLinkParams.paper_link()
     plant, arm, model, _control_plant, _flange = moving_ur5e_with_link(builder, link, duration)
     if variant != "plant":
-        X_BS = model.base_frame.GetFixedPoseInBodyFrame()
-        accelerometer = builder.AddSystem(Accelerometer(model.base_body, X_BS, plant.gravity_field().gravity_vector()))
-        gyroscope = builder.AddSystem(Gyroscope(model.base_body, X_BS))
-        for sensor in (accelerometer, gyroscope):
-            builder.Connect(plant.get_body_poses_output_port(), sensor.get_body_poses_input_port())
-            builder.Connect(plant.get_body_spatial_velocities_output_port(), sensor.get_body_velocities_input_port())
-        builder.Connect(
-            plant.get_body_spatial_accelerations_output_port(), accelerometer.get_body_accelerations_input_port()
-        )
-        m, omega = accelerometer.get_measurement_output_port(), gyroscope.get_measurement_output_port()
+        m, omega = AddIdealImu(builder, plant, model, "link")
         if variant == "sensors":
             for port in (m, omega):
                 hold = builder.AddSystem(ZeroOrderHold(PERIOD, 3))

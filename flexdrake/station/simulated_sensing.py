@@ -38,6 +38,7 @@ __all__ = [
     "ALPHA_FILTER_TIME_CONSTANT",
     "GYRO_PREFILTER_TIME_CONSTANT",
     "JOINTS_FILTER_TIME_CONSTANT",
+    "AddIdealImu",
     "AddSimulatedFlexibleLinkSensing",
     "SimulatedFlexibleLinkSensing",
 ]
@@ -131,7 +132,7 @@ def _add_clamp_motion(
         builder.Connect(plant.get_state_output_port(arm), source.GetInputPort("arm_state"))
         return source
     if estimator.inertia == "imu":
-        specific_force, angular_velocity = _add_ideal_imu(builder, plant, link_model, name)
+        specific_force, angular_velocity = AddIdealImu(builder, plant, link_model, name)
         source = builder.AddNamedSystem(
             f"{name}_clamp_motion",
             ClampMotionFromImu(sample_period=estimator.sample_period, filter_time_constant=ALPHA_FILTER_TIME_CONSTANT),
@@ -158,11 +159,12 @@ def _add_clamp_motion(
     return None
 
 
-def _add_ideal_imu(
-    builder: DiagramBuilder, plant: MultibodyPlant, link_model: FlexibleLinkModel, name: str
+def AddIdealImu(
+    builder: DiagramBuilder, plant: MultibodyPlant, link_model: FlexibleLinkModel, name: str = "flexible_link"
 ) -> tuple[OutputPort, OutputPort]:
-    """Drake's `Accelerometer` and `Gyroscope` on the link's base body with the sensor frame at {C0}; returns their
-    measurement ports (the specific force a − g and ω at C0, in {C0}: ideal readings)."""
+    """Adds Drake's `Accelerometer` and `Gyroscope` on the link's base body with the sensor frame at {C0}
+    (`{name}_accelerometer`, `{name}_gyroscope`, wired to the finalised `plant`'s body poses, velocities and
+    accelerations); returns their measurement ports: the specific force a − g and ω at C0, in {C0}, ideal."""
     X_BS = link_model.base_frame.GetFixedPoseInBodyFrame()
     body = link_model.base_body
     accelerometer = builder.AddNamedSystem(

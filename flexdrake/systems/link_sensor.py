@@ -85,21 +85,10 @@ def _pose(vector: np.ndarray) -> RigidTransform:
 class _SensorUpdate(LeafSystem):
     """The sensor's one update per gauge sample and its state vector (`FlexibleLinkSensor`)."""
 
-    def __init__(
-        self,
-        link,
-        control_plant,
-        flange_frame,
-        X_FC0,
-        config,
-        offset,
-        core,
-        jit_kinematics,
-        imu,
-        imu_from_kinematics,
-        joint_motion,
-    ) -> None:
+    def __init__(self, link, control_plant, flange_frame, X_FC0, config, offset, core, jit_kinematics, sources):
+        """`sources`: (imu, imu_from_kinematics, joint_motion), as `FlexibleLinkSensor` takes them."""
         super().__init__()
+        imu, imu_from_kinematics, joint_motion = sources
         self._core = core
         self._config = config
         self._plant = control_plant
@@ -424,9 +413,7 @@ class FlexibleLinkSensor(Diagram):
                 offset,
                 self._core,
                 jit_kinematics,
-                imu,
-                imu_from_kinematics,
-                joint_motion,
+                (imu, imu_from_kinematics, joint_motion),
             ),
         )
         self._update = update

@@ -8,9 +8,8 @@ import numpy as np
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.controllers import InverseDynamicsController
-from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer, Multiplexer, TrajectorySource
-from pydrake.systems.sensors import Accelerometer, Gyroscope
 from pydrake.trajectories import PiecewisePolynomial
 
 from flexdrake.core.estimator_config import EstimatorConfig
@@ -25,26 +24,13 @@ from flexdrake.station.simulated_sensing import (
     ALPHA_FILTER_TIME_CONSTANT,
     GYRO_PREFILTER_TIME_CONSTANT,
     JOINTS_FILTER_TIME_CONSTANT,
+    AddIdealImu,
 )
 from flexdrake.systems.clamp_motion import ClampMotionFromJoints
 from flexdrake.systems.sensing import AddFlexibleLinkSensing
+from tests.sampling import sample_outputs
 
 PERIOD = 0.002
-
-
-class _Sampler(LeafSystem):
-    """Records its inputs at the middle of each sample period (the values held since the last sample)."""
-
-    def __init__(self, sizes: dict[str, int]) -> None:
-        super().__init__()
-        self.inputs = {name: self.DeclareVectorInputPort(name, size) for name, size in sizes.items()}
-        self.samples: dict[str, list[np.ndarray]] = {name: [] for name in sizes}
-
-        def record(context):
-            for name, port in self.inputs.items():
-                self.samples[name].append(port.Eval(context).copy())
-
-        self.DeclarePeriodicPublishEvent(PERIOD, PERIOD / 2, record)
 
 
 def _moving_rig():
@@ -84,11 +70,7 @@ def _moving_rig():
 def _run(builder, plant, arm, sensors, duration=0.3):
     """Simulates with a sampler on each sensor; returns {name: {port: (samples, size) array}}."""
     ports = {"clamp_motion_used": 9, "F_Cno_W_vector": 6, "valid": 1}
-    samplers = {}
-    for name, sensor in sensors.items():
-        samplers[name] = builder.AddSystem(_Sampler(ports))
-        for port in ports:
-            builder.Connect(sensor.GetOutputPort(port), samplers[name].inputs[port])
+    samplers = sample_outputs(builder, sensors, ports, PERIOD)
     simulator = Simulator(builder.Build())
     plant.SetPositions(plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), arm, UR5E_HOME_Q)
     simulator.AdvanceTo(duration)
@@ -97,18 +79,10 @@ def _run(builder, plant, arm, sensors, duration=0.3):
 
 def test_the_kinematic_imu_reads_what_drakes_accelerometer_and_gyroscope_read():
     builder, plant, arm, model, link, control_plant, X_FC0, gauges, split = _moving_rig()
-    X_BS = model.base_frame.GetFixedPoseInBodyFrame()
-    accelerometer = builder.AddSystem(Accelerometer(model.base_body, X_BS, plant.gravity_field().gravity_vector()))
-    gyroscope = builder.AddSystem(Gyroscope(model.base_body, X_BS))
-    for sensor in (accelerometer, gyroscope):
-        builder.Connect(plant.get_body_poses_output_port(), sensor.get_body_poses_input_port())
-        builder.Connect(plant.get_body_spatial_velocities_output_port(), sensor.get_body_velocities_input_port())
-    builder.Connect(
-        plant.get_body_spatial_accelerations_output_port(), accelerometer.get_body_accelerations_input_port()
-    )
+    specific_force, angular_velocity = AddIdealImu(builder, plant, model)
     readings = builder.AddSystem(Multiplexer([3, 3]))
-    builder.Connect(accelerometer.get_measurement_output_port(), readings.get_input_port(0))
-    builder.Connect(gyroscope.get_measurement_output_port(), readings.get_input_port(1))
+    builder.Connect(specific_force, readings.get_input_port(0))
+    builder.Connect(angular_velocity, readings.get_input_port(1))
     config = EstimatorConfig(sample_period=PERIOD, inertia="imu")
     readout = imu_readout(
         ImuNoiseConfig.mems(seed=2), sample_period=PERIOD, alpha_filter_time_constant=ALPHA_FILTER_TIME_CONSTANT,

@@ -21,6 +21,7 @@ from flexdrake.systems.clamp_motion import ClampMotionFromImu
 from flexdrake.systems.endpoint import FlexibleEndpoint
 from flexdrake.systems.link_estimator import FlexibleLinkEstimator
 from flexdrake.systems.link_sensor import FlexibleLinkSensor
+from tests.sampling import sample_outputs
 
 X_FC0 = RigidTransform(RotationMatrix.MakeYRotation(-np.pi / 2), [0.0, 0.0, 0.02])
 Q = np.array(UR5E_HOME_Q) + 0.3
@@ -209,21 +210,6 @@ class _Signals(LeafSystem):
         )
 
 
-class _Sampler(LeafSystem):
-    """Records its inputs at the middle of each sample period (the values held since the last sample)."""
-
-    def __init__(self, sizes: dict[str, int], period: float) -> None:
-        super().__init__()
-        self.inputs = {name: self.DeclareVectorInputPort(name, size) for name, size in sizes.items()}
-        self.samples: dict[str, list[np.ndarray]] = {name: [] for name in sizes}
-
-        def record(context):
-            for name, port in self.inputs.items():
-                self.samples[name].append(port.Eval(context).copy())
-
-        self.DeclarePeriodicPublishEvent(period, period / 2, record)
-
-
 @pytest.mark.parametrize("gate", [None, 2.0])
 def test_the_sensor_reading_the_imu_itself_equals_it_fed_by_the_cpp_chain(ur5e, link, gate):
     """The `imu` readout (noise, pre-filter, α filter in the sensor's update) against the same sensor fed by the
@@ -266,11 +252,7 @@ def test_the_sensor_reading_the_imu_itself_equals_it_fed_by_the_cpp_chain(ur5e, 
     builder.Connect(sensors["chain"].GetOutputPort("gravity_C0"), motion.GetInputPort("gravity_C0"))
     builder.Connect(motion.GetOutputPort("clamp_motion"), sensors["chain"].GetInputPort("clamp_motion"))
     ports = {"F_Cno_W_vector": 6, "X_WCn_vector": 12, "clamp_motion_used": 9, "held_by_contact": 1, "valid": 1}
-    samplers = {}
-    for name, sensor in sensors.items():
-        samplers[name] = builder.AddSystem(_Sampler(ports, period))
-        for port in ports:
-            builder.Connect(sensor.GetOutputPort(port), samplers[name].inputs[port])
+    samplers = sample_outputs(builder, sensors, ports, period)
     simulator = Simulator(builder.Build())
     simulator.AdvanceTo(0.2)
     own, chain = samplers["own"].samples, samplers["chain"].samples
