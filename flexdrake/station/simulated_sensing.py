@@ -224,7 +224,7 @@ def _add_flexdrake(
         X_FC0=X_FC0,
         # The fused sensor reads the gauges at its own (the gauges') instants: strains and q of one plant state.
         strains_port=gauge_array.GetOutputPort("strains_now" if fused else "strains"),
-        arm_position_port=split.get_output_port(0),
+        arm_position_port=None if readout is not None or joint_motion is not None else split.get_output_port(0),
         config=estimator,
         saturation_limit=None if gauges is None else gauges.saturation_limit,
         shape_arc_lengths=shape_arc_lengths,
@@ -232,7 +232,7 @@ def _add_flexdrake(
         name=prefix,
         fused=fused,
         imu_readout=readout,
-        arm_velocity_port=None if readout is None and joint_motion is None else split.get_output_port(1),
+        arm_state_port=None if readout is None and joint_motion is None else plant.get_state_output_port(arm),
         arm_acceleration_port=None if readout is None else plant.get_generalized_acceleration_output_port(arm),
         joint_motion=joint_motion,
     )

@@ -107,10 +107,15 @@ class _SensorUpdate(LeafSystem):
             )
         self._model = config.selfweight == "model"
         self._strains = self.DeclareVectorInputPort("strains", 3 * link.num_stations)
-        self._arm_position = self.DeclareVectorInputPort("arm_position", control_plant.num_positions())
-        self._imu = self._velocity = self._acceleration = None
-        if imu_from_kinematics or joint_motion is not None:
-            self._velocity = self.DeclareVectorInputPort("arm_velocity", nv)
+        nq = control_plant.num_positions()
+        self._nq = nq
+        # A sensor that computes the clamp's motion itself reads [q; v] in one port (one read per sample).
+        self._reads_state = imu_from_kinematics or joint_motion is not None
+        if self._reads_state:
+            self._arm_input = self.DeclareVectorInputPort("arm_state", nq + nv)
+        else:
+            self._arm_input = self.DeclareVectorInputPort("arm_position", nq)
+        self._imu = self._acceleration = None
         if imu_from_kinematics:
             self._acceleration = self.DeclareVectorInputPort("arm_acceleration", nv)
         elif imu is not None:
@@ -171,7 +176,11 @@ class _SensorUpdate(LeafSystem):
         return self._chain is not None
 
     def _update(self, context: Context, state: State) -> None:
-        q = self._arm_position.Eval(context)
+        arm = self._arm_input.Eval(context)
+        if self._reads_state:
+            q, v = arm[: self._nq], arm[self._nq :]
+        else:
+            q, v = arm, self._no_velocity
         if self._chain is None:  # Drake's kinematics (not a serial chain of revolute and prismatic joints)
             self._plant.SetPositions(self._plant_context, q)
             self._X_WF[:] = self._flange.CalcPoseInWorld(self._plant_context).GetAsMatrix34()
@@ -182,11 +191,7 @@ class _SensorUpdate(LeafSystem):
         out = state.get_mutable_discrete_state().get_mutable_value(self._state)
         motion = self._core._no_motion if self._motion is None else self._motion.Eval(context)
         readings = self._no_readings if self._imu is None else self._imu.Eval(context)
-        v = vdot = self._no_velocity
-        if self._velocity is not None:
-            v = self._velocity.Eval(context)
-        if self._acceleration is not None:
-            vdot = self._acceleration.Eval(context)
+        vdot = self._no_velocity if self._acceleration is None else self._acceleration.Eval(context)
         t = context.get_time()
         step = _packed_kernel.ESTIMATE if self._estimates else _packed_kernel.GRAVITY_ONLY
         status, _ = self._call(q, strains, motion, readings, v, vdot, t, step, self._no_packed, False, 0.0, out)
@@ -264,10 +269,9 @@ class FlexibleLinkSensor(Diagram):
         name: FlexibleLinkSensor
         input_ports:
         - strains
-        - arm_position
+        - arm_position (or arm_state with imu_from_kinematics or joint_motion)
         - clamp_motion (config.inertia "imu" or "joints", without imu or joint_motion)
         - imu_readings (with imu)
-        - arm_velocity (with imu_from_kinematics or joint_motion)
         - arm_acceleration (with imu_from_kinematics)
         output_ports:
         - X_WCn
@@ -346,12 +350,13 @@ class FlexibleLinkSensor(Diagram):
             (`flexdrake.core.imu_readout`: in simulation also the IMU's noise and bias). None: the motion comes
             from the `clamp_motion` input.
         imu_from_kinematics: with `imu`, in simulation: the IMU's ideal readings computed in the update from the
-            arm's `arm_velocity` v and `arm_acceleration` v̇ inputs (e.g. the plant's state and its generalized
-            acceleration output) and q, on the compiled chain (`core.serial_chain.point_motion`): what Drake's
+            arm's `arm_state` [q; v] (an input instead of `arm_position`) and `arm_acceleration` v̇ (e.g. the
+            plant's arm state and generalized acceleration output ports), on the compiled chain
+            (`core.serial_chain.point_motion`): what Drake's
             `Accelerometer` and `Gyroscope` at C0 on a body welded to the flange read, without their systems
             (`imu_readings` is then absent). Needs the compiled kinematics (a serial chain, `jit_kinematics`).
         joint_motion: with config.inertia "joints", the clamp's motion from the arm's joints in the same update:
-            an `arm_velocity` input (v) instead of `clamp_motion`, v̇ its filtered difference
+            an `arm_state` input [q; v] instead of `arm_position` and `clamp_motion`, v̇ its filtered difference
             (`flexdrake.core.joint_motion`: `ClampMotionFromJoints`' equations). Needs the compiled kinematics.
         """
         super().__init__()
@@ -426,9 +431,8 @@ class FlexibleLinkSensor(Diagram):
         builder.Connect(update.GetOutputPort("state"), split.get_input_port())
         builder.Connect(update.GetOutputPort("state"), typed.GetInputPort("state"))
         builder.ExportInput(update.GetInputPort("strains"), "strains")
-        builder.ExportInput(update.GetInputPort("arm_position"), "arm_position")
-        if imu_from_kinematics or joint_motion is not None:
-            builder.ExportInput(update.GetInputPort("arm_velocity"), "arm_velocity")
+        arm_port = "arm_state" if imu_from_kinematics or joint_motion is not None else "arm_position"
+        builder.ExportInput(update.GetInputPort(arm_port), arm_port)
         if imu_from_kinematics:
             builder.ExportInput(update.GetInputPort("arm_acceleration"), "arm_acceleration")
         elif imu is not None:
@@ -473,4 +477,9 @@ class FlexibleLinkSensor(Diagram):
         return self.GetInputPort("strains")
 
     def get_arm_position_input_port(self) -> InputPort:
+        """q of the control plant; a sensor that computes the clamp's motion itself has `arm_state` instead."""
         return self.GetInputPort("arm_position")
+
+    def get_arm_state_input_port(self) -> InputPort:
+        """[q; v] of the control plant, for a sensor with `imu_from_kinematics` or `joint_motion`."""
+        return self.GetInputPort("arm_state")

@@ -76,6 +76,40 @@ class FlexibleLinkSensing:
         return self.endpoint.GetOutputPort(name)
 
 
+def _motion_wiring_problem(
+    config, fused, clamp_motion_port, imu_readings_port, imu_readout, arm_position_port, arm_state_port,
+    arm_acceleration_port, joint_motion,
+) -> str | None:  # fmt: skip
+    """The first way these ports and readouts do not fit together, as one line (`AddFlexibleLinkSensing`'s rules
+    for where the clamp's motion comes from), or None."""
+    inertia = config.inertia
+    in_sensor = imu_readout is not None or joint_motion is not None
+    if in_sensor and not fused:
+        return "imu_readout and joint_motion need fused=True (the motion computed in the fused sensor's update)"
+    if imu_readout is not None and inertia != "imu":
+        return f"imu_readout needs config.inertia='imu'; got {inertia!r}"
+    if joint_motion is not None and inertia != "joints":
+        return f"joint_motion needs config.inertia='joints'; got {inertia!r}"
+    if imu_readout is not None and (imu_readings_port is None) == (arm_acceleration_port is None):
+        return "imu_readout needs exactly one of imu_readings_port (the IMU's readings) or arm_acceleration_port"
+    if imu_readout is None and (imu_readings_port is not None or arm_acceleration_port is not None):
+        return "imu_readings_port and arm_acceleration_port need an imu_readout"
+    if joint_motion is not None and (imu_readings_port is not None or arm_acceleration_port is not None):
+        return "joint_motion takes neither imu_readings_port nor arm_acceleration_port"
+    reads_state = joint_motion is not None or arm_acceleration_port is not None
+    if reads_state and (arm_state_port is None or arm_position_port is not None):
+        return "the sensor computing the clamp's motion from the arm reads arm_state_port [q; v], not arm_position_port"
+    if not reads_state and (arm_state_port is not None or arm_position_port is None):
+        return "arm_position_port (q) is required, and arm_state_port only with joint_motion or arm_acceleration_port"
+    if in_sensor and clamp_motion_port is not None:
+        return "clamp_motion_port is not taken when the fused sensor computes the clamp's motion itself"
+    if not in_sensor and (clamp_motion_port is None) != (inertia == "none"):
+        return f"config.inertia={inertia!r} " + (
+            "needs clamp_motion_port" if clamp_motion_port is None else "takes no clamp_motion_port"
+        )
+    return None
+
+
 def AddFlexibleLinkSensing(
     *,
     builder: DiagramBuilder,
@@ -84,7 +118,7 @@ def AddFlexibleLinkSensing(
     flange_frame: Frame,
     X_FC0: RigidTransform,
     strains_port: OutputPort,
-    arm_position_port: OutputPort,
+    arm_position_port: OutputPort | None,
     config: EstimatorConfig | None = None,
     saturation_limit: float | None = None,
     shape_arc_lengths: np.ndarray | None = None,
@@ -94,7 +128,7 @@ def AddFlexibleLinkSensing(
     fused: bool = False,
     imu_readings_port: OutputPort | None = None,
     imu_readout: ImuReadout | None = None,
-    arm_velocity_port: OutputPort | None = None,
+    arm_state_port: OutputPort | None = None,
     arm_acceleration_port: OutputPort | None = None,
     joint_motion: JointMotionReadout | None = None,
 ) -> FlexibleLinkSensing:
@@ -108,7 +142,8 @@ def AddFlexibleLinkSensing(
         flange_frame: the frame F of `control_plant` that the link's base {C0} is fixed to.
         X_FC0: pose of {C0} in F.
         strains_port: [ε_α, ε_y, ε_z] per station, size 3·N_e (dimensionless), e.g. `StrainGaugeArray.strains`.
-        arm_position_port: q of `control_plant` (rad), size control_plant.num_positions().
+        arm_position_port: q of `control_plant` (rad), size control_plant.num_positions(); None when the fused
+            sensor computes the clamp's motion from the arm (`arm_state_port` below).
         config: the estimator's settings (`EstimatorConfig()` if None); `sample_period` is the gauges' period.
         saturation_limit: the gauges' full scale (strain), so that over-range readings are dropped rather than
             taken at face value; None if unknown.
@@ -124,12 +159,12 @@ def AddFlexibleLinkSensing(
         imu_readings_port, imu_readout: with `fused` and `config.inertia` "imu", instead of `clamp_motion_port`:
             the IMU's [m; ω] at C0 in {C0} (size 6, e.g. Drake's `Accelerometer` and `Gyroscope` multiplexed) and
             how the sensor turns them into the clamp's motion in its own update (`FlexibleLinkSensor`'s `imu`).
-        arm_velocity_port, arm_acceleration_port: in simulation, with `imu_readout` and no `imu_readings_port`:
-            the arm's v and v̇ (the plant's), from which the sensor computes the IMU's ideal readings itself
-            (`FlexibleLinkSensor`'s `imu_from_kinematics`).
+        arm_state_port, arm_acceleration_port: in simulation, with `imu_readout` and no `imu_readings_port`: the
+            arm's [q; v] (instead of `arm_position_port`, which is then None) and v̇ (the plant's), from which the
+            sensor computes the IMU's ideal readings itself (`FlexibleLinkSensor`'s `imu_from_kinematics`).
         joint_motion: with `fused` and `config.inertia` "joints", instead of `clamp_motion_port`: the clamp's motion
-            from the joints in the sensor's own update (`FlexibleLinkSensor`'s `joint_motion`), v from
-            `arm_velocity_port`.
+            from the joints in the sensor's own update (`FlexibleLinkSensor`'s `joint_motion`), reading
+            `arm_state_port` [q; v] instead of `arm_position_port`.
 
     Raises:
         ValueError: if `flange_frame` is not a frame of the finalised `control_plant`, or the ports' sizes do not
@@ -143,63 +178,34 @@ def AddFlexibleLinkSensing(
             f"AddFlexibleLinkSensing: flange_frame={flange_frame.scoped_name()!r} is not a frame of control_plant "
             "(pass the control plant's own frame object)"
         )
-    for port, size, what in (
-        (strains_port, 3 * link.num_stations, "3·N_e strains"),
-        (arm_position_port, control_plant.num_positions(), "control_plant's q"),
+    reads_state = joint_motion is not None or arm_acceleration_port is not None  # the sensor differentiates/simulates
+    nq, nv = control_plant.num_positions(), control_plant.num_velocities()
+    sizes = [(strains_port, 3 * link.num_stations, "3·N_e strains")]
+    if reads_state:
+        sizes.append((arm_state_port, nq + nv, "control_plant's [q; v]"))
+        if arm_acceleration_port is not None:
+            sizes.append((arm_acceleration_port, nv, "control_plant's v̇"))
+    else:
+        sizes.append((arm_position_port, nq, "control_plant's q"))
+    if problem := _motion_wiring_problem(
+        config,
+        fused,
+        clamp_motion_port,
+        imu_readings_port,
+        imu_readout,
+        arm_position_port,
+        arm_state_port,
+        arm_acceleration_port,
+        joint_motion,
     ):
+        raise ValueError(f"AddFlexibleLinkSensing: {problem}")  # fmt: skip
+    for port, size, what in sizes:
         if port.size() != size:
             raise ValueError(f"AddFlexibleLinkSensing: {port.get_name()!r} has size {port.size()}; expected {what}")
-    if joint_motion is not None and (
-        not fused or config.inertia != "joints" or clamp_motion_port is not None or arm_velocity_port is None
-        or arm_acceleration_port is not None or imu_readout is not None
-    ):  # fmt: skip
-        raise ValueError(
-            "AddFlexibleLinkSensing: joint_motion needs fused=True, config.inertia='joints' and arm_velocity_port "
-            f"alone (no clamp_motion_port, arm_acceleration_port or imu_readout); got config.inertia="
-            f"{config.inertia!r}, fused={fused!r}"
-        )
-    if joint_motion is not None and arm_velocity_port.size() != control_plant.num_velocities():
-        raise ValueError(
-            f"AddFlexibleLinkSensing: {arm_velocity_port.get_name()!r} has size {arm_velocity_port.size()}; "
-            f"expected control_plant's {control_plant.num_velocities()} velocities"
-        )
-    kinematic = arm_velocity_port is not None and arm_acceleration_port is not None
-    if joint_motion is None and (
-        (arm_velocity_port is None) != (arm_acceleration_port is None) or (kinematic and imu_readings_port is not None)
-    ):
-        raise ValueError(
-            "AddFlexibleLinkSensing: arm_velocity_port and arm_acceleration_port go together, instead of "
-            "imu_readings_port"
-        )
-    if (imu_readings_port is None and not kinematic) != (imu_readout is None) or (
-        imu_readout is not None and not fused
-    ):
-        raise ValueError(
-            "AddFlexibleLinkSensing: imu_readout goes with imu_readings_port (or the arm's velocity and acceleration "
-            f"ports), with fused=True; got imu_readings_port={'None' if imu_readings_port is None else 'a port'}, "
-            f"imu_readout={imu_readout!r}, fused={fused!r}"
-        )
-    if kinematic:
-        for port in (arm_velocity_port, arm_acceleration_port):
-            if port.size() != control_plant.num_velocities():
-                raise ValueError(
-                    f"AddFlexibleLinkSensing: {port.get_name()!r} has size {port.size()}; expected control_plant's "
-                    f"{control_plant.num_velocities()} velocities"
-                )
-    if imu_readout is not None and (clamp_motion_port is not None or config.inertia != "imu"):
-        raise ValueError(
-            f"AddFlexibleLinkSensing: imu_readout needs config.inertia='imu' (got {config.inertia!r}) and no "
-            "clamp_motion_port"
-        )
     if imu_readings_port is not None and imu_readings_port.size() != 6:
         raise ValueError(
             f"AddFlexibleLinkSensing: {imu_readings_port.get_name()!r} has size {imu_readings_port.size()}; expected "
             "the IMU's 6 readings [m; ω]"
-        )
-    if imu_readout is None and joint_motion is None and (clamp_motion_port is None) != (config.inertia == "none"):
-        raise ValueError(
-            f"AddFlexibleLinkSensing: config.inertia={config.inertia!r} "
-            + ("needs clamp_motion_port" if clamp_motion_port is None else "takes no clamp_motion_port")
         )
     if fused and config.dynamics != "static":
         raise ValueError(
@@ -219,19 +225,20 @@ def AddFlexibleLinkSensing(
                 tare_strains=tare_strains,
                 shape_arc_lengths=shape_arc_lengths,
                 imu=imu_readout,
-                imu_from_kinematics=kinematic,
+                imu_from_kinematics=arm_acceleration_port is not None,
                 joint_motion=joint_motion,
             ),
         )
         builder.Connect(strains_port, sensor.get_strains_input_port())
-        builder.Connect(arm_position_port, sensor.get_arm_position_input_port())
+        if reads_state:
+            builder.Connect(arm_state_port, sensor.get_arm_state_input_port())
+        else:
+            builder.Connect(arm_position_port, sensor.get_arm_position_input_port())
         if clamp_motion_port is not None:
             builder.Connect(clamp_motion_port, sensor.GetInputPort("clamp_motion"))
         if imu_readings_port is not None:
             builder.Connect(imu_readings_port, sensor.GetInputPort("imu_readings"))
-        if kinematic or joint_motion is not None:
-            builder.Connect(arm_velocity_port, sensor.GetInputPort("arm_velocity"))
-        if kinematic:
+        if arm_acceleration_port is not None:
             builder.Connect(arm_acceleration_port, sensor.GetInputPort("arm_acceleration"))
         return FlexibleLinkSensing(
             estimator=sensor, endpoint=sensor, X_FC0=RigidTransform(X_FC0), gravity_hold=None, sensor=sensor

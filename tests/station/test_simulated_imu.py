@@ -5,14 +5,17 @@ station's MEMS noise on both; the joint readout against `ClampMotionFromJoints`.
 estimates, sample by sample."""
 
 import numpy as np
+import pytest
+from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import Demultiplexer, Multiplexer, TrajectorySource
+from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer, Multiplexer, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from flexdrake.core.estimator_config import EstimatorConfig
+from flexdrake.core.imu_readout import ImuReadout
 from flexdrake.core.joint_motion import JointMotionReadout
 from flexdrake.core.params import FlexibleLinkParams
 from flexdrake.sim.imu import ImuNoiseConfig, imu_readout
@@ -90,14 +93,16 @@ def test_the_kinematic_imu_reads_what_drakes_accelerometer_and_gyroscope_read():
     )  # fmt: skip
     common = dict(
         builder=builder, link=link, control_plant=control_plant, flange_frame=control_plant.GetFrameByName("flange"),
-        X_FC0=X_FC0, strains_port=gauges.GetOutputPort("strains_now"), arm_position_port=split.get_output_port(0),
+        X_FC0=X_FC0, strains_port=gauges.GetOutputPort("strains_now"),
         config=config, fused=True, imu_readout=readout,
     )  # fmt: skip
     kinematic = AddFlexibleLinkSensing(
-        **common, name="kinematic", arm_velocity_port=split.get_output_port(1),
+        **common, name="kinematic", arm_position_port=None, arm_state_port=plant.get_state_output_port(arm),
         arm_acceleration_port=plant.get_generalized_acceleration_output_port(arm),
     ).sensor  # fmt: skip
-    drake = AddFlexibleLinkSensing(**common, name="drake", imu_readings_port=readings.get_output_port()).sensor
+    drake = AddFlexibleLinkSensing(
+        **common, name="drake", arm_position_port=split.get_output_port(0), imu_readings_port=readings.get_output_port()
+    ).sensor
     runs = _run(builder, plant, arm, {"kinematic": kinematic, "drake": drake})
     ours, theirs = runs["kinematic"], runs["drake"]
     motion = ours["clamp_motion_used"]
@@ -118,17 +123,26 @@ def test_the_joint_motion_in_the_sensor_equals_clamp_motion_from_joints():
     flange = control_plant.GetFrameByName("flange")
     common = dict(
         builder=builder, link=link, control_plant=control_plant, flange_frame=flange, X_FC0=X_FC0,
-        strains_port=gauges.GetOutputPort("strains_now"), arm_position_port=split.get_output_port(0), config=config,
+        strains_port=gauges.GetOutputPort("strains_now"), config=config,
         fused=True,
     )  # fmt: skip
     readout = JointMotionReadout(sample_period=PERIOD, filter_time_constant=JOINTS_FILTER_TIME_CONSTANT)
-    own = AddFlexibleLinkSensing(**common, name="own", arm_velocity_port=split.get_output_port(1), joint_motion=readout)
+    own = AddFlexibleLinkSensing(
+        **common,
+        name="own",
+        arm_position_port=None,
+        arm_state_port=plant.get_state_output_port(arm),
+        joint_motion=readout,
+    )
     source = builder.AddSystem(
         ClampMotionFromJoints(control_plant, flange_frame=flange, X_FC0=X_FC0, sample_period=PERIOD,
                               filter_time_constant=JOINTS_FILTER_TIME_CONSTANT)
     )  # fmt: skip
     builder.Connect(plant.get_state_output_port(arm), source.GetInputPort("arm_state"))
-    separate = AddFlexibleLinkSensing(**common, name="separate", clamp_motion_port=source.GetOutputPort("clamp_motion"))
+    separate = AddFlexibleLinkSensing(
+        **common, name="separate", arm_position_port=split.get_output_port(0),
+        clamp_motion_port=source.GetOutputPort("clamp_motion"),
+    )  # fmt: skip
     runs = _run(builder, plant, arm, {"own": own.sensor, "separate": separate.sensor})
     ours, theirs = runs["own"], runs["separate"]
     assert len(ours["valid"]) == 150 and np.all(ours["valid"] == 1.0)
@@ -137,3 +151,32 @@ def test_the_joint_motion_in_the_sensor_equals_clamp_motion_from_joints():
     # filter: round-off amplified by 1/T in v̇.
     np.testing.assert_allclose(ours["clamp_motion_used"], theirs["clamp_motion_used"], rtol=0, atol=1e-8)
     np.testing.assert_allclose(ours["F_Cno_W_vector"], theirs["F_Cno_W_vector"], rtol=0, atol=1e-8)
+
+
+def test_the_motion_sources_are_refused_when_they_do_not_fit(ur5e, link):
+    """One line naming what does not fit, before anything is built."""
+    builder = DiagramBuilder()
+    q = builder.AddSystem(ConstantVectorSource(np.zeros(6))).get_output_port()
+    state = builder.AddSystem(ConstantVectorSource(np.zeros(12))).get_output_port()
+    strains = builder.AddSystem(ConstantVectorSource(np.zeros(3 * link.num_stations))).get_output_port()
+    common = dict(builder=builder, link=link, control_plant=ur5e, flange_frame=ur5e.GetFrameByName("flange"),
+                  X_FC0=RigidTransform(), strains_port=strains)  # fmt: skip
+    joints = JointMotionReadout(sample_period=0.002)
+    cases = [
+        (dict(arm_position_port=q, config=EstimatorConfig(inertia="joints"), joint_motion=joints), "fused=True"),
+        (dict(arm_position_port=q, config=EstimatorConfig(inertia="imu"), fused=True, joint_motion=joints),
+         "config.inertia='joints'"),
+        (dict(arm_position_port=q, config=EstimatorConfig(inertia="joints"), fused=True, joint_motion=joints),
+         "arm_state_port"),
+        (dict(arm_position_port=None, arm_state_port=q, config=EstimatorConfig(inertia="joints"), fused=True,
+              joint_motion=joints), "size 6; expected control_plant's \\[q; v\\]"),
+        (dict(arm_position_port=q, config=EstimatorConfig(inertia="imu"), fused=True,
+              imu_readout=ImuReadout(sample_period=0.002)), "exactly one of imu_readings_port"),
+        (dict(arm_position_port=None, arm_state_port=state, config=EstimatorConfig(inertia="imu"), fused=True,
+              arm_acceleration_port=q), "need an imu_readout"),
+        (dict(arm_position_port=q, config=EstimatorConfig(inertia="imu")), "needs clamp_motion_port"),
+    ]  # fmt: skip
+    for kwargs, match in cases:
+        with pytest.raises(ValueError, match=match) as error:
+            AddFlexibleLinkSensing(**common, **kwargs)
+        assert "\n" not in str(error.value) and str(error.value).startswith("AddFlexibleLinkSensing: ")
