@@ -163,6 +163,7 @@ def estimate_one(
     motion_W: np.ndarray,
     motion_const: np.ndarray,
     motion_weights: np.ndarray,
+    motion_lagrange: np.ndarray,
     contact_force: float,
     out: np.ndarray,
 ) -> tuple[int, float, float, bool]:
@@ -172,8 +173,9 @@ def estimate_one(
         strains (3 N_e,), gravity (3,) in {C0} (mode 2), tare (3 N_e,) (mode 1); motion: the clamp's motion
         [a_C0, ω, α] in {C0} (9,) (mode 2), or empty for a clamp at rest; mode 0 none, 1 tare, 2 model;
         saturation: full scale (strain), or inf; reach: the farthest a valid tip may lie from the clamp (m; inf
-        for first order); motion_W, motion_const, motion_weights: the body-force quadrature (its nodes'
-        position forms and weights), needed with a motion only; contact_force: the contact gate's threshold
+        for first order); motion_W, motion_const, motion_weights, motion_lagrange: the body-force quadrature (the
+        position forms at D + 1 Chebyshev points, its nodes' weights, the Lagrange matrix (K, D + 1) from those
+        points to its K nodes), needed with a motion only; contact_force: the contact gate's threshold
         (N; inf: off): a sample moving with the clamp whose compensated estimate has |(F_y, F_z)| of F_Cno_C0
         above it is estimated with gravity alone (`held_by_contact`; the wrench is linear in the body-force
         strains, so both come from one fit and one shape); the rest: `LinkEstimator._kernel_constants`.
@@ -297,14 +299,23 @@ def estimate_one(
             w0, w1, w2 = motion[3], motion[4], motion[5]
             al0, al1, al2 = motion[6], motion[7], motion[8]
             ww = w0 * w0 + w1 * w1 + w2 * w2
-            Km = motion_W.shape[1]
-            pm = motion_const.copy()
+            # The shape at the nodes: the positions are polynomials of degree D in s, so they are evaluated at
+            # D + 1 Chebyshev points (the forms' columns) and interpolated (exactly, Lagrange) to the nodes.
+            Kc = motion_W.shape[1]
+            pc = motion_const.copy()
             for f in range(F):
                 v = features[f]
                 if v != 0.0:
-                    for k in range(Km):
-                        pm[k] += v * motion_W[f, k]
-            nodes = Km // 3
+                    for k in range(Kc):
+                        pc[k] += v * motion_W[f, k]
+            nodes, points = motion_lagrange.shape[0], motion_lagrange.shape[1]
+            pm = np.zeros(3 * nodes)
+            for k in range(nodes):
+                for j in range(points):
+                    w = motion_lagrange[k, j]
+                    pm[3 * k] += w * pc[3 * j]
+                    pm[3 * k + 1] += w * pc[3 * j + 1]
+                    pm[3 * k + 2] += w * pc[3 * j + 2]
             acc = np.empty((nodes, 3))
             for k in range(nodes):
                 x0, x1, x2 = pm[3 * k], pm[3 * k + 1], pm[3 * k + 2]
@@ -451,6 +462,7 @@ def sensor_step(
     mode, saturation, fit_T, reconstruction, sizes, chi2_table, strain_noise, test_consistency, isolation_T,
     isolation_ok, theta_map, series_power, series_coef, series_limit, forms_W, forms_const, integ_W, integ_const,
     arm, mass_per_length, inv_ce, scale, axial_weight, length, reach, motion_W, motion_const, motion_weights,
+    motion_lagrange,
     state,
 ):  # fmt: skip
     """The fused sensor's update on arrays, written into `state` (`sensor_state_layout`); returns (status, ratio).
@@ -557,7 +569,8 @@ def sensor_step(
             strains, gravity_C0, tare, used, mode, saturation, fit_T, reconstruction, sizes, chi2_table,
             strain_noise, test_consistency, isolation_T, isolation_ok, theta_map, series_power, series_coef,
             series_limit, forms_W, forms_const, integ_W, integ_const, arm, mass_per_length, inv_ce, scale,
-            axial_weight, length, reach, motion_W, motion_const, motion_weights, contact_force, packed,
+            axial_weight, length, reach, motion_W, motion_const, motion_weights, motion_lagrange, contact_force,
+            packed,
         )  # fmt: skip
         if status == GENERAL:
             return status, ratio

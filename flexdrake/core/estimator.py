@@ -274,7 +274,12 @@ class LinkEstimator:
         self._no_tare = np.zeros(3 * self.num_stations)
         self._no_gravity = np.zeros(3)
         self._no_motion = np.zeros(0)
-        self._no_motion_constants = (np.zeros((M + M * M, 0)), np.zeros(0), np.zeros((self.num_stations, 0)))
+        self._no_motion_constants = (
+            np.zeros((M + M * M, 0)),
+            np.zeros(0),
+            np.zeros((self.num_stations, 0)),
+            np.zeros((0, 0)),
+        )
 
     @classmethod
     def from_config(
@@ -376,18 +381,30 @@ class LinkEstimator:
             self.link.length if self.order == "second" else np.inf,  # the farthest a valid tip may lie
         )
 
-    def _kernel_motion_constants(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _kernel_motion_constants(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The body-force quadrature for `_packed_kernel.estimate_one` (built on the first sample with a motion):
-        the position forms at its nodes, (M + M², 3 K) and (3 K,), and its weights (N_e, K), taken from the numpy
-        path's `_motion_quadrature`."""
+        the position forms at D + 1 Chebyshev points of [0, L], (M + M², 3 (D + 1)) and (3 (D + 1),), the numpy
+        path's weights (N_e, K) at its nodes (`_motion_quadrature`) and the Lagrange matrix (K, D + 1) from the
+        points to the nodes. The series' positions are polynomials of degree D = 2 max(sizes) + 1 in s, so the
+        interpolation is exact (to 1e-15 m on the paper link) and costs (D + 1)·3 form columns instead of 3 K."""
         if self._kernel_motion is None:
             pose, W = self._motion_quadrature()
-            forms = pose._forms
-            columns = (6 * np.arange(pose.s_eval.size)[:, None] + np.arange(3)[None, :]).ravel()  # [p] of [p; φ]
+            degree = 2 * max(self.fit.sizes) + 1
+            L = self.link.length
+            points = 0.5 * L * (1.0 - np.cos(np.pi * (np.arange(degree + 1) + 0.5) / (degree + 1)))
+            at_points = SeriesPose(self.fit, points, "first" if self.order == "first" else "second")
+            forms = at_points._forms
+            columns = (6 * np.arange(points.size)[:, None] + np.arange(3)[None, :]).ravel()  # [p] of [p; φ]
+            lagrange = np.ones((pose.s_eval.size, points.size))
+            for j in range(points.size):
+                for m in range(points.size):
+                    if m != j:
+                        lagrange[:, j] *= (pose.s_eval - points[m]) / (points[j] - points[m])
             self._kernel_motion = (
                 np.ascontiguousarray(forms._W[:, columns]),
                 np.ascontiguousarray(forms.const[columns]),
                 np.ascontiguousarray(W),
+                lagrange,
             )
         return self._kernel_motion
 
