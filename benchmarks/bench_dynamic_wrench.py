@@ -18,7 +18,8 @@ Cost: the plant (UR5e + the default link, Gauss N = 5, 1 ms "lagged" steps) unde
 InverseDynamicsController through a joint move, then the same with the station's fused sensing at the main job's
 settings (500 Hz, selfweight model, prior, 1 µε) with inertia none, imu and joints. Interleaved, `--repeats`
 times each, timed in 0.1 s slices, best per slice (as `bench_sensing.py`). The compensation's added cost is
-(T_inertia − T_none) / T_plant.
+(T_inertia − T_none) / T_plant, by the simulating thread's CPU time (the verdict: another process on the shared
+cores cannot inflate it) and by wall time (reported beside it).
 
     ./run python -m benchmarks.bench_dynamic_wrench [--cases rest,shipped,...] [--repeats 3] [--no-cost]
 
@@ -175,34 +176,43 @@ def _build_cost(inertia: str | None, link: FlexibleLinkParams, duration: float):
     return diagram, context, control_plant
 
 
-def _slices(built, duration: float) -> list[float]:
+def _slices(built, duration: float) -> tuple[np.ndarray, np.ndarray]:
+    """(wall times, this thread's CPU times) of the run's 0.1 s slices (s)."""
     diagram, context, _ = built
     simulator = Simulator(diagram, context.Clone())
     simulator.Initialize()
-    times = []
+    wall, cpu = [], []
     for k in range(1, math.ceil(duration / SLICE - 1e-9) + 1):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.thread_time()
         simulator.AdvanceTo(min(k * SLICE, duration))
-        times.append(time.perf_counter() - start)
-    return times
+        wall.append(time.perf_counter() - start)
+        cpu.append(time.thread_time() - start_cpu)
+    return np.array(wall), np.array(cpu)
 
 
 def cost(repeats: int, duration: float) -> dict:
+    """The compensation's cost, by two clocks over the same interleaved runs: wall time, and the simulating thread's
+    CPU time (`time.thread_time`), which another tenant of the shared cores cannot inflate (the simulation is
+    single-threaded). Best per slice over the repeats, summed; the verdict is the CPU time's, the wall time's is
+    reported beside it (`*_wall`)."""
     link = FlexibleLinkParams.paper_link()
     variants = {"plant": None, "none": "none", "imu": "imu", "joints": "joints"}
     built = {k: _build_cost(v, link, duration) for k, v in variants.items()}
-    best = {k: None for k in variants}
+    best = {clock: {k: None for k in variants} for clock in ("wall", "cpu")}
     for _ in range(repeats):  # interleaved
         for k in variants:
-            t = np.array(_slices(built[k], duration))
-            best[k] = t if best[k] is None else np.minimum(best[k], t)
+            for clock, t in zip(("wall", "cpu"), _slices(built[k], duration), strict=True):
+                best[clock][k] = t if best[clock][k] is None else np.minimum(best[clock][k], t)
     steps = round(duration / Scenario().plant_config.time_step)
-    per_step = {k: float(v.sum()) / steps for k, v in best.items()}
-    out = {f"{k}_us_per_step": 1e6 * v for k, v in per_step.items()}
-    for k in ("imu", "joints"):
-        out[f"{k}_added_fraction_of_plant_step"] = (per_step[k] - per_step["none"]) / per_step["plant"]
-        out[f"{k}_added_le_5pct"] = bool(out[f"{k}_added_fraction_of_plant_step"] <= COST_FRACTION)
-    out["sensing_none_fraction_of_plant_step"] = (per_step["none"] - per_step["plant"]) / per_step["plant"]
+    out = {}
+    for clock, suffix in (("cpu", ""), ("wall", "_wall")):
+        per_step = {k: float(v.sum()) / steps for k, v in best[clock].items()}
+        out.update({f"{k}_us_per_step{suffix}": 1e6 * v for k, v in per_step.items()})
+        for k in ("imu", "joints"):
+            added = (per_step[k] - per_step["none"]) / per_step["plant"]
+            out[f"{k}_added_fraction_of_plant_step{suffix}"] = added
+            out[f"{k}_added_le_5pct{suffix}"] = bool(added <= COST_FRACTION)
+        out[f"sensing_none_fraction_of_plant_step{suffix}"] = (per_step["none"] - per_step["plant"]) / per_step["plant"]
     return out
 
 
@@ -250,12 +260,13 @@ def main() -> None:
     )  # fmt: skip
     if "cost" in result:
         c = result["cost"]
-        print(
-            f"\ncost per 1 ms plant step: plant {c['plant_us_per_step']:.0f} µs; sensing (none) +"
-            f"{100 * c['sensing_none_fraction_of_plant_step']:.1f} %; compensation imu +"
-            f"{100 * c['imu_added_fraction_of_plant_step']:.1f} %, joints +"
-            f"{100 * c['joints_added_fraction_of_plant_step']:.1f} % of the plant step"
-        )
+        for suffix, clock in (("", "CPU time"), ("_wall", "wall time")):
+            print(
+                f"\ncost per 1 ms plant step ({clock}): plant {c['plant_us_per_step' + suffix]:.0f} µs; sensing "
+                f"(none) +{100 * c['sensing_none_fraction_of_plant_step' + suffix]:.1f} %; compensation imu +"
+                f"{100 * c['imu_added_fraction_of_plant_step' + suffix]:.1f} %, joints +"
+                f"{100 * c['joints_added_fraction_of_plant_step' + suffix]:.1f} % of the plant step"
+            )
     write_json("dynamic_wrench", result)
 
 
