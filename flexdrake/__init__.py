@@ -24,6 +24,8 @@ _LAZY: dict[str, str] = {
     "RodLoad": "flexdrake.core.rod",
     "RodSolution": "flexdrake.core.rod",
     "solve_rod": "flexdrake.core.rod",
+    "ImuReadout": "flexdrake.core.imu_readout",
+    "JointMotionReadout": "flexdrake.core.joint_motion",
     "models_dir": "flexdrake.core.resources",
     "shipped_file": "flexdrake.core.resources",
     # simulated link and arm
