@@ -34,6 +34,15 @@ instants). Invalid samples keep the last valid X_C0Cn and wrench (composed with 
 0, as the separate systems do. The clamp motion input (`config.inertia` "imu"/"joints") is read as it is at t_k,
 i.e. the sources' sample of the previous gauge instant (they are discrete systems): one sample older than the
 strains.
+
+The clamp's motion computed in the update (`imu=`, `joint_motion=`): instead of a `clamp_motion` source, the
+sensor reads the IMU's readings (`imu_readings`; in simulation the arm's [q; v] and v̇ from which it computes the
+ideal readings itself, `imu_from_kinematics`) or the arm's [q; v] (`arm_state`, the joints) at t_k and turns them
+into [a_C0, ω, α] in the same compiled call (`flexdrake.core.imu_readout`, `flexdrake.core.joint_motion`: the
+separate sources' equations, in simulation the IMU's noise too), so that the motion costs no system and no
+crossing of its own (measured in docs/architecture.md). By default the sample of t_k is compensated with the
+motion of t_(k−1), exactly as with the separate sources (`aligned` for the motion of t_k itself). The motion used
+and whether the contact gate held the sample are outputs (`clamp_motion_used`, `held_by_contact`).
 """
 
 from __future__ import annotations
