@@ -4,7 +4,7 @@
                        [--selfweight none|tare|model] [--tare-rows K]
                        [--axial-force-prior SIGMA_N|none] [--strain-noise SIGMA_EPS]
                        [--series-error-limit METRES|none] [--false-alarm-rate RATE|none] [--with-std]
-                       [--inertia none|imu] [--alpha-time-constant S]
+                       [--inertia none|imu] [--alpha-time-constant S] [--gyro-prefilter-time-constant S]
     flexdrake demo
 
 The defaults are `EstimatorConfig()`'s, flexdrake's one set of defaults (self-weight modelled from g_x, g_y, g_z;
@@ -80,19 +80,27 @@ exit status 2, and nothing written."""
 _DEFAULTS = EstimatorConfig()
 ALPHA_TIME_CONSTANT = 0.005
 """s: the low-pass on dω/dt, as the station's `ClampMotionFromImu`."""
+GYRO_PREFILTER_TIME_CONSTANT = 0.005
+"""s: the low-pass on ω before its difference, as the station's gyro pre-filter (α then sees a second-order
+filter: docs/math.md section 3.8)."""
 
 
 class _ImuMotion:
     """The clamp's motion [a_C0, ω, α] of each row from the log's IMU columns, streamed chunk by chunk.
 
     a_C0 is the accelerometer's specific force m = a − g with gravity 0 given to the estimator, so that the body
-    force q (g − a_C0) is −q m, exactly the estimator's g_C0 − (m + g_C0) of the station; α is the difference of ω
-    between consecutive rows over their t, low-passed (first order, time constant τ; gain 1 − exp(−Δt/τ) per row),
-    0 at the first row and after a row without a usable ω (the filter restarts)."""
+    force q (g − a_C0) is −q m, exactly the estimator's g_C0 − (m + g_C0) of the station. As in the station, ω is
+    first low-passed (time constant τ_p; gain 1 − exp(−Δt/τ_p) per row; the filter starts from the first usable
+    reading, where the station's starts from rest) and α is the difference of that ω between consecutive rows over
+    their t, low-passed (time constant τ; gain 1 − exp(−Δt/τ) per row), 0 at the first row and after a row without a
+    usable ω (both filters restart)."""
 
-    def __init__(self, path: str, time_constant: float) -> None:
+    def __init__(self, path: str, time_constant: float, prefilter_time_constant: float = 0.0) -> None:
         if not (np.isfinite(time_constant) and time_constant >= 0):
             raise GaugeLogError(f"--alpha-time-constant {time_constant!r}; expected a time >= 0 (s)")
+        if not (np.isfinite(prefilter_time_constant) and prefilter_time_constant >= 0):
+            raise GaugeLogError(f"--gyro-prefilter-time-constant {prefilter_time_constant!r}; expected a time >= 0 (s)")
+        self._tau_p = prefilter_time_constant
         self._path = path
         self._tau = time_constant
         self._previous: tuple[int, float, np.ndarray] | None = None  # (row, t, ω) of the last row with a usable ω
@@ -104,7 +112,6 @@ class _ImuMotion:
         t, m, omega, rows = chunk.t, chunk.specific_force, chunk.angular_velocity, chunk.row_numbers
         out = np.empty((t.size, 9))
         out[:, :3] = m
-        out[:, 3:6] = omega
         usable = np.all(np.isfinite(omega), axis=1)
         for k in range(t.size):
             if self._last is not None and not t[k] > self._last[1]:
@@ -115,15 +122,19 @@ class _ImuMotion:
             self._last = (int(rows[k]), float(t[k]))
             if not usable[k]:
                 self._previous = None
-                out[k, 6:] = np.nan
+                out[k, 3:] = np.nan
                 continue
             if self._previous is None:
                 self._alpha = np.zeros(3)
+                filtered = omega[k].copy()
             else:
                 dt = t[k] - self._previous[1]
+                pre = 1.0 if self._tau_p == 0 else -np.expm1(-dt / self._tau_p)
+                filtered = self._previous[2] + pre * (omega[k] - self._previous[2])
                 gain = 1.0 if self._tau == 0 else -np.expm1(-dt / self._tau)
-                self._alpha = self._alpha + gain * ((omega[k] - self._previous[2]) / dt - self._alpha)
-            self._previous = (int(rows[k]), float(t[k]), omega[k].copy())
+                self._alpha = self._alpha + gain * ((filtered - self._previous[2]) / dt - self._alpha)
+            self._previous = (int(rows[k]), float(t[k]), filtered)
+            out[k, 3:6] = filtered
             out[k, 6:] = self._alpha
         return out
 
@@ -216,6 +227,14 @@ def _parser() -> argparse.ArgumentParser:
         help=f"--inertia imu: time constant (s) of the first-order low-pass on the difference of ω that gives α "
         f"(default: {ALPHA_TIME_CONSTANT:g}; 0: the raw difference)",
     )
+    e.add_argument(
+        "--gyro-prefilter-time-constant",
+        type=float,
+        default=GYRO_PREFILTER_TIME_CONSTANT,
+        metavar="S",
+        help=f"--inertia imu: time constant (s) of the first-order low-pass on ω before its difference, as the "
+        f"station's (default: {GYRO_PREFILTER_TIME_CONSTANT:g}; 0: none)",
+    )
     e.add_argument("--with-std", action="store_true", help="add σ columns " + ", ".join(STD_COLUMNS) + " after valid")
     sub.add_parser("demo", help="the paper's two load cases against the exact rod: accuracy table")
     return p
@@ -263,7 +282,11 @@ def _estimate(args: argparse.Namespace) -> int:
     )
     config.validate("flexdrake estimate: option")
     estimator = LinkEstimator.from_config(link, config)
-    imu = _ImuMotion(args.strains, args.alpha_time_constant) if args.inertia == "imu" else None
+    imu = (
+        _ImuMotion(args.strains, args.alpha_time_constant, args.gyro_prefilter_time_constant)
+        if args.inertia == "imu"
+        else None
+    )
     chunks = read_gauge_log(
         args.strains,
         link.num_stations,

@@ -6,7 +6,10 @@ import numpy as np
 import pytest
 
 from flexdrake.core import paper
-from flexdrake.core.cli import main
+from flexdrake.core.cli import ALPHA_TIME_CONSTANT, GYRO_PREFILTER_TIME_CONSTANT, main
+from flexdrake.core.estimator import LinkEstimator
+from flexdrake.core.estimator_config import EstimatorConfig
+from flexdrake.core.imu_readout import ImuReadout, imu_sample, lower_half_pwl
 from flexdrake.core.rod import RodLoad, solve_rod
 
 TIP = RodLoad(force=np.array([0.0, -8.0, 3.0]), moment=np.array([0.5, 0.0, -1.0]))
@@ -47,7 +50,8 @@ def test_the_imu_columns_remove_the_inertial_load(link, tmp_path):
     log, out = tmp_path / "log.csv", tmp_path / "out.csv"
     truth = _write_log(log, link)
     argv = ["estimate", LINK, str(log), "-o", str(out)]
-    assert main([*argv, "--inertia", "imu", "--alpha-time-constant", "0", "--axial-force-prior", "none"]) == 0
+    raw = ["--alpha-time-constant", "0", "--gyro-prefilter-time-constant", "0"]  # α the raw difference of ω
+    assert main([*argv, "--inertia", "imu", *raw, "--axial-force-prior", "none"]) == 0
     force, moment, valid = _read(out)
     assert valid.all()
     # From the second row on, the raw difference of ω over t is α exactly (ω is linear in t), so the estimate is the
@@ -110,6 +114,44 @@ def test_a_missing_gyroscope_reading_invalidates_its_row_and_restarts_alpha(link
     cells[-2] = ""  # file row 3 (the second data row): gyro_y empty
     lines[2] = ",".join(cells)
     log.write_text("\n".join(lines) + "\n")
-    assert main(["estimate", LINK, str(log), "-o", str(out), "--inertia", "imu", "--alpha-time-constant", "0"]) == 0
+    raw = ["--alpha-time-constant", "0", "--gyro-prefilter-time-constant", "0"]
+    assert main(["estimate", LINK, str(log), "-o", str(out), "--inertia", "imu", *raw]) == 0
     _, _, valid = _read(out)
     np.testing.assert_array_equal(valid, [1, 0, 1, 1])
+
+
+def test_the_default_filters_are_the_stations_imu_readout(link, tmp_path):
+    """With its defaults the CLI turns a log's IMU columns into the clamp's motion as the station's fused sensor
+    does (`core.imu_readout`: the gyro pre-filter, then the filtered difference, ideal readings, the motion of the
+    row itself): a log sampled at the station's 2 ms with ω = 0 at its first row (where both filters start alike)
+    gives the estimate of that motion, row by row."""
+    period, rows = 0.002, 12
+    g = paper.gravity_C0()
+    times = period * np.arange(rows)
+    omega = np.outer(np.sin(40.0 * times), [0.5, -1.2, 0.8]) + np.outer(times, ALPHA)  # ω(0) = 0, rad/s
+    header = ["t"] + [f"eps_{c}_{i}" for i in range(1, link.num_stations + 1) for c in ("alpha", "y", "z")]
+    header += ["acc_x", "acc_y", "acc_z", "gyro_x", "gyro_y", "gyro_z"]
+    strains = []
+    with open(tmp_path / "log.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(header)
+        for k, t in enumerate(times):
+            sol = solve_rod(link, TIP, gravity_C0=g, self_weight=True, clamp_motion=np.r_[A_C0, omega[k], ALPHA])
+            strains.append(sol.strains())
+            w.writerow([t, *sol.strains().ravel(), *(A_C0 - g), *omega[k]])
+    out = tmp_path / "out.csv"
+    assert main(["estimate", LINK, str(tmp_path / "log.csv"), "-o", str(out), "--inertia", "imu"]) == 0
+    force, moment, valid = _read(out)
+    assert valid.all()
+    readout = ImuReadout(sample_period=period, alpha_filter_time_constant=ALPHA_TIME_CONSTANT,
+                         gyro_prefilter_time_constant=GYRO_PREFILTER_TIME_CONSTANT, aligned=True)  # fmt: skip
+    state, motion = readout.initial_state(), np.empty((rows, 9))
+    knots, slopes = lower_half_pwl()
+    for k, t in enumerate(times):
+        imu_sample(np.r_[A_C0 - g, omega[k]], g, t, readout.kernel_params(), knots, slopes, state, motion[k])
+    estimator = LinkEstimator.from_config(link, EstimatorConfig(selfweight="model", inertia="imu"))
+    reference = estimator.estimate(np.array(strains), gravity_C0=g, clamp_motion=motion)
+    # The same equations, evaluated in another order (the CLI's per-row gains from Δt, the kernel's constants); the
+    # CSV keeps 17 significant digits.
+    np.testing.assert_allclose(force, reference.F_Cno_C0[:, 3:], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(moment, reference.F_Cno_C0[:, :3], rtol=0, atol=1e-9)
