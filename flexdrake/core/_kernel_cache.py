@@ -23,6 +23,7 @@ __all__ = ["KERNEL_MODULES", "configure", "kernel_cache_dir"]
 _PACKAGE = Path(__file__).resolve().parents[1]
 KERNEL_MODULES = (
     "core/_packed_kernel.py",
+    "core/_sample_state.py",
     "core/imu_readout.py",
     "core/joint_motion.py",
     "core/serial_chain.py",

@@ -402,6 +402,21 @@ def estimate_one(
     return OK, ratio, series_error, held
 
 
+@numba.njit(cache=True)
+def _clamp_motion_C0(w, o, X_WF, q, v, vdot, kinds, position_index, velocity_index, X_FC0, R_WC0, out) -> None:
+    """out (9,) ← [a_C0, ω, α] of the clamp frame {C0} (C0 at X_FC0's origin, fixed to the flange), in {C0}, at
+    (q, v, v̇), from the pose pass's joint axes w, origins o and X_WF (`serial_chain.motion_from_frames`)."""
+    moving = np.empty(12)  # [ω, α, v, a] in the world
+    p_FC0 = np.empty(3)
+    for r in range(3):
+        p_FC0[r] = X_FC0[r, 3]
+    motion_from_frames(w, o, X_WF, q, v, vdot, kinds, position_index, velocity_index, p_FC0, moving)
+    for r in range(3):
+        out[r] = R_WC0[0, r] * moving[9] + R_WC0[1, r] * moving[10] + R_WC0[2, r] * moving[11]
+        out[3 + r] = R_WC0[0, r] * moving[0] + R_WC0[1, r] * moving[1] + R_WC0[2, r] * moving[2]
+        out[6 + r] = R_WC0[0, r] * moving[3] + R_WC0[1, r] * moving[4] + R_WC0[2, r] * moving[5]
+
+
 GIVEN, ESTIMATE, GRAVITY_ONLY = 0, 1, 2
 """`sensor_step`'s `estimate` argument."""
 
@@ -524,36 +539,20 @@ def sensor_step(
         readings = imu_readings
         if v.shape[0] > 0:  # the ideal IMU at C0 from the arm's (q, v, v̇): what Drake's Accelerometer reads
             readings = np.empty(6)
-            moving = np.empty(12)
-            p_FC0 = np.empty(3)
-            for r in range(3):
-                p_FC0[r] = X_FC0[r, 3]
-            motion_from_frames(w, o, X_WF, q, v, vdot, kinds, position_index, velocity_index, p_FC0, moving)
-            for r in range(3):  # m = R_WC0ᵀ (a − g), ω in {C0}
-                readings[r] = (
-                    R_WC0[0, r] * (moving[9] - gravity_W[0])
-                    + R_WC0[1, r] * (moving[10] - gravity_W[1])
-                    + R_WC0[2, r] * (moving[11] - gravity_W[2])
-                )
-                readings[3 + r] = R_WC0[0, r] * moving[0] + R_WC0[1, r] * moving[1] + R_WC0[2, r] * moving[2]
+            _clamp_motion_C0(w, o, X_WF, q, v, vdot, kinds, position_index, velocity_index, X_FC0, R_WC0, used)
+            for r in range(3):  # m = a − g and ω, in {C0}
+                readings[r] = used[r] - gravity_C0[r]
+                readings[3 + r] = used[3 + r]
         imu_sample(readings, gravity_C0, time, imu_params, imu_knots, imu_slopes, state[o_imu:], used)
     elif joints_on:  # from the joints: v̇ the filtered difference of v, then the chain's motion of C0
         used = np.empty(9)
         accelerations = np.empty(v.shape[0])
-        held = filtered_joint_acceleration(v, time, joint_params, state[o_joints:], accelerations)
-        moving = np.empty(12)
-        p_FC0 = np.empty(3)
-        for r in range(3):
-            p_FC0[r] = X_FC0[r, 3]
-        motion_from_frames(w, o, X_WF, q, v, accelerations, kinds, position_index, velocity_index, p_FC0, moving)
-        for r in range(3):  # [a_C0, ω, α] in {C0}
-            used[r] = R_WC0[0, r] * moving[9] + R_WC0[1, r] * moving[10] + R_WC0[2, r] * moving[11]
-            used[3 + r] = R_WC0[0, r] * moving[0] + R_WC0[1, r] * moving[1] + R_WC0[2, r] * moving[2]
-            used[6 + r] = R_WC0[0, r] * moving[3] + R_WC0[1, r] * moving[4] + R_WC0[2, r] * moving[5]
+        held_motion = filtered_joint_acceleration(v, time, joint_params, state[o_joints:], accelerations)
+        _clamp_motion_C0(w, o, X_WF, q, v, accelerations, kinds, position_index, velocity_index, X_FC0, R_WC0, used)
         if joint_params[2] < 0.5:  # not aligned: this sample's motion is held, the previous one used
             for k in range(9):
-                previous = held[k]
-                held[k] = used[k]
+                previous = held_motion[k]
+                held_motion[k] = used[k]
                 used[k] = previous
     else:
         used = motion

@@ -478,6 +478,14 @@ class LinkEstimator:
                 compensated estimate says its tip is held by a contact (`held_by_contact`, transverse force above
                 `inertia_contact_force`) is estimated again without the motion (`LinkEstimate.held_by_contact`).
         """
+        return self._estimate(
+            strains, mask, gravity_C0, tare_strains, with_covariance, clamp_motion, self.inertia_contact_force
+        )
+
+    def _estimate(
+        self, strains, mask, gravity_C0, tare_strains, with_covariance, clamp_motion, gate: float | None
+    ) -> LinkEstimate:
+        """`estimate` with the contact gate's threshold `gate` (N; None: off) given."""
         eps, _ = self._as_batch(strains)
         eps = self._drop_over_range(eps)
         T = eps.shape[0]
@@ -488,10 +496,6 @@ class LinkEstimator:
         if tare is not None and np.ndim(tare) == 3:
             tare = np.broadcast_to(np.asarray(tare, dtype=float), eps.shape)
         motion = self._check_motion(clamp_motion, T)
-        return self._gated_batch(eps, mask, g, tare, with_covariance, motion, self.inertia_contact_force)
-
-    def _gated_batch(self, eps, mask, g, tare, with_covariance, motion, gate: float | None) -> LinkEstimate:
-        """`_estimate_batch` and the contact gate with threshold `gate` (N; None: off), as `estimate` applies it."""
         est = self._estimate_batch(eps, mask, g, tare, with_covariance, motion)
         if motion is None:
             return est
@@ -637,12 +641,7 @@ class LinkEstimator:
         contact_force: float | None,
     ) -> tuple[np.ndarray | None, float, bool]:
         """`estimate_packed_with_gate` through the batch path (any case); strains (1, N_e, 3)."""
-        eps = self._drop_over_range(strains)
-        g = None if gravity_C0 is None else np.broadcast_to(np.asarray(gravity_C0, dtype=float), (1, 3))
-        tare = tare_strains
-        if tare is not None and np.ndim(tare) == 3:
-            tare = np.broadcast_to(np.asarray(tare, dtype=float), eps.shape)
-        est = self._gated_batch(eps, None, g, tare, False, clamp_motion, contact_force)
+        est = self._estimate(strains, None, gravity_C0, tare_strains, False, clamp_motion, contact_force)
         ratio = float(est.residual_ratio[0])
         held = bool(est.held_by_contact is not None and est.held_by_contact[0])
         if not est.valid[0]:

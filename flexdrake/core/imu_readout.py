@@ -38,6 +38,7 @@ import math
 import numba
 import numpy as np
 
+from flexdrake.core._sample_state import begin_sample
 from flexdrake.core.checks import is_finite_real
 
 __all__ = [
@@ -49,6 +50,7 @@ __all__ = [
     "lower_half_pwl",
     "mrg32k3a_start_states",
     "pwl_normal_stddev",
+    "reading_offset",
 ]
 
 # L'Ecuyer's MRG32k3a: x1,n = (A12 x1,n−2 + A13 x1,n−3) mod M1, x2,n = (A21 x2,n−1 + A23 x2,n−3) mod M2, output
@@ -63,10 +65,10 @@ PWL_Z = 6.0
 _STREAM = 0x1A0  # the IMU's seed-sequence key, so that its draws are independent of the gauges' for one seed
 
 _GEN, _FILT, _PREV, _ALPHA, _COUNT, _HELD, _TIME, _COPY = 0, 36, 39, 42, 45, 46, 55, 56
-_LIVE = _TIME  # the processing state proper: [0, 55)
+_LIVE = _TIME  # the processing state proper: [0, 55), then the time and the copy (`core._sample_state`)
 IMU_STATE_SIZE = _COPY + _LIVE
 """Size of the processing state in the sensor's state vector (module docstring)."""
-_P_SIGMA, _P_BIAS, _P_NOISE, _P_PREFILTER, _P_GAIN, _P_PERIOD, _P_ALIGNED, _P_SIZE = 0, 6, 12, 13, 14, 15, 16, 17
+_P_SIGMA, _P_OFFSET, _P_NOISE, _P_PREFILTER, _P_GAIN, _P_PERIOD, _P_ALIGNED, _P_SIZE = 0, 6, 12, 13, 14, 15, 16, 17
 
 
 def mrg32k3a_start_states(seed: int, streams: int) -> np.ndarray:
@@ -102,6 +104,15 @@ def lower_half_pwl() -> tuple[np.ndarray, np.ndarray]:
     v = np.array([0.5 * (1.0 + math.erf(x / math.sqrt(2.0))) for x in zeta])
     v[-1] = 0.5
     return v, np.diff(zeta / pwl_normal_stddev()) / np.diff(v)
+
+
+def reading_offset(noise_stddev, bias) -> np.ndarray:
+    """The constant part of each noisy reading, bias − σ c Σ s_i (6,): the inverse CDF's two halves are summed
+    without their constants (F's z_0 − Σ s_i v_i cancels between them), and the complement's clip limits, shifted
+    by c = 1/(m1 + 1), leave c Σ s_i (`flexdrake.sim.imu.ImuNoise` and `imu_sample` alike)."""
+    slopes = lower_half_pwl()[1]
+    c = 1.0 / (MRG32K3A_M1 + 1.0)
+    return np.asarray(bias, dtype=float) - np.asarray(noise_stddev, dtype=float) * (c * float(np.sum(slopes)))
 
 
 def _six(name: str, value: object) -> np.ndarray:
@@ -162,11 +173,12 @@ class ImuReadout:
         return bool(np.any(np.asarray(self.noise_stddev, dtype=float) > 0))
 
     def kernel_params(self) -> np.ndarray:
-        """`imu_sample`'s parameter vector: [σ (6), bias (6), noise on, pre-filter a, α gain γ, T, aligned]."""
+        """`imu_sample`'s parameter vector: [σ (6), the readings' constant offset (6), noise on, pre-filter a, α gain
+        γ, T, aligned]."""
         T = float(self.sample_period)
         params = np.zeros(_P_SIZE)
         params[_P_SIGMA : _P_SIGMA + 6] = self.noise_stddev
-        params[_P_BIAS : _P_BIAS + 6] = self.bias
+        params[_P_OFFSET : _P_OFFSET + 6] = reading_offset(self.noise_stddev, self.bias)
         params[_P_NOISE] = 1.0 if self.noisy else 0.0
         tau_p, tau_a = self.gyro_prefilter_time_constant, self.alpha_filter_time_constant
         params[_P_PREFILTER] = 0.0 if tau_p == 0 else math.exp(-T / tau_p)
@@ -237,26 +249,17 @@ def imu_sample(
     from the same start); params `ImuReadout.kernel_params()`; knots, slopes `lower_half_pwl()`; state
     (`IMU_STATE_SIZE`,), from `ImuReadout.initial_state()`.
     """
-    if time == state[_TIME]:
-        for k in range(_LIVE):
-            state[k] = state[_COPY + k]
-    else:
-        for k in range(_LIVE):
-            state[_COPY + k] = state[k]
-        state[_TIME] = time
+    begin_sample(state, _LIVE, time)
     m = np.empty(6)
     for k in range(6):
         m[k] = readings[k]
     if params[_P_NOISE] > 0.5:
         z = np.empty(6)
         _draw_and_advance(state[_GEN : _GEN + 36], knots, slopes, z)
-        offset = (1.0 / (MRG32K3A_M1 + 1.0)) * np.sum(slopes)
         for k in range(6):
-            sigma = params[_P_SIGMA + k]
-            m[k] = m[k] + sigma * z[k] + (params[_P_BIAS + k] - sigma * offset)
-    else:
-        for k in range(6):
-            m[k] += params[_P_BIAS + k]
+            m[k] += params[_P_SIGMA + k] * z[k]
+    for k in range(6):
+        m[k] += params[_P_OFFSET + k]
     a = params[_P_PREFILTER]
     gain = params[_P_GAIN]
     T = params[_P_PERIOD]

@@ -7,13 +7,14 @@ v̇_(k−1)), γ = 1 − exp(−T/τ); zero at the first sample). These are the 
 `flexdrake.systems.clamp_motion.ClampMotionFromJoints` (a separate Python system, one more crossing per sample);
 `JointMotionReadout` lets the fused sensor (`flexdrake.systems.link_sensor.FlexibleLinkSensor`) evaluate them in its
 own compiled update (`filtered_joint_acceleration` here, the kinematics `core.serial_chain.motion_from_frames`),
-tests/systems/test_link_sensor.py holding the two equal. The lag: about τ + T/2 on v̇ (stated, not hidden: a
+tests/station/test_simulated_imu.py holding the two equal. The lag: about τ + T/2 on v̇ (stated, not hidden: a
 faster filter passes more of the encoders' noise), and by default one sample more (`aligned`), as the separate
 system's reader sees it.
 
 The processing state (`joint_state_size(n_v)` numbers: the previous v, the filtered v̇, whether a sample was taken,
 the held motion, the last sample's time and a copy of all of these before that sample) lives in the sensor's state
-vector; the copy makes a repeated call at one instant process the sample again instead of advancing twice.
+vector (`core._sample_state`: a repeated call at one instant processes the sample again instead of advancing
+twice).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import math
 import numba
 import numpy as np
 
+from flexdrake.core._sample_state import begin_sample
 from flexdrake.core.checks import is_finite_real
 
 __all__ = ["JointMotionReadout", "filtered_joint_acceleration", "joint_state_size"]
@@ -43,7 +45,8 @@ class JointMotionReadout:
 
     Attributes:
         sample_period: T (s), the sensor's (the gauges') period.
-        filter_time_constant: τ (s) of the v̇ low-pass; 0 for the raw difference (`ClampMotionFromJoints`'s default).
+        filter_time_constant: τ (s) of the v̇ low-pass (`ClampMotionFromJoints`' default); 0 for the raw
+            difference.
         aligned: False: the sample at t_k is compensated with the motion of t_(k−1) (zeros at the first sample), as
             the separate `ClampMotionFromJoints`' reader sees it; True: with the motion of t_k.
     """
@@ -83,15 +86,7 @@ def filtered_joint_acceleration(v: np.ndarray, time: float, params: np.ndarray, 
     the last sample's `time` starts again from the state before it). Returns the processing state's held-motion
     slot (9,), a view, for the caller's `aligned` exchange."""
     n = v.shape[0]
-    live = 2 * n + 1 + 9
-    t_slot = live
-    if time == state[t_slot]:
-        for k in range(live):
-            state[k] = state[live + 1 + k]
-    else:
-        for k in range(live):
-            state[live + 1 + k] = state[k]
-        state[t_slot] = time
+    begin_sample(state, 2 * n + 1 + 9, time)
     gain, T = params[_P_GAIN], params[_P_PERIOD]
     started = state[2 * n] > 0.5
     for k in range(n):

@@ -28,7 +28,16 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["PRISMATIC", "REVOLUTE", "SerialChain", "flange_kinematics", "point_motion"]
+__all__ = [
+    "PRISMATIC",
+    "REVOLUTE",
+    "SerialChain",
+    "flange_kinematics",
+    "jacobian_from_frames",
+    "joint_frames",
+    "motion_from_frames",
+    "point_motion",
+]
 
 REVOLUTE, PRISMATIC = 0, 1
 """Joint kinds of `SerialChain.kinds`."""

@@ -77,6 +77,7 @@ from flexdrake.core.imu_readout import (
     lower_half_pwl,
     mrg32k3a_start_states,
     pwl_normal_stddev,
+    reading_offset,
 )
 
 __all__ = [
@@ -280,7 +281,7 @@ class ImuNoise(Diagram):
         signed = np.concatenate([slopes, -slopes])[np.newaxis, :]
         D = np.hstack([np.eye(6), np.kron(np.diag(self._sigma), signed)])
         # F's constant z_0 − Σ s_i v_i enters both halves and cancels; the complement's shifted limits leave c Σ s_i.
-        y0 = self._bias - self._sigma * (c * float(np.sum(slopes)))
+        y0 = reading_offset(self._sigma, self._bias)
         readings = builder.AddNamedSystem("readings", _stateless_affine(D, y0))  # y = u_true + bias + σ ⊙ Φ⁻¹(u)
         builder.Connect(inputs.get_output_port(), readings.get_input_port())
         outputs = builder.AddNamedSystem("outputs", Demultiplexer([3, 3]))

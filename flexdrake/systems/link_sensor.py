@@ -163,8 +163,8 @@ class _SensorUpdate(LeafSystem):
         constants = core._kernel_constants
         if constants is None:  # placeholders of the right types (never evaluated: `estimate` is False)
             constants = LinkEstimator.from_config(link, dc.replace(config, order="second"))._kernel_constants
-        moves = self._motion is not None or self._reads_imu or self._joints
-        quadrature = core._kernel_motion_constants() if moves else core._no_motion_constants
+        self._moves = self._motion is not None or self._reads_imu or self._joints
+        quadrature = core._kernel_motion_constants() if self._moves else core._no_motion_constants
         self._X_FC0 = np.ascontiguousarray(RigidTransform(X_FC0).GetAsMatrix34())
         self._gravity_W = np.array(control_plant.gravity_field().gravity_vector(), dtype=float)
         self._head = (chain is not None, self._X_WF, self._J_F, *chain_arrays, self._X_FC0, self._gravity_W)
@@ -176,7 +176,7 @@ class _SensorUpdate(LeafSystem):
         self._no_readings = np.zeros(6)
         self._no_velocity = np.zeros(0)
         gate = core.inertia_contact_force
-        self._contact_force = math.inf if gate is None or not moves else gate
+        self._contact_force = math.inf if gate is None or not self._moves else gate
         self._no_packed = np.zeros(24)
         self._tail = (tare, *constants, *quadrature)
 
@@ -206,8 +206,7 @@ class _SensorUpdate(LeafSystem):
         status, _ = self._call(q, strains, motion, readings, v, vdot, t, step, self._no_packed, False, 0.0, out)
         if status == _packed_kernel.GENERAL:  # the numpy path, then the same composition
             L = self.layout
-            moves = self._reads_imu or self._joints or self._motion is not None
-            used = out[L["clamp_motion"]].copy() if moves else None
+            used = out[L["clamp_motion"]].copy() if self._moves else None
             packed, ratio, held = self._core.estimate_packed_with_gate(
                 strains,
                 gravity_C0=out[L["gravity_C0"]].copy() if self._model else None,
@@ -321,8 +320,9 @@ class FlexibleLinkSensor(Diagram):
       at [6c, 6c + 6), rows [ω; v]); `clamp_motion_used` the [a_C0, ω, α] in {C0} (9) the last sample was
       compensated with (zeros with inertia "none"), `held_by_contact` 1 if the contact gate estimated it with
       gravity alone; `state` the whole state vector (`sensor_state_layout`, `state_layout`).
-    - `imu_readings` (with `imu`): the IMU's [m; ω] (6) at the update's instant; the motion of that instant is
-      used (no sample of delay, unlike a `clamp_motion` source sampled at the same instants).
+    - `imu_readings` (with `imu`): the IMU's [m; ω] (6) at the update's instant, turned into the motion in the
+      update; the estimate uses the previous sample's motion, as with a `clamp_motion` source sampled at the
+      same instants, unless the readout is `aligned`.
     """
 
     def __init__(
