@@ -26,6 +26,7 @@ _LAZY: dict[str, str] = {
     "solve_rod": "flexdrake.core.rod",
     "ImuReadout": "flexdrake.core.imu_readout",
     "JointMotionReadout": "flexdrake.core.joint_motion",
+    "GaugeBridges": "flexdrake.core.gauge_bridges",
     "models_dir": "flexdrake.core.resources",
     "shipped_file": "flexdrake.core.resources",
     # simulated link and arm

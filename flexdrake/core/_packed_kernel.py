@@ -28,6 +28,7 @@ import math
 import numba
 import numpy as np
 
+from flexdrake.core.gauge_bridges import bridge_reading
 from flexdrake.core.imu_readout import IMU_STATE_SIZE, imu_sample
 from flexdrake.core.joint_motion import filtered_joint_acceleration, joint_state_size
 from flexdrake.core.serial_chain import jacobian_from_frames, joint_frames, motion_from_frames
@@ -437,12 +438,15 @@ SENSOR_SLOTS = (
     ("held_by_contact", 1),
     ("imu", None),  # IMU_STATE_SIZE with an IMU readout, else 0
     ("joints", None),  # joint_state_size(n_v) with a joint-motion readout, else 0
+    ("gauge_readings", None),  # 3 N_e with the gauges' bridges in the update, else 0
+    ("gauge_strains_true", None),  # 3 N_e likewise
+    ("gauge_frozen", None),  # 3 N_e likewise
 )
 """The fused sensor's state vector, in order (`sensor_state_layout`)."""
 
 
 def sensor_state_layout(
-    num_velocities: int, num_stations: int, imu: bool = False, joints: bool = False
+    num_velocities: int, num_stations: int, imu: bool = False, joints: bool = False, gauges: bool = False
 ) -> dict[str, slice]:
     """{name: slice} of `sensor_step`'s state vector: `X_WCn` [p_WCno (3, m); R_WCn row-major (9)], `F_Cno_W` (6,
     [torque; force], on the link at Cno, world), `J_WCn` (6 n_v: the 6 × n_v Jacobian of the point Cn fixed to the
@@ -452,13 +456,19 @@ def sensor_state_layout(
     N_e, those of the held estimate); then `clamp_motion` (9: the [a_C0, ω, α] in {C0} this sample used, zeros
     without a motion), `held_by_contact` (1 if the contact gate estimated this sample with gravity alone) and
     `imu` (the IMU readout's processing state, `imu_readout.IMU_STATE_SIZE` if `imu`, else empty) and `joints`
-    (the joint-motion readout's, `joint_motion.joint_state_size` if `joints`). The held estimate is `X_C0Cn`'s
-    start to `strains`' end."""
+    (the joint-motion readout's, `joint_motion.joint_state_size` if `joints`); with `gauges` (the bridges applied
+    in the update) `gauge_readings` (3 N_e: the gauges' reading of the last sample, faults and NaN included) and
+    `gauge_strains_true` (3 N_e: the noise-free strains of that sample) and `gauge_frozen` (3 N_e: the stuck
+    channels' frozen readings, `gauge_bridges.bridge_reading`'s memory). The held estimate is `X_C0Cn`'s start to
+    `strains`' end."""
     sizes = {
         "J_WCn": 6 * num_velocities,
         "strains": 3 * num_stations,
         "imu": IMU_STATE_SIZE if imu else 0,
         "joints": joint_state_size(num_velocities) if joints else 0,
+        "gauge_readings": 3 * num_stations if gauges else 0,
+        "gauge_strains_true": 3 * num_stations if gauges else 0,
+        "gauge_frozen": 3 * num_stations if gauges else 0,
     }
     out, start = {}, 0
     for name, size in SENSOR_SLOTS:
@@ -470,9 +480,9 @@ def sensor_state_layout(
 
 @numba.njit(cache=True)
 def sensor_step(
-    q, strains, motion, use_chain, X_WF_given, J_F_given, fixed, kinds, axes, position_index, velocity_index,
+    q, strains_in, motion, use_chain, X_WF_given, J_F_given, fixed, kinds, axes, position_index, velocity_index,
     X_FC0, gravity_W, imu_on, imu_readings, v, vdot, time, imu_params, imu_knots, imu_slopes, joints_on,
-    joint_params, contact_force,
+    joint_params, contact_force, bridge_params, bridge_noise,
     estimate, given_packed, given_valid, given_ratio, tare,
     mode, saturation, fit_T, reconstruction, sizes, chi2_table, strain_noise, test_consistency, isolation_T,
     isolation_ok, theta_map, series_power, series_coef, series_limit, forms_W, forms_const, integ_W, integ_const,
@@ -482,6 +492,10 @@ def sensor_step(
 ):  # fmt: skip
     """The fused sensor's update on arrays, written into `state` (`sensor_state_layout`); returns (status, ratio).
 
+    0. With `bridge_params` not empty (`gauge_bridges.GaugeBridges.kernel_params`), `strains_in` are the true
+       strains of the sample: the gauges' reading of them (`gauge_bridges.bridge_reading`, with the sample's draws
+       `bridge_noise`) is written into the state's `gauge_readings` (the true strains into `gauge_strains_true`)
+       and estimated; else `strains_in` are the readings.
     1. The flange's pose X_WF and its origin's spatial Jacobian J_F at q: `flange_kinematics` on the chain (fixed,
        kinds, axes, position_index, velocity_index) if `use_chain`, else X_WF_given (3, 4) and J_F_given (6, n_v).
     2. X_WC0 = X_WF · X_FC0 (X_FC0 as [R | p] (3, 4)); gravity in {C0}, R_WC0ᵀ gravity_W. With `imu_on`, the
@@ -503,7 +517,7 @@ def sensor_step(
        `residual_ratio`.
     """
     nv = J_F_given.shape[1]
-    n3 = strains.shape[0]
+    n3 = strains_in.shape[0]
     o_F = 12
     o_J = 18
     o_valid = o_J + 6 * nv
@@ -515,6 +529,18 @@ def sensor_step(
     o_gated = o_motion + 9
     o_imu = o_gated + 1
     o_joints = o_imu + (IMU_STATE_SIZE if imu_on else 0)
+    o_readings = o_joints + (joint_state_size(nv) if joints_on else 0)
+    strains = np.empty(n3)
+    if bridge_params.shape[0] > 0:  # the gauges' bridges: the reading of the true strains of this sample
+        readings = state[o_readings : o_readings + n3]
+        frozen = state[o_readings + 2 * n3 : o_readings + 3 * n3]
+        bridge_reading(strains_in, bridge_noise, time, bridge_params, frozen, readings)
+        for j in range(n3):
+            strains[j] = readings[j]
+            state[o_readings + n3 + j] = strains_in[j]
+    else:
+        for j in range(n3):
+            strains[j] = strains_in[j]
     X_WF = np.empty((3, 4))
     J_F = np.empty((6, nv))
     n_joints = kinds.shape[0]

@@ -33,6 +33,7 @@ __all__ = ["JointMotionReadout", "filtered_joint_acceleration", "joint_state_siz
 _P_GAIN, _P_PERIOD, _P_ALIGNED, _P_SIZE = 0, 1, 2, 3
 
 
+@numba.njit(cache=True)
 def joint_state_size(num_velocities: int) -> int:
     """Size of the processing state for an arm with `num_velocities` velocities (module docstring)."""
     live = 2 * num_velocities + 1 + 9

@@ -29,7 +29,10 @@ sample (once, at initialisation: a `ZeroOrderHold` takes its first sample at the
 runs per step, `strains` is `strains_true` and `strains_now` is the read-out itself. With any non-ideality
 configured, a Python system applies the non-idealities: its `strains_now` output computes the reading of the
 current sample, and its periodic update stores that same value (one evaluation per sample when both happen at the
-sample instant: the output is cached).
+sample instant: the output is cached). The non-idealities themselves are `flexdrake.core.gauge_bridges`
+(`gauge_bridges` builds the model from a `GaugeNoiseConfig`), which the fused sensor also runs compiled inside its
+own update: the station's fused wiring builds the array `sampled_by_consumer` (the C++ read-out alone) and no
+Python system of the gauges runs at all.
 """
 
 # No `from __future__ import annotations`: yaml_load_typed reads the dataclass field types at run time.
@@ -44,15 +47,15 @@ from pydrake.systems.framework import Context, Diagram, DiagramBuilder, Discrete
 from pydrake.systems.primitives import MatrixGain
 
 from flexdrake.core.checks import is_finite_real, is_real
+from flexdrake.core.gauge_bridges import GaugeBridges
 from flexdrake.systems.primitives import InitializedZeroOrderHold
 
 if typing.TYPE_CHECKING:
     from flexdrake.sim.simulated_link import FlexibleLinkModel
 
-__all__ = ["ChannelFault", "ChannelSaturation", "Dropout", "GaugeNoiseConfig", "StrainGaugeArray"]
+__all__ = ["ChannelFault", "ChannelSaturation", "Dropout", "GaugeNoiseConfig", "StrainGaugeArray", "gauge_bridges"]
 
 _FloatOrList = list[float] | float  # list first: yaml_load_typed tries the union members in order
-_NOISE_BLOCK = 1024  # samples of white noise drawn at once (noise stays a pure function of (seed, k))
 
 
 @dc.dataclass
@@ -151,40 +154,10 @@ def _optional_positive(key: str, value: float | None) -> float:
     return float(value)
 
 
-@dc.dataclass(frozen=True, eq=False)
-class _BridgeConfig:
-    """A validated `GaugeNoiseConfig`, expanded per channel."""
-
-    seed: int
-    sigma: np.ndarray
-    noisy: bool
-    bias: np.ndarray
-    bridge: np.ndarray
-    quantum: float
-    limit: float
-    dead: list[ChannelFault]
-    stuck: list[ChannelFault]
-    saturated: list[ChannelSaturation]
-    dropouts: list[Dropout]
-
-    @property
-    def ideal(self) -> bool:
-        """No non-ideality at all: the reading is the true strain, exactly."""
-        return (
-            not self.noisy
-            and not np.any(self.bias)
-            and np.array_equal(self.bridge, np.eye(self.bridge.shape[0]))
-            and not self.quantum
-            and not self.limit
-            and not self.dead
-            and not self.stuck
-            and not self.saturated
-            and not self.dropouts
-        )
-
-
-def _bridge_config(noise: GaugeNoiseConfig, num_channels: int) -> _BridgeConfig:
-    """Validates `noise` (ValueError naming the field) and expands it per channel."""
+def gauge_bridges(noise: GaugeNoiseConfig, num_channels: int, sample_period: float) -> GaugeBridges:
+    """The bridges' model of `noise` for `num_channels` (3·N_e) channels sampled every `sample_period` (s): `noise`
+    validated (ValueError naming the field) and expanded per channel (`flexdrake.core.gauge_bridges.GaugeBridges`,
+    e.g. for `FlexibleLinkSensor(gauge_bridges=...)`)."""
     num_stations = num_channels // 3
     if isinstance(noise.seed, bool) or not isinstance(noise.seed, int) or noise.seed < 0:
         raise ValueError(f"GaugeNoiseConfig: seed={noise.seed!r} must be an integer >= 0")
@@ -240,18 +213,18 @@ def _bridge_config(noise: GaugeNoiseConfig, num_channels: int) -> _BridgeConfig:
             raise ValueError(
                 f"GaugeNoiseConfig: dropouts[{k}].end_time={end!r}; expected a finite time (s) > start_time={start!r}"
             )
-    return _BridgeConfig(
-        seed=noise.seed,
-        sigma=sigma,
-        noisy=bool(np.any(sigma)),
-        bias=bias,
+    return GaugeBridges(
+        sample_period=sample_period,
         bridge=gain[:, None] * bridge,
+        bias=bias,
+        sigma=sigma,
+        seed=noise.seed,
         quantum=quantum,
         limit=limit,
-        dead=noise.dead_channels,
-        stuck=noise.stuck_channels,
-        saturated=saturated,
-        dropouts=noise.dropouts,
+        stuck=[(f.channel, f.start_time) for f in noise.stuck_channels],
+        dead=[(f.channel, f.start_time) for f in noise.dead_channels],
+        saturated=[(f.channel, f.start_time, f.value) for f in saturated],
+        dropouts=[(w.start_time, w.end_time) for w in noise.dropouts],
     )
 
 
@@ -260,16 +233,14 @@ class _GaugeBridges(LeafSystem):
     ε = K_ε x of the plant state): `strains_now` is the reading of the current sample, computed when evaluated;
     the periodic update stores it (`strains`) with the noise-free input (`strains_true`)."""
 
-    def __init__(self, config: _BridgeConfig, num_channels: int, sample_period: float) -> None:
+    def __init__(self, bridges: GaugeBridges) -> None:
         super().__init__()
-        self._config = config
-        self._period = sample_period
-        self._num_channels = num_channels
-        self._noise_block_index: int | None = None
-        self._noise_block = np.zeros((0, num_channels))
+        self._bridges = bridges
+        num_channels = bridges.num_channels
         self._true_input = self.DeclareVectorInputPort("strains_true_now", num_channels)
         self._measured_index = self.DeclareDiscreteState(num_channels)
         self._true_index = self.DeclareDiscreteState(num_channels)
+        self._frozen_index = self.DeclareDiscreteState(num_channels)  # the stuck channels' frozen readings
         self.DeclareStateOutputPort("strains", self._measured_index)
         self.DeclareStateOutputPort("strains_true", self._true_index)
         self._now = self.DeclareVectorOutputPort(
@@ -279,59 +250,25 @@ class _GaugeBridges(LeafSystem):
             prerequisites_of_calc={
                 self._true_input.ticket(),
                 self.time_ticket(),
-                self.discrete_state_ticket(self._measured_index),
+                self.discrete_state_ticket(self._frozen_index),
             },
         )
         self.DeclareInitializationDiscreteUpdateEvent(self._sample)
-        self.DeclarePeriodicDiscreteUpdateEvent(sample_period, 0.0, self._sample)
+        self.DeclarePeriodicDiscreteUpdateEvent(bridges.sample_period, 0.0, self._sample)
 
-    def _white_noise(self, k: int) -> np.ndarray:
-        """Standard-normal draws of sample k, shape (3·N_e,), a pure function of (seed, k)."""
-        block, row = divmod(k, _NOISE_BLOCK)
-        if block != self._noise_block_index:
-            rng = np.random.default_rng([self._config.seed, block])
-            self._noise_block = rng.standard_normal((_NOISE_BLOCK, self._num_channels))
-            self._noise_block_index = block
-        return self._noise_block[row]
-
-    def _measure(self, true: np.ndarray, k: int) -> np.ndarray:
-        """The bridges' and acquisition's reading of the true strains `true` (3·N_e,) at sample k."""
-        c = self._config
-        eps = c.bridge @ true + c.bias
-        if c.noisy:
-            eps += c.sigma * self._white_noise(k)
-        if c.quantum:
-            eps = c.quantum * np.round(eps / c.quantum)
-        if c.limit:  # full scale: an over-range reading is exactly ±limit, which the estimator recognises
-            np.clip(eps, -c.limit, c.limit, out=eps)
-        return eps
+    def _reading(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
+        """The reading of the sample of the current time, and the stuck channels' frozen values after it."""
+        frozen = context.get_discrete_state(self._frozen_index).get_value()
+        return self._bridges.reading(self._true_input.Eval(context), context.get_time(), frozen)
 
     def _calc_now(self, context: Context, out) -> None:
-        """The reading of sample k = round(t / period) of the current input: the faults need only the time and
-        the last stored reading (a stuck channel repeats it)."""
-        t = context.get_time()
-        k = max(0, round(t / self._period))
-        c = self._config
-        measured = self._measure(self._true_input.Eval(context), k)
-        if c.stuck and k > 0:
-            previous = context.get_discrete_state(self._measured_index).get_value()
-            for fault in c.stuck:
-                if t >= fault.start_time:
-                    measured[fault.channel] = previous[fault.channel]
-        for fault in c.saturated:
-            if t >= fault.start_time:
-                measured[fault.channel] = fault.value
-        for fault in c.dead:
-            if t >= fault.start_time:
-                measured[fault.channel] = np.nan
-        for window in c.dropouts:
-            if window.start_time <= t < window.end_time:
-                measured[:] = np.nan
-        out.SetFromVector(measured)
+        out.SetFromVector(self._reading(context)[0])
 
     def _sample(self, context: Context, discrete_state: DiscreteValues) -> None:
         discrete_state.set_value(self._measured_index, self._now.Eval(context))
         discrete_state.set_value(self._true_index, self._true_input.Eval(context))
+        if self._bridges.has_stuck_channels:
+            discrete_state.set_value(self._frozen_index, self._reading(context)[1])
 
 
 class StrainGaugeArray(Diagram):
@@ -356,6 +293,12 @@ class StrainGaugeArray(Diagram):
     itself for ideal gauges): an update event at t_k that reads it gets the sample of t_k, the strains of the same
     plant state as its other inputs (module docstring); it is not held between samples.
 
+    With `sampled_by_consumer`, the array is the noise-free read-out alone, its one output `strains_true_now`
+    (ε = K_ε x now, C++): the sampling and the non-idealities are the consumer's, which reads it at the gauge
+    instants and applies `bridges` itself (the fused sensor: `FlexibleLinkSensor(gauge_bridges=...)`, whose
+    `gauge_readings` and `gauge_strains_true` are then what `strains` and `strains_true` would be). This is the
+    station's wiring of the fused sensor: the gauges then cost no system per sample of their own.
+
     A diagram (see the module docstring): with ideal gauges it runs no Python code per step.
     """
 
@@ -365,11 +308,14 @@ class StrainGaugeArray(Diagram):
         *,
         noise: GaugeNoiseConfig | None = None,
         sample_period: float = 1e-3,
+        sampled_by_consumer: bool = False,
     ) -> None:
         """Args:
         strain_readout: K_ε of shape (3·N_e, n_x) with ε = K_ε [q; v] (`FlexibleLinkModel.strain_readout`).
         noise: the non-idealities; none if None.
         sample_period: time between samples (s); 1 kHz by default.
+        sampled_by_consumer: the read-out alone (`strains_true_now`); the consumer samples it and applies
+            `bridges` (class docstring).
         """
         super().__init__()
         K = np.array(strain_readout, dtype=float)
@@ -382,12 +328,15 @@ class StrainGaugeArray(Diagram):
         self._K = K
         self._period = float(sample_period)
         self._noise = copy.deepcopy(noise)  # a private copy: never alias (or let the caller mutate) the config
-        config = _bridge_config(self._noise, num_channels)
+        bridges = gauge_bridges(self._noise, num_channels, self._period)
+        self._sampled_by_consumer = bool(sampled_by_consumer)
 
         builder = DiagramBuilder()
         readout = builder.AddNamedSystem("readout", MatrixGain(K))  # ε(t) = K_ε x(t), not sampled
         builder.ExportInput(readout.get_input_port(), "plant_state")
-        if config.ideal:
+        if self._sampled_by_consumer:
+            builder.ExportOutput(readout.get_output_port(), "strains_true_now")
+        elif bridges.ideal:
             # strains = strains_true = the read-out held from the last sample, all in C++ but for the
             # initialisation sample (see `InitializedZeroOrderHold`).
             held = builder.AddNamedSystem("held_strains", InitializedZeroOrderHold(self._period, num_channels))
@@ -396,10 +345,10 @@ class StrainGaugeArray(Diagram):
             builder.ExportOutput(held.get_output_port(), "strains_true")
             builder.ExportOutput(readout.get_output_port(), "strains_now")
         else:
-            bridges = builder.AddNamedSystem("bridges", _GaugeBridges(config, num_channels, self._period))
-            builder.Connect(readout.get_output_port(), bridges.get_input_port())
+            system = builder.AddNamedSystem("bridges", _GaugeBridges(bridges))
+            builder.Connect(readout.get_output_port(), system.get_input_port())
             for name in ("strains", "strains_true", "strains_now"):
-                builder.ExportOutput(bridges.GetOutputPort(name), name)
+                builder.ExportOutput(system.GetOutputPort(name), name)
         builder.BuildInto(self)
 
     @staticmethod
@@ -411,10 +360,16 @@ class StrainGaugeArray(Diagram):
         noise: GaugeNoiseConfig | None = None,
         sample_period: float = 1e-3,
         name: str | None = None,
+        sampled_by_consumer: bool = False,
     ) -> "StrainGaugeArray":
         """Adds the gauges of `link_model` (on the finalised `plant` in `builder`) and connects the plant state."""
         gauges = builder.AddSystem(
-            StrainGaugeArray(link_model.strain_readout(plant), noise=noise, sample_period=sample_period)
+            StrainGaugeArray(
+                link_model.strain_readout(plant),
+                noise=noise,
+                sample_period=sample_period,
+                sampled_by_consumer=sampled_by_consumer,
+            )
         )
         gauges.set_name(name if name is not None else f"{plant.GetModelInstanceName(link_model.model_instance)}_gauges")
         builder.Connect(plant.get_state_output_port(), gauges.get_input_port(0))
@@ -435,3 +390,13 @@ class StrainGaugeArray(Diagram):
     def sample_period(self) -> float:
         """Time between samples (s)."""
         return self._period
+
+    @property
+    def sampled_by_consumer(self) -> bool:
+        """True if the array is the read-out alone (`strains_true_now`) and its consumer samples it."""
+        return self._sampled_by_consumer
+
+    def bridges(self) -> GaugeBridges:
+        """The bridges' model of this array's non-idealities (a new instance: `flexdrake.core.gauge_bridges`),
+        for a consumer that applies them itself (`sampled_by_consumer`)."""
+        return gauge_bridges(self._noise, self.num_channels, self._period)

@@ -379,8 +379,8 @@ def MakeFlexibleArmStation(scenario: Scenario, meshcat: Meshcat | None = None, *
             for port in ("X_WCn_vector", "F_Cno_W_vector", "J_WCn_vector", "X_WC0_vector", "X_C0Cn_vector",
                          "F_Cno_Cn_vector", "F_Cno_C0_vector", "clamp_motion_used", "held_by_contact"):  # fmt: skip
                 builder.ExportOutput(sensing.sensing.sensor.GetOutputPort(port), f"flexdrake.{port}")
-        builder.ExportOutput(sensing.gauges.GetOutputPort("strains"), "gauges.strains")
-        builder.ExportOutput(sensing.gauges.GetOutputPort("strains_true"), "gauges.strains_true")
+        builder.ExportOutput(sensing.strains, "gauges.strains")
+        builder.ExportOutput(sensing.strains_true, "gauges.strains_true")
     if sensing.rigid_baseline is not None:
         builder.ExportOutput(sensing.rigid_baseline.GetOutputPort("X_WCn"), "baseline.X_WCn")
         builder.ExportOutput(sensing.rigid_baseline.GetOutputPort("J_WCn"), "baseline.J_WCn")

@@ -8,6 +8,10 @@ arm-only control plant, and adds
                                         ──q──> RigidLinkBaseline ──X_WC0──> WristForceTorqueBaseline
                                                    plant reaction_forces ──────^
 
+With `fused=True` the gauges are their noise-free read-out alone (`StrainGaugeArray(sampled_by_consumer=True)`,
+C++) and the one `FlexibleLinkSensor` samples it with q and applies the gauges' non-idealities in its own update
+(its `gauge_readings` are then the gauge readings: `SimulatedFlexibleLinkSensing.strains` in either case).
+
 The estimators see the gauge readings and q only, as they would in a laboratory; the baselines are what a user
 without flexdrake would have (straight-link kinematics, a wrist force/torque sensor at {C0}).
 """
@@ -68,6 +72,13 @@ class SimulatedFlexibleLinkSensing:
     """Straight-link kinematics on the same q (with add_baselines=True, else None)."""
     wrist_baseline: WristForceTorqueBaseline | None
     """Wrist force/torque sensor at {C0} moved to the straight link's endpoint (with add_baselines=True)."""
+    strains: OutputPort | None = None
+    """The gauge readings as the hardware delivers them, held from each sample (3·N_e): the gauges' `strains`, or
+    with the fused sensor its `gauge_readings` (it takes the readings itself: `gauges` is then the noise-free
+    read-out alone). None with add_flexdrake=False."""
+    strains_true: OutputPort | None = None
+    """The same samples without non-idealities (the gauges' `strains_true`, or the fused sensor's
+    `gauge_strains_true`); None with add_flexdrake=False."""
 
 
 def _check_position_order(plant: MultibodyPlant, arm: ModelInstanceIndex, control_plant: MultibodyPlant) -> None:
@@ -198,7 +209,12 @@ def _add_flexdrake(
 ) -> tuple[StrainGaugeArray, FlexibleLinkSensing]:
     """The gauges, the clamp-motion source and flexdrake's sensing, wired (`AddSimulatedFlexibleLinkSensing`)."""
     gauge_array = StrainGaugeArray.AddToBuilder(
-        builder=builder, plant=plant, link_model=link_model, noise=gauges, sample_period=estimator.sample_period
+        builder=builder,
+        plant=plant,
+        link_model=link_model,
+        noise=gauges,
+        sample_period=estimator.sample_period,
+        sampled_by_consumer=fused,  # the fused sensor samples the read-out and applies the bridges itself
     )
     readout = motion = joint_motion = None
     if fused and estimator.inertia == "joints":  # the fused sensor differentiates the joints itself
@@ -223,7 +239,7 @@ def _add_flexdrake(
         flange_frame=control_flange,
         X_FC0=X_FC0,
         # The fused sensor reads the gauges at its own (the gauges') instants: strains and q of one plant state.
-        strains_port=gauge_array.GetOutputPort("strains_now" if fused else "strains"),
+        strains_port=gauge_array.GetOutputPort("strains_true_now" if fused else "strains"),
         arm_position_port=None if readout is not None or joint_motion is not None else split.get_output_port(0),
         config=estimator,
         saturation_limit=None if gauges is None else gauges.saturation_limit,
@@ -235,6 +251,7 @@ def _add_flexdrake(
         arm_state_port=None if readout is None and joint_motion is None else plant.get_state_output_port(arm),
         arm_acceleration_port=None if readout is None else plant.get_generalized_acceleration_output_port(arm),
         joint_motion=joint_motion,
+        gauge_bridges=gauge_array.bridges() if fused else None,
     )
     if isinstance(motion, ClampMotionFromImu):  # the IMU's a_C0 = m + g_C0 with the estimator's own gravity
         builder.Connect(sensing.gravity_C0_port(), motion.GetInputPort("gravity_C0"))
@@ -274,8 +291,9 @@ def AddSimulatedFlexibleLinkSensing(
         subtract_link_weight: the wrist baseline removes the straight link's static weight (an F/T sensor's tare
             for a known tool).
         shape_arc_lengths: arc lengths of the estimator's `shape_C0` (its default if None).
-        fused: flexdrake's sensing as one `FlexibleLinkSensor` fed by the gauges' `strains_now` (the strains and q
-            of the same instant, one Python update per sample) instead of the separate systems.
+        fused: flexdrake's sensing as one `FlexibleLinkSensor` instead of the separate systems: it samples the
+            gauges' noise-free read-out and q of the same instant and applies the gauges' non-idealities itself,
+            one Python update per sample (the readings: `strains` of the result).
         add_flexdrake: add the gauges and flexdrake's sensing (False: the baselines alone, e.g. for a baseline run
             that should not pay for flexdrake's chain).
         imu: the IMU's noise and bias (`flexdrake.sim.imu.ImuNoiseConfig`), read with `estimator.inertia` "imu";
@@ -312,12 +330,15 @@ def AddSimulatedFlexibleLinkSensing(
     )
     builder.Connect(plant.get_state_output_port(arm), split.get_input_port())
     control_flange = control_plant.GetFrameByName(flange_frame.name())
-    gauge_array = sensing = None
+    gauge_array = sensing = strains = strains_true = None
     if add_flexdrake:
         gauge_array, sensing = _add_flexdrake(
             builder, plant, control_plant, link_model, control_flange, X_FC0, arm, split, gauges, estimator,
             shape_arc_lengths, fused, prefix, imu=imu,
         )  # fmt: skip
+        readings = sensing.sensor if fused else gauge_array
+        strains = readings.GetOutputPort("gauge_readings" if fused else "strains")
+        strains_true = readings.GetOutputPort("gauge_strains_true" if fused else "strains_true")
     rigid = wrist = None
     if add_baselines:
         rigid = builder.AddNamedSystem(
@@ -335,5 +356,11 @@ def AddSimulatedFlexibleLinkSensing(
             name=f"{prefix}_wrist_ft",
         )
     return SimulatedFlexibleLinkSensing(
-        gauges=gauge_array, arm_position=split, sensing=sensing, rigid_baseline=rigid, wrist_baseline=wrist
+        gauges=gauge_array,
+        arm_position=split,
+        sensing=sensing,
+        rigid_baseline=rigid,
+        wrist_baseline=wrist,
+        strains=strains,
+        strains_true=strains_true,
     )

@@ -43,6 +43,13 @@ separate sources' equations, in simulation the IMU's noise too), so that the mot
 crossing of its own (measured in docs/architecture.md). By default the sample of t_k is compensated with the
 motion of t_(k−1), exactly as with the separate sources (`aligned` for the motion of t_k itself). The motion used
 and whether the contact gate held the sample are outputs (`clamp_motion_used`, `held_by_contact`).
+
+The gauges' non-idealities in the update (`gauge_bridges=`, the station's simulation): the `strains` input is then
+the noise-free read-out of the instant and the same compiled call takes the bridges' reading of it
+(`flexdrake.core.gauge_bridges`: gain and misalignment, bias, white noise, quantisation, full scale, stuck, dead and
+railed channels, dropouts; the same readings as the simulated gauges' own Python system, which then is not built)
+before estimating it; the readings and the true strains of the sample are outputs (`gauge_readings`,
+`gauge_strains_true`).
 """
 
 from __future__ import annotations
@@ -62,6 +69,7 @@ from pydrake.systems.primitives import Demultiplexer
 from flexdrake.core import _packed_kernel
 from flexdrake.core.estimator import LinkEstimator
 from flexdrake.core.estimator_config import EstimatorConfig
+from flexdrake.core.gauge_bridges import GaugeBridges
 from flexdrake.core.imu_readout import ImuReadout, lower_half_pwl
 from flexdrake.core.joint_motion import JointMotionReadout
 from flexdrake.core.params import FlexibleLinkParams
@@ -83,6 +91,8 @@ _VECTOR_PORTS = {  # output port name: the state vector's slot (`sensor_state_la
     "F_Cno_C0_vector": "F_Cno_C0",
     "clamp_motion_used": "clamp_motion",
     "held_by_contact": "held_by_contact",
+    "gauge_readings": "gauge_readings",  # with gauge_bridges
+    "gauge_strains_true": "gauge_strains_true",  # with gauge_bridges
 }
 
 
@@ -95,9 +105,9 @@ class _SensorUpdate(LeafSystem):
     """The sensor's one update per gauge sample and its state vector (`FlexibleLinkSensor`)."""
 
     def __init__(self, link, control_plant, flange_frame, X_FC0, config, offset, core, jit_kinematics, sources):
-        """`sources`: (imu, imu_from_kinematics, joint_motion), as `FlexibleLinkSensor` takes them."""
+        """`sources`: (imu, imu_from_kinematics, joint_motion, gauge_bridges), as `FlexibleLinkSensor` takes them."""
         super().__init__()
-        imu, imu_from_kinematics, joint_motion = sources
+        imu, imu_from_kinematics, joint_motion, bridges = sources
         self._core = core
         self._config = config
         self._plant = control_plant
@@ -106,7 +116,7 @@ class _SensorUpdate(LeafSystem):
         self._world = control_plant.world_frame()
         nv = control_plant.num_velocities()
         self.layout = _packed_kernel.sensor_state_layout(
-            nv, link.num_stations, imu=imu is not None, joints=joint_motion is not None
+            nv, link.num_stations, imu=imu is not None, joints=joint_motion is not None, gauges=bridges is not None
         )
         self._chain = serial_chain_from_plant(control_plant, flange_frame) if jit_kinematics else None
         if (imu_from_kinematics or joint_motion is not None) and self._chain is None:
@@ -173,6 +183,9 @@ class _SensorUpdate(LeafSystem):
         else:
             self._imu_args = (imu.kernel_params(), *lower_half_pwl())
         self._joint_params = np.zeros(0) if joint_motion is None else joint_motion.kernel_params()
+        self._bridges = bridges
+        self._bridge_params = np.zeros(0) if bridges is None else np.array(bridges.kernel_params)
+        self._no_noise = np.zeros(0)
         self._no_readings = np.zeros(6)
         self._no_velocity = np.zeros(0)
         gate = core.inertia_contact_force
@@ -202,27 +215,32 @@ class _SensorUpdate(LeafSystem):
         readings = self._no_readings if self._imu is None else self._imu.Eval(context)
         vdot = self._no_velocity if self._acceleration is None else self._acceleration.Eval(context)
         t = context.get_time()
+        noise = self._no_noise if self._bridges is None else self._bridges.noise_at(t)
         step = _packed_kernel.ESTIMATE if self._estimates else _packed_kernel.GRAVITY_ONLY
-        status, _ = self._call(q, strains, motion, readings, v, vdot, t, step, self._no_packed, False, 0.0, out)
+        args = (q, strains, motion, readings, v, vdot, t, noise)
+        status, _ = self._call(*args, step, self._no_packed, False, 0.0, out)
         if status == _packed_kernel.GENERAL:  # the numpy path, then the same composition
             L = self.layout
             used = out[L["clamp_motion"]].copy() if self._moves else None
             packed, ratio, held = self._core.estimate_packed_with_gate(
-                strains,
+                strains if self._bridges is None else out[L["gauge_readings"]].copy(),
                 gravity_C0=out[L["gravity_C0"]].copy() if self._model else None,
                 clamp_motion=used,
                 contact_force=None if math.isinf(self._contact_force) else self._contact_force,
             )
             valid = packed is not None
             given = packed if valid else self._no_packed
-            self._call(q, strains, motion, readings, v, vdot, t, _packed_kernel.GIVEN, given, valid, ratio, out)
+            self._call(*args, _packed_kernel.GIVEN, given, valid, ratio, out)  # the bridges' reading again, alike
             out[L["held_by_contact"]] = 1.0 if held else 0.0
 
-    def _call(self, q, strains, motion, readings, v, vdot, time, step, given, valid, ratio, out) -> tuple[int, float]:
+    def _call(
+        self, q, strains, motion, readings, v, vdot, time, noise, step, given, valid, ratio, out
+    ) -> tuple[int, float]:
         """`sensor_step` with this sensor's constants."""
         return _packed_kernel.sensor_step(
             q, strains, motion, *self._head, self._reads_imu, readings, v, vdot, time, *self._imu_args,
-            self._joints, self._joint_params, self._contact_force, step, given, valid, ratio, *self._tail, out,
+            self._joints, self._joint_params, self._contact_force, self._bridge_params, noise, step, given, valid,
+            ratio, *self._tail, out,
         )  # fmt: skip
 
 
@@ -297,6 +315,8 @@ class FlexibleLinkSensor(Diagram):
         - F_Cno_C0_vector
         - clamp_motion_used
         - held_by_contact
+        - gauge_readings (with gauge_bridges)
+        - gauge_strains_true (with gauge_bridges)
         - state
         - X_WC0
         - X_C0Cn
@@ -323,6 +343,11 @@ class FlexibleLinkSensor(Diagram):
     - `imu_readings` (with `imu`): the IMU's [m; ω] (6) at the update's instant, turned into the motion in the
       update; the estimate uses the previous sample's motion, as with a `clamp_motion` source sampled at the
       same instants, unless the readout is `aligned`.
+    - With `gauge_bridges`, `strains` are the noise-free strains of the instant (e.g. `StrainGaugeArray(
+      sampled_by_consumer=True).strains_true_now`) and the update takes the gauges' reading of them itself:
+      `gauge_readings` (3·N_e) the reading of the last sample, as the hardware would deliver it (faults and NaN
+      included: what `StrainGaugeArray.strains` holds), `gauge_strains_true` the noise-free strains of that sample
+      (`StrainGaugeArray.strains_true`).
     """
 
     def __init__(
@@ -341,6 +366,7 @@ class FlexibleLinkSensor(Diagram):
         imu: ImuReadout | None = None,
         imu_from_kinematics: bool = False,
         joint_motion: JointMotionReadout | None = None,
+        gauge_bridges: GaugeBridges | None = None,
     ) -> None:
         """Args:
         link: the link and its gauge stations.
@@ -367,6 +393,10 @@ class FlexibleLinkSensor(Diagram):
         joint_motion: with config.inertia "joints", the clamp's motion from the arm's joints in the same update:
             an `arm_state` input [q; v] instead of `arm_position` and `clamp_motion`, v̇ its filtered difference
             (`flexdrake.core.joint_motion`: `ClampMotionFromJoints`' equations). Needs the compiled kinematics.
+        gauge_bridges: in simulation, the gauges' non-idealities applied in the update (`flexdrake.core.
+            gauge_bridges`, e.g. `StrainGaugeArray.bridges()`): `strains` are then the true strains, sampled at
+            the gauge instants k · sample_period (`offset` 0), and the readings are outputs (class docstring), the
+            same readings as the gauges' own system takes, without its update and output per sample.
         """
         super().__init__()
         config = EstimatorConfig() if config is None else config
@@ -406,6 +436,17 @@ class FlexibleLinkSensor(Diagram):
                 f"FlexibleLinkSensor: imu_from_kinematics=True needs an imu readout and jit_kinematics=True (got "
                 f"imu={imu!r}, jit_kinematics={jit_kinematics!r})"
             )
+        if gauge_bridges is not None and (
+            not isinstance(gauge_bridges, GaugeBridges)
+            or gauge_bridges.num_channels != 3 * link.num_stations
+            or gauge_bridges.sample_period != config.sample_period
+            or offset != 0
+        ):
+            raise ValueError(
+                f"FlexibleLinkSensor: gauge_bridges={gauge_bridges!r}; expected GaugeBridges of 3·N_e = "
+                f"{3 * link.num_stations} channels with sample_period=config.sample_period={config.sample_period!r} "
+                f"and offset=0 (got {offset!r}): the gauges sample at k · sample_period"
+            )
         link.validate()
         self._link = link
         self._config = config
@@ -427,7 +468,7 @@ class FlexibleLinkSensor(Diagram):
                 offset,
                 self._core,
                 jit_kinematics,
-                (imu, imu_from_kinematics, joint_motion),
+                (imu, imu_from_kinematics, joint_motion, gauge_bridges),
             ),
         )
         self._update = update
@@ -451,7 +492,8 @@ class FlexibleLinkSensor(Diagram):
         for name in ("X_WCn", "F_Cno_W", "J_WCn"):
             builder.ExportOutput(typed.GetOutputPort(name), name)
         for port, slot in _VECTOR_PORTS.items():
-            builder.ExportOutput(split.get_output_port(names.index(slot)), port)
+            if slot in names:  # the gauges' readings only with gauge_bridges
+                builder.ExportOutput(split.get_output_port(names.index(slot)), port)
         builder.ExportOutput(update.GetOutputPort("state"), "state")
         for name in ("X_WC0", "X_C0Cn", "F_Cno_Cn", "F_Cno_C0", "shape_C0", "F_Cno_C0_std"):
             builder.ExportOutput(typed.GetOutputPort(name), name)

@@ -29,6 +29,7 @@ from pydrake.multibody.tree import Frame
 from pydrake.systems.framework import DiagramBuilder, OutputPort
 
 from flexdrake.core.estimator_config import EstimatorConfig
+from flexdrake.core.gauge_bridges import GaugeBridges
 from flexdrake.core.imu_readout import ImuReadout
 from flexdrake.core.joint_motion import JointMotionReadout
 from flexdrake.core.params import FlexibleLinkParams
@@ -131,6 +132,7 @@ def AddFlexibleLinkSensing(
     arm_state_port: OutputPort | None = None,
     arm_acceleration_port: OutputPort | None = None,
     joint_motion: JointMotionReadout | None = None,
+    gauge_bridges: GaugeBridges | None = None,
 ) -> FlexibleLinkSensing:
     """Adds `FlexibleLinkEstimator` and `FlexibleEndpoint` (and the gravity hold for "model") and connects them;
     or, with `fused`, one `FlexibleLinkSensor`.
@@ -165,6 +167,10 @@ def AddFlexibleLinkSensing(
         joint_motion: with `fused` and `config.inertia` "joints", instead of `clamp_motion_port`: the clamp's motion
             from the joints in the sensor's own update (`FlexibleLinkSensor`'s `joint_motion`), reading
             `arm_state_port` [q; v] instead of `arm_position_port`.
+        gauge_bridges: with `fused`, in simulation: `strains_port` carries the noise-free strains (e.g.
+            `StrainGaugeArray(sampled_by_consumer=True).strains_true_now`) and the sensor applies the gauges'
+            non-idealities in its own update (`FlexibleLinkSensor`'s `gauge_bridges`; the readings are its
+            `gauge_readings`).
 
     Raises:
         ValueError: if `flange_frame` is not a frame of the finalised `control_plant`, or the ports' sizes do not
@@ -207,6 +213,8 @@ def AddFlexibleLinkSensing(
             f"AddFlexibleLinkSensing: {imu_readings_port.get_name()!r} has size {imu_readings_port.size()}; expected "
             "the IMU's 6 readings [m; ω]"
         )
+    if gauge_bridges is not None and not fused:
+        raise ValueError("AddFlexibleLinkSensing: gauge_bridges needs fused=True (the bridges in the sensor's update)")
     if fused and config.dynamics != "static":
         raise ValueError(
             f"AddFlexibleLinkSensing: fused=True with config.dynamics={config.dynamics!r}; the fused sensor is the "
@@ -227,6 +235,7 @@ def AddFlexibleLinkSensing(
                 imu=imu_readout,
                 imu_from_kinematics=arm_acceleration_port is not None,
                 joint_motion=joint_motion,
+                gauge_bridges=gauge_bridges,
             ),
         )
         builder.Connect(strains_port, sensor.get_strains_input_port())

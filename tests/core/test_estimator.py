@@ -257,7 +257,12 @@ def test_too_few_stations_give_nan_and_invalid(link, paper_solutions):
     np.testing.assert_array_equal(e.valid, [True, False, True])
     for value in (e.p_C0Cno, e.R_C0Cn, e.F_Cno_Cn, e.F_Cno_C0):
         assert np.all(np.isnan(value[1])) and np.all(np.isfinite(value[[0, 2]]))
-    np.testing.assert_array_equal(e.F_Cno_C0[0], e.F_Cno_C0[2])  # neighbours are untouched
+    # The neighbours are untouched: each equals the estimate of its sample alone, to round-off (identical rows at
+    # other positions of a batch go through BLAS kernels with other vector tails, numpy >= 2.4: last bits differ;
+    # F_x, the poorly observed axis, carries ~1e-11 N of it).
+    alone = LinkEstimator(link, selfweight="none", axial_force_prior=None).estimate(eps[:1])
+    np.testing.assert_allclose(e.F_Cno_C0[[0, 2]], alone.F_Cno_C0[[0, 0]], rtol=1e-12, atol=1e-10)
+    np.testing.assert_allclose(e.p_C0Cno[[0, 2]], alone.p_C0Cno[[0, 0]], rtol=0, atol=1e-15)
 
 
 def test_batch_equals_single_and_chunks(link, rng):

@@ -7,22 +7,13 @@ estimates, sample by sample."""
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform
-from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
-from pydrake.systems.analysis import Simulator
-from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer, Multiplexer, TrajectorySource
-from pydrake.trajectories import PiecewisePolynomial
+from pydrake.systems.primitives import ConstantVectorSource, Multiplexer
 
 from flexdrake.core.estimator_config import EstimatorConfig
 from flexdrake.core.imu_readout import ImuReadout
 from flexdrake.core.joint_motion import JointMotionReadout
-from flexdrake.core.params import FlexibleLinkParams
 from flexdrake.sim.imu import ImuNoiseConfig, imu_readout
-from flexdrake.sim.models import UR5E_HOME_Q, AddUr5e
-from flexdrake.sim.simulated_link import AddFlexibleLink
-from flexdrake.sim.strain_gauges import GaugeNoiseConfig, StrainGaugeArray
-from flexdrake.station.scenario import Scenario
 from flexdrake.station.simulated_sensing import (
     ALPHA_FILTER_TIME_CONSTANT,
     GYRO_PREFILTER_TIME_CONSTANT,
@@ -31,57 +22,11 @@ from flexdrake.station.simulated_sensing import (
 )
 from flexdrake.systems.clamp_motion import ClampMotionFromJoints
 from flexdrake.systems.sensing import AddFlexibleLinkSensing
-from tests.sampling import sample_outputs
-
-PERIOD = 0.002
-
-
-def _moving_rig():
-    """The UR5e carrying the paper link through a fast joint move under Drake's C++ InverseDynamicsController, the
-    noisy gauges, the arm's [q; v] split; returns what the tests wire their sensors to."""
-    scenario = Scenario()
-    link = FlexibleLinkParams.paper_link()
-    builder = DiagramBuilder()
-    plant, _ = AddMultibodyPlant(scenario.plant_config, builder)
-    arm = AddUr5e(plant)
-    flange = plant.GetFrameByName("flange", arm)
-    X_FC0 = scenario.link.X_FC0.GetDeterministicValue()
-    model = AddFlexibleLink(plant, link, flange_frame=flange, X_FC0=X_FC0)
-    plant.Finalize()
-    control_plant = MultibodyPlant(0.0)
-    AddUr5e(control_plant)
-    control_plant.Finalize()
-    w = 12.0  # rad/s: the PID's triple pole
-    controller = builder.AddSystem(
-        InverseDynamicsController(control_plant, np.full(6, 3 * w**2), np.full(6, w**3), np.full(6, 3 * w), False)
-    )
-    q_end = UR5E_HOME_Q + np.array([0.8, -0.3, 0.4, 0.2, 0.5, 0.6])  # ~10 rad/s² peaks over 0.5 s
-    move = PiecewisePolynomial.CubicShapePreserving([0.0, 0.5], np.column_stack([UR5E_HOME_Q, q_end]), True)
-    reference = builder.AddSystem(TrajectorySource(move, output_derivative_order=1))
-    builder.Connect(plant.get_state_output_port(arm), controller.get_input_port_estimated_state())
-    builder.Connect(reference.get_output_port(), controller.get_input_port_desired_state())
-    builder.Connect(controller.get_output_port_control(), plant.get_actuation_input_port(arm))
-    gauges = StrainGaugeArray.AddToBuilder(
-        builder=builder, plant=plant, link_model=model, noise=GaugeNoiseConfig(white_noise_stddev=1e-6),
-        sample_period=PERIOD,
-    )  # fmt: skip
-    split = builder.AddSystem(Demultiplexer([6, 6]))
-    builder.Connect(plant.get_state_output_port(arm), split.get_input_port())
-    return builder, plant, arm, model, link, control_plant, X_FC0, gauges, split
-
-
-def _run(builder, plant, arm, sensors, duration=0.3):
-    """Simulates with a sampler on each sensor; returns {name: {port: (samples, size) array}}."""
-    ports = {"clamp_motion_used": 9, "F_Cno_W_vector": 6, "valid": 1}
-    samplers = sample_outputs(builder, sensors, ports, PERIOD)
-    simulator = Simulator(builder.Build())
-    plant.SetPositions(plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), arm, UR5E_HOME_Q)
-    simulator.AdvanceTo(duration)
-    return {name: {k: np.array(v) for k, v in sampler.samples.items()} for name, sampler in samplers.items()}
+from tests.station.moving_rig import PERIOD, moving_rig, run_rig
 
 
 def test_the_kinematic_imu_reads_what_drakes_accelerometer_and_gyroscope_read():
-    builder, plant, arm, model, link, control_plant, X_FC0, gauges, split = _moving_rig()
+    builder, plant, arm, model, link, control_plant, X_FC0, gauges, split = moving_rig()
     specific_force, angular_velocity = AddIdealImu(builder, plant, model)
     readings = builder.AddSystem(Multiplexer([3, 3]))
     builder.Connect(specific_force, readings.get_input_port(0))
@@ -103,7 +48,7 @@ def test_the_kinematic_imu_reads_what_drakes_accelerometer_and_gyroscope_read():
     drake = AddFlexibleLinkSensing(
         **common, name="drake", arm_position_port=split.get_output_port(0), imu_readings_port=readings.get_output_port()
     ).sensor
-    runs = _run(builder, plant, arm, {"kinematic": kinematic, "drake": drake})
+    runs = run_rig(builder, plant, arm, {"kinematic": kinematic, "drake": drake})
     ours, theirs = runs["kinematic"], runs["drake"]
     motion = ours["clamp_motion_used"]
     assert len(motion) == 150 and np.all(np.array(ours["valid"]) == 1.0)
@@ -118,7 +63,7 @@ def test_the_kinematic_imu_reads_what_drakes_accelerometer_and_gyroscope_read():
 def test_the_joint_motion_in_the_sensor_equals_clamp_motion_from_joints():
     """The fused sensor's own joint readout (v̇ the filtered difference of v, the compiled chain) against the same
     sensor fed by the separate Python `ClampMotionFromJoints` (Drake's Jacobian and bias acceleration)."""
-    builder, plant, arm, _, link, control_plant, X_FC0, gauges, split = _moving_rig()
+    builder, plant, arm, _, link, control_plant, X_FC0, gauges, split = moving_rig()
     config = EstimatorConfig(sample_period=PERIOD, inertia="joints")
     flange = control_plant.GetFrameByName("flange")
     common = dict(
@@ -143,7 +88,7 @@ def test_the_joint_motion_in_the_sensor_equals_clamp_motion_from_joints():
         **common, name="separate", arm_position_port=split.get_output_port(0),
         clamp_motion_port=source.GetOutputPort("clamp_motion"),
     )  # fmt: skip
-    runs = _run(builder, plant, arm, {"own": own.sensor, "separate": separate.sensor})
+    runs = run_rig(builder, plant, arm, {"own": own.sensor, "separate": separate.sensor})
     ours, theirs = runs["own"], runs["separate"]
     assert len(ours["valid"]) == 150 and np.all(ours["valid"] == 1.0)
     assert np.abs(ours["clamp_motion_used"][:, :3]).max() > 1.0  # the clamp really accelerates (m/s²)

@@ -63,9 +63,13 @@ class Scene:
         later evaluation overwrites in place)."""
         return copy.deepcopy(system.GetOutputPort(name).Eval(self.context(system)))
 
+    def strains(self) -> np.ndarray:
+        """The gauge readings (`SimulatedFlexibleLinkSensing.strains`: the gauges' own, or the fused sensor's)."""
+        return self.sim.strains.Eval(self.context(self.sim.strains.get_system())).copy()
+
 
 def build_static_scene(
-    *, selfweight: str = "model", noise: GaugeNoiseConfig | None = None, sim_time: float = SIM_TIME
+    *, selfweight: str = "model", noise: GaugeNoiseConfig | None = None, sim_time: float = SIM_TIME, fused=False
 ) -> Scene:
     """Arm + link + paper fixture + sensing (with both baselines), at rest in static equilibrium, simulated."""
     link = FlexibleLinkParams.paper_link()
@@ -88,6 +92,7 @@ def build_static_scene(
         estimator=EstimatorConfig(selfweight=selfweight, axial_force_prior=None),  # plain LS: truth to 0.05 N
         add_baselines=True,
         subtract_link_weight=True,
+        fused=fused,
     )
     simulator = Simulator(builder.Build())
     plant_context = plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
@@ -222,12 +227,13 @@ def test_selfweight_none_attributes_the_link_weight_to_the_endpoint() -> None:
     assert np.linalg.norm(scene.output(scene.sensing.endpoint, "X_WCn").translation() - X_true.translation()) < 5e-5
 
 
-def test_dead_gauges_refit_then_invalidate_and_hold() -> None:
+@pytest.mark.parametrize("fused", [False, True], ids=["separate", "fused"])
+def test_dead_gauges_refit_then_invalidate_and_hold(fused: bool) -> None:
     """One dead station: re-fit on three, still valid and accurate. Two dead: valid = 0 and the last valid estimate
-    is held (never NaN)."""
+    is held (never NaN). Alike with the gauges' faults applied in the fused sensor's update."""
     one_dead = GaugeNoiseConfig(dead_channels=[ChannelFault(channel=4, start_time=0.0)])
-    scene = build_static_scene(noise=one_dead, sim_time=0.002)
-    assert np.isnan(scene.output(scene.sim.gauges, "strains")[4])
+    scene = build_static_scene(noise=one_dead, sim_time=0.002, fused=fused)
+    assert np.isnan(scene.strains()[4]) and np.isfinite(np.delete(scene.strains(), 4)).all()
     assert scene.output(scene.sensing.estimator, "valid")[0] == 1.0
     error = np.linalg.norm(
         scene.output(scene.sensing.endpoint, "X_WCn").translation() - _true_X_WCn(scene).translation()
@@ -237,13 +243,13 @@ def test_dead_gauges_refit_then_invalidate_and_hold() -> None:
     two_dead = GaugeNoiseConfig(
         dead_channels=[ChannelFault(channel=1, start_time=0.0025), ChannelFault(channel=7, start_time=0.0025)]
     )
-    scene = build_static_scene(noise=two_dead, sim_time=0.002)
+    scene = build_static_scene(noise=two_dead, sim_time=0.002, fused=fused)
     X_before = scene.output(scene.sensing.endpoint, "X_WCn")
     F_before = _vector(scene.output(scene.sensing.endpoint, "F_Cno_W"))
     J_before = scene.output(scene.sensing.endpoint, "J_WCn")
     assert scene.output(scene.sensing.estimator, "valid")[0] == 1.0
     scene.simulator.AdvanceTo(0.006)
-    assert np.isnan(scene.output(scene.sim.gauges, "strains")[[1, 7]]).all()
+    assert np.isnan(scene.strains()[[1, 7]]).all()
     assert scene.output(scene.sensing.estimator, "valid")[0] == 0.0
     X_held = scene.output(scene.sensing.endpoint, "X_WCn")
     F_held = _vector(scene.output(scene.sensing.endpoint, "F_Cno_W"))
@@ -254,19 +260,20 @@ def test_dead_gauges_refit_then_invalidate_and_hold() -> None:
     np.testing.assert_allclose(J_held, J_before, atol=1e-12)  # the held deflection's Jacobian (the arm is locked)
 
 
-def test_over_range_readings_are_dropped_not_believed() -> None:
+@pytest.mark.parametrize("fused", [False, True], ids=["separate", "fused"])
+def test_over_range_readings_are_dropped_not_believed(fused: bool) -> None:
     """A saturated bridge reads exactly full scale: the estimator, told the gauges' full scale, drops that station
     like a dead one. (Taken at face value, a 200 µε full scale gave a 12.7 mm position error with valid = 1.)"""
     # Station 0's ε_z is −477 µε and every station's torsion −258 µε (printed by the scene's strains_true).
-    one_over = build_static_scene(noise=GaugeNoiseConfig(saturation_limit=4e-4), sim_time=0.002)
-    strains = one_over.output(one_over.sim.gauges, "strains")
+    one_over = build_static_scene(noise=GaugeNoiseConfig(saturation_limit=4e-4), sim_time=0.002, fused=fused)
+    strains = one_over.strains()
     assert np.sum(np.abs(strains) >= 4e-4) == 1 and strains[2] == -4e-4  # clipped at full scale, exactly
     assert one_over.output(one_over.sensing.estimator, "valid")[0] == 1.0  # re-fit on the other three stations
     error = np.linalg.norm(
         one_over.output(one_over.sensing.endpoint, "X_WCn").translation() - _true_X_WCn(one_over).translation()
     )
     assert error < 0.1e-3  # m: as with one dead station (test_dead_gauges_refit_then_invalidate_and_hold)
-    all_over = build_static_scene(noise=GaugeNoiseConfig(saturation_limit=2e-4), sim_time=0.002)
+    all_over = build_static_scene(noise=GaugeNoiseConfig(saturation_limit=2e-4), sim_time=0.002, fused=fused)
     assert all_over.output(all_over.sensing.estimator, "valid")[0] == 0.0  # every torsion channel clipped
     X = all_over.output(all_over.sensing.endpoint, "X_WCn")
     assert np.all(np.isfinite(X.GetAsMatrix4()))  # held (here: the undeformed link), flagged, never NaN

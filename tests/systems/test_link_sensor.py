@@ -12,6 +12,7 @@ from pydrake.systems.primitives import ConstantVectorSource, LinearSystem, Multi
 
 from flexdrake.core.estimator import LinkEstimator
 from flexdrake.core.estimator_config import EstimatorConfig
+from flexdrake.core.gauge_bridges import GaugeBridges
 from flexdrake.core.imu_readout import ImuReadout
 from flexdrake.core.paper_study import paper_load_solution
 from flexdrake.sim.imu import ImuNoise, ImuNoiseConfig, imu_readout
@@ -126,6 +127,16 @@ def test_the_sensor_refuses_bad_arguments(ur5e, link):
         )
     with pytest.raises(ValueError, match=r"config.order='third'"):
         FlexibleLinkSensor(link, ur5e, flange_frame=flange, X_FC0=X_FC0, config=EstimatorConfig(order="third"))
+    n3 = 3 * link.num_stations
+    ideal = dict(bridge=np.eye(n3), bias=np.zeros(n3), sigma=np.zeros(n3))
+    for bridges, offset in (
+        (GaugeBridges(sample_period=0.002, **ideal), 0.0),  # the gauges' period is not the sensor's
+        (GaugeBridges(sample_period=0.001, **ideal), 0.0005),
+    ):  # off the gauge instants
+        with pytest.raises(ValueError, match=r"^FlexibleLinkSensor: gauge_bridges=GaugeBridges\(num_channels=12, "
+                           r"sample_period=0.00[12].*expected GaugeBridges of 3·N_e = 12 channels with sample_period="
+                           r"config.sample_period=0.001 and offset=0 \(got 0.0(005)?\)"):  # fmt: skip
+            FlexibleLinkSensor(link, ur5e, flange_frame=flange, X_FC0=X_FC0, gauge_bridges=bridges, offset=offset)
 
 
 def test_a_dropout_flags_invalid_and_holds_and_a_same_instant_update_sees_the_new_estimate(ur5e, link):
