@@ -112,6 +112,7 @@ class GaugeBridges:
         self._dropouts = np.array(dropouts, dtype=float).reshape(-1, 2) if len(dropouts) else np.zeros((0, 2))
         if not np.all(np.isfinite(self._dropouts)) or np.any(self._dropouts[:, 1] <= self._dropouts[:, 0]):
             raise ValueError(f"GaugeBridges: dropouts={dropouts!r}; expected finite (start, end) with end > start")
+        self._noisy = bool(np.any(self._sigma))
         self._noise_block_index: int | None = None
         self._noise_block = np.zeros((0, n))
         self._params = self._kernel_params()
@@ -137,7 +138,7 @@ class GaugeBridges:
     @property
     def noisy(self) -> bool:
         """Some channel has white noise."""
-        return bool(np.any(self._sigma))
+        return self._noisy
 
     @property
     def has_stuck_channels(self) -> bool:
@@ -179,7 +180,12 @@ class GaugeBridges:
 
     def noise_at(self, time: float) -> np.ndarray:
         """`bridge_reading`'s `noise` argument for the sample taken at `time`: its draws, or empty if not noisy."""
-        return self.white_noise(self.sample_index(time)) if self.noisy else self._no_noise
+        if not self._noisy:  # (called once per sample in the fused sensor's update: kept lean)
+            return self._no_noise
+        block, row = divmod(max(0, round(time / self._period)), NOISE_BLOCK)
+        if block != self._noise_block_index:
+            return self.white_noise(block * NOISE_BLOCK + row)
+        return self._noise_block[row]
 
     def reading(self, true: np.ndarray, time: float, frozen: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(reading, frozen after this sample), both (3·N_e,): the reading of the true strains `true` (3·N_e,) for
@@ -187,7 +193,7 @@ class GaugeBridges:
         values before the first; `frozen` is not modified). The reference of `bridge_reading`."""
         k = self.sample_index(time)
         eps = self._bridge @ true + self._bias
-        if self.noisy:
+        if self._noisy:
             eps += self._sigma * self.white_noise(k)
         if self._quantum:
             eps = self._quantum * np.round(eps / self._quantum)

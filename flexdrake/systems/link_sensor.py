@@ -15,9 +15,10 @@ The outputs. The system is a Diagram: the state vector goes through a C++ `Demul
 (`X_WCn_vector`, `F_Cno_W_vector`, `J_WCn_vector`, `valid`, `residual_ratio`, `gravity_C0`, `X_WC0_vector`,
 `X_C0Cn_vector`, `F_Cno_Cn_vector`, `F_Cno_C0_vector`), so a controller or a logger reading them costs no Python.
 The Drake-typed outputs (`X_WCn` RigidTransform, `F_Cno_W` SpatialForce, `J_WCn` 6 × n_v ndarray, `X_WC0`,
-`X_C0Cn`, `F_Cno_Cn`, `F_Cno_C0`), for users and controllers that read Drake types, are built by a Python leaf from
-the state vector when evaluated (cached: once per sample at most); `shape_C0` and `F_Cno_C0_std` likewise (display
-and error bars). (Measured, docs/simulation.md section 3: one state vector and a Demultiplexer cost 9.7 µs per
+`X_C0Cn`, `F_Cno_Cn`, `F_Cno_C0`), for users and controllers that read Drake types, are output ports of the update's
+own leaf built from the state vector when evaluated (cached: once per sample at most; no leaf of their own, since
+every system in a diagram costs the simulator some work at every step); `shape_C0` and `F_Cno_C0_std` likewise
+(display and error bars). (Measured, docs/simulation.md section 3: one state vector and a Demultiplexer cost 9.7 µs per
 update against 17.3 µs for twelve state groups with a state output port each.)
 
 Timing (docs/simulation.md, "Update order at one instant"). The update is an *unrestricted* update at t_k = offset
@@ -104,8 +105,11 @@ def _pose(vector: np.ndarray) -> RigidTransform:
 class _SensorUpdate(LeafSystem):
     """The sensor's one update per gauge sample and its state vector (`FlexibleLinkSensor`)."""
 
-    def __init__(self, link, control_plant, flange_frame, X_FC0, config, offset, core, jit_kinematics, sources):
-        """`sources`: (imu, imu_from_kinematics, joint_motion, gauge_bridges), as `FlexibleLinkSensor` takes them."""
+    def __init__(
+        self, link, control_plant, flange_frame, X_FC0, config, offset, core, jit_kinematics, sources, shape_s
+    ):
+        """`sources`: (imu, imu_from_kinematics, joint_motion, gauge_bridges), as `FlexibleLinkSensor` takes them;
+        `shape_s`: the arc lengths of `shape_C0`."""
         super().__init__()
         imu, imu_from_kinematics, joint_motion, bridges = sources
         self._core = core
@@ -157,6 +161,16 @@ class _SensorUpdate(LeafSystem):
         self.DeclarePeriodicUnrestrictedUpdateEvent(config.sample_period, float(offset), self._update)
         self.DeclareInitializationUnrestrictedUpdateEvent(self._update)
         self.DeclareStateOutputPort("state", self._state)
+        # The Drake-typed outputs from the same state, on demand (no leaf of their own: a leaf costs every step).
+        _declare_drake_typed_outputs(
+            self,
+            lambda context: context.get_discrete_state(self._state).get_value(),
+            {self.discrete_state_ticket(self._state)},
+            self.layout,
+            nv,
+            core,
+            shape_s,
+        )
         # `sensor_step`'s arguments after (q, strains, motion) and before the state, in its order.
         chain = self._chain
         if chain is None:
@@ -244,47 +258,42 @@ class _SensorUpdate(LeafSystem):
         )  # fmt: skip
 
 
-class _DrakeTypedOutputs(LeafSystem):
-    """The Drake-typed outputs of `FlexibleLinkSensor`, built from its state vector when evaluated."""
+def _declare_drake_typed_outputs(
+    system: LeafSystem, read_state, on: set, layout: dict[str, slice], nv: int, core: LinkEstimator, shape_s: np.ndarray
+) -> None:
+    """Declares on `system` the Drake-typed outputs of `FlexibleLinkSensor`, built from its state vector (`read_state
+    (context)`, which depends on the tickets `on`) when evaluated."""
+    held = slice(layout["X_C0Cn"].start, layout["strains"].stop)
+    L = layout
 
-    def __init__(self, layout: dict[str, slice], nv: int, core: LinkEstimator, shape_s: np.ndarray) -> None:
-        super().__init__()
-        self._layout = layout
-        self._core = core
-        self._shape_s = shape_s
-        self._held = slice(layout["X_C0Cn"].start, layout["strains"].stop)
-        self._state = self.DeclareVectorInputPort("state", max(part.stop for part in layout.values()))
-        on = {self._state.ticket()}
-        L = layout
+    def declare(name, model, convert):
+        def calc(context: Context, out: AbstractValue) -> None:
+            out.set_value(convert(read_state(context)))
 
-        def declare(name, model, convert):
-            def calc(context: Context, out: AbstractValue) -> None:
-                out.set_value(convert(self._state.Eval(context)))
+        system.DeclareAbstractOutputPort(name, model, calc, prerequisites_of_calc=on)
 
-            self.DeclareAbstractOutputPort(name, model, calc, prerequisites_of_calc=on)
-
-        declare("X_WCn", lambda: Value(RigidTransform()), lambda x: _pose(x[L["X_WCn"]]))
-        declare("F_Cno_W", lambda: Value(SpatialForce.Zero()), lambda x: SpatialForce(x[L["F_Cno_W"]]))
-        declare(
-            "J_WCn",
-            lambda: AbstractValue.Make(np.zeros((6, nv))),
-            lambda x: np.ascontiguousarray(x[L["J_WCn"]].reshape(nv, 6).T),
-        )
-        declare("X_WC0", lambda: Value(RigidTransform()), lambda x: _pose(x[L["X_WC0"]]))
-        declare("X_C0Cn", lambda: Value(RigidTransform()), lambda x: _pose(x[L["X_C0Cn"]]))
-        declare("F_Cno_Cn", lambda: Value(SpatialForce.Zero()), lambda x: SpatialForce(x[L["F_Cno_Cn"]]))
-        declare("F_Cno_C0", lambda: Value(SpatialForce.Zero()), lambda x: SpatialForce(x[L["F_Cno_C0"]]))
-        declare(
-            "shape_C0",
-            lambda: AbstractValue.Make([RigidTransform()] * self._shape_s.size),
-            lambda x: shape_poses(self._core, x[self._held], self._shape_s),
-        )
-        self.DeclareVectorOutputPort(
-            "F_Cno_C0_std",
-            6,
-            lambda context, out: out.SetFromVector(wrench_std(self._core, self._state.Eval(context)[self._held])),
-            prerequisites_of_calc=on,
-        )
+    declare("X_WCn", lambda: Value(RigidTransform()), lambda x: _pose(x[L["X_WCn"]]))
+    declare("F_Cno_W", lambda: Value(SpatialForce.Zero()), lambda x: SpatialForce(x[L["F_Cno_W"]]))
+    declare(
+        "J_WCn",
+        lambda: AbstractValue.Make(np.zeros((6, nv))),
+        lambda x: np.ascontiguousarray(x[L["J_WCn"]].reshape(nv, 6).T),
+    )
+    declare("X_WC0", lambda: Value(RigidTransform()), lambda x: _pose(x[L["X_WC0"]]))
+    declare("X_C0Cn", lambda: Value(RigidTransform()), lambda x: _pose(x[L["X_C0Cn"]]))
+    declare("F_Cno_Cn", lambda: Value(SpatialForce.Zero()), lambda x: SpatialForce(x[L["F_Cno_Cn"]]))
+    declare("F_Cno_C0", lambda: Value(SpatialForce.Zero()), lambda x: SpatialForce(x[L["F_Cno_C0"]]))
+    declare(
+        "shape_C0",
+        lambda: AbstractValue.Make([RigidTransform()] * shape_s.size),
+        lambda x: shape_poses(core, x[held], shape_s),
+    )
+    system.DeclareVectorOutputPort(
+        "F_Cno_C0_std",
+        6,
+        lambda context, out: out.SetFromVector(wrench_std(core, read_state(context)[held])),
+        prerequisites_of_calc=on,
+    )
 
 
 class FlexibleLinkSensor(Diagram):
@@ -455,7 +464,6 @@ class FlexibleLinkSensor(Diagram):
         )
         self._shape_s = shape_arc_lengths_for(link, shape_arc_lengths, owner="FlexibleLinkSensor")
         self._core.shape(np.zeros((link.num_stations, 3)), self._shape_s)  # builds (and checks) the evaluator
-        nv = control_plant.num_velocities()
         builder = DiagramBuilder()
         update = builder.AddNamedSystem(
             "update",
@@ -469,6 +477,7 @@ class FlexibleLinkSensor(Diagram):
                 self._core,
                 jit_kinematics,
                 (imu, imu_from_kinematics, joint_motion, gauge_bridges),
+                self._shape_s,
             ),
         )
         self._update = update
@@ -477,9 +486,7 @@ class FlexibleLinkSensor(Diagram):
         split = builder.AddNamedSystem(
             "split", Demultiplexer([layout[name].stop - layout[name].start for name in names])
         )
-        typed = builder.AddNamedSystem("drake_typed", _DrakeTypedOutputs(layout, nv, self._core, self._shape_s))
         builder.Connect(update.GetOutputPort("state"), split.get_input_port())
-        builder.Connect(update.GetOutputPort("state"), typed.GetInputPort("state"))
         builder.ExportInput(update.GetInputPort("strains"), "strains")
         arm_port = "arm_state" if imu_from_kinematics or joint_motion is not None else "arm_position"
         builder.ExportInput(update.GetInputPort(arm_port), arm_port)
@@ -490,13 +497,13 @@ class FlexibleLinkSensor(Diagram):
         elif config.inertia != "none" and joint_motion is None:
             builder.ExportInput(update.GetInputPort("clamp_motion"), "clamp_motion")
         for name in ("X_WCn", "F_Cno_W", "J_WCn"):
-            builder.ExportOutput(typed.GetOutputPort(name), name)
+            builder.ExportOutput(update.GetOutputPort(name), name)
         for port, slot in _VECTOR_PORTS.items():
             if slot in names:  # the gauges' readings only with gauge_bridges
                 builder.ExportOutput(split.get_output_port(names.index(slot)), port)
         builder.ExportOutput(update.GetOutputPort("state"), "state")
         for name in ("X_WC0", "X_C0Cn", "F_Cno_Cn", "F_Cno_C0", "shape_C0", "F_Cno_C0_std"):
-            builder.ExportOutput(typed.GetOutputPort(name), name)
+            builder.ExportOutput(update.GetOutputPort(name), name)
         builder.BuildInto(self)
 
     # ------------------------------------------------------------------ properties
