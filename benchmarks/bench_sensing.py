@@ -14,8 +14,10 @@ cost is the sum over slices of the best time of that slice over the repeats (the
 every case, each slice from its least disturbed run: robust to other load on a shared machine).
 
 The fused rows are `FlexibleLinkSensor` (one Python update per gauge sample, one compiled call with the arm's
-kinematics jitted) fed by the gauges' `strains_now`, as the station wires it, read through the vector ports the
-reference controller reads (`X_WCn_vector`, `F_Cno_W_vector`, `J_WCn_vector`, `valid`: C++ slices of its state);
+kinematics jitted; the gauges' non-idealities applied in the same update, `gauge_bridges`) fed by the gauges'
+noise-free read-out (`StrainGaugeArray(sampled_by_consumer=True)`, C++), as the station wires it, read through the
+vector ports the reference controller reads (`X_WCn_vector`, `F_Cno_W_vector`, `J_WCn_vector`, `valid`: C++ slices
+of its state);
 "main job's settings" is 500 Hz, selfweight "model", the axial prior, 1 µε gauge noise.
 
 Reported: wall time per simulated step of each case, the increments, and the ratio (case − plant) / plant.

@@ -53,7 +53,7 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, JacobianWrtVariable
-from pydrake.systems.framework import Context, DiscreteStateIndex, DiscreteValues, LeafSystem
+from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 from flexdrake.core._packed_kernel import _rotation_from_vector
 from flexdrake.core.params import FlexibleLinkParams
@@ -190,9 +190,11 @@ def _control_step(
     use_chain, X_WF_given, J_F_given, fixed, kinds, axes, position_index, velocity_index,
     generalized_gravity, mass_diagonal,
     X_FC0, X_CnT, p_F_centroid, weight_W, p_C0Cn_straight, gains6, scalars, effort,
-    tau_out, I_m, I_f, q_hold, hold_active, last_selection, p_FT, deflection, filter_initialised,
+    tau_out, memory,
 ):  # fmt: skip
-    """One control step (the class docstring's law) on arrays, writing the state groups in place.
+    """One control step (the class docstring's law) on arrays, writing the state in place: `tau_out` (n,) and
+    `memory`, the other state groups concatenated in `STATE_GROUPS`' order (motion_integral, force_integral,
+    q_hold, hold_active, last_selection, p_FT, deflection, filter_initialised).
 
     X_WCn is [p (3); R row-major (9)] in world, other poses [R | p] (3, 4); F_W the wrench on the link [m; f] at
     Cno, world; J_in (6 n,) the endpoint Jacobian column-major if `has_J`; the flange's pose and its origin's
@@ -201,6 +203,10 @@ def _control_step(
     gains6 (5, 6): K_p, K_i, K_d, D, integral limits; scalars: [filter α, k_f, k_i force, period, hold k_p,
     hold k_d, joint damping rate, null-space damping]."""
     n = q.shape[0]
+    I_m, I_f = memory[0:6], memory[6:12]
+    q_hold, hold_active = memory[12 : 12 + n], memory[12 + n : 13 + n]
+    last_selection, p_FT = memory[13 + n : 19 + n], memory[19 + n : 22 + n]
+    deflection, filter_initialised = memory[22 + n : 28 + n], memory[28 + n : 29 + n]
     X_WF = np.empty((3, 4))
     J_F = np.empty((6, J_F_given.shape[1]))
     if use_chain:
@@ -399,8 +405,10 @@ class HybridPositionForceController(LeafSystem):
     ([p (3); R row-major (9)], `TaskScheduleSource`'s C++ output) for `X_WT_desired`.
     Output: `actuation` (n, N·m), saturated at the control plant's effort limits: the `tau` state group.
 
-    Discrete state, one Drake group per quantity (read them with `state_group`); wrench-like 6-vectors are in
-    Drake's [rotation; translation] order, in the axes of the desired task frame unless said otherwise:
+    Discrete state, one named group per quantity (read them with `state_group`; in the context `tau` is Drake's
+    group 0 and the others, concatenated in this order, group 1: one state access per update); wrench-like
+    6-vectors are in Drake's [rotation; translation] order, in the axes of the desired task frame unless said
+    otherwise:
 
     - `tau` (n, N·m): the torque of the last update, saturated; served as `actuation`.
     - `motion_integral` (6, [N·m; N]): the motion axes' clamped integral term K_i ∫e_X.
@@ -500,27 +508,17 @@ class HybridPositionForceController(LeafSystem):
         fc = self._gains.deflection_filter_hz
         self._filter_alpha = 1.0 if (fc == 0 or link is None) else 1.0 - np.exp(-2.0 * np.pi * fc * control_period)
         self._p_C0Cn_straight = np.array([0.0 if link is None else link.length, 0.0, 0.0])
-        # The discrete state groups (class docstring), all starting at zero.
+        # The discrete state groups (class docstring), all starting at zero: `tau` its own (served by C++ as
+        # `actuation`), the others one vector (`_control_step`'s `memory`: one state access per update).
         self._tau = self.DeclareDiscreteState(n)
-        self._motion_integral = self.DeclareDiscreteState(6)
-        self._force_integral = self.DeclareDiscreteState(6)
-        self._q_hold = self.DeclareDiscreteState(n)
-        self._hold_active = self.DeclareDiscreteState(1)
-        self._last_selection = self.DeclareDiscreteState(6)
-        self._p_FT = self.DeclareDiscreteState(3)
-        self._deflection = self.DeclareDiscreteState(6)
-        self._filter_initialised = self.DeclareDiscreteState(1)
-        self._groups = (
-            self._tau,
-            self._motion_integral,
-            self._force_integral,
-            self._q_hold,
-            self._hold_active,
-            self._last_selection,
-            self._p_FT,
-            self._deflection,
-            self._filter_initialised,
-        )  # `_control_step`'s order
+        sizes = {"motion_integral": 6, "force_integral": 6, "q_hold": n, "hold_active": 1, "last_selection": 6,
+                 "p_FT": 3, "deflection": 6, "filter_initialised": 1}  # fmt: skip
+        self._memory = self.DeclareDiscreteState(sum(sizes.values()))
+        self._slices, start = {}, 0
+        for name in self.STATE_GROUPS[1:]:
+            self._slices[name] = slice(start, start + sizes[name])
+            start += sizes[name]
+        self._X_WTd = np.zeros((3, 4), order="F")  # the target pose as [R | p], filled from its vector input
         self._world = control_plant.world_frame()
         # The flange's kinematics compiled, or Drake's (`_control_step`'s kinematics arguments).
         self._chain = serial_chain_from_plant(control_plant, flange_frame)
@@ -583,11 +581,15 @@ class HybridPositionForceController(LeafSystem):
             raise ValueError(
                 f"HybridPositionForceController: state group {name!r}; expected one of {self.STATE_GROUPS}"
             )
-        index: DiscreteStateIndex = getattr(self, f"_{name}")
         values = state.get_discrete_state() if isinstance(state, Context) else state
-        return values.value(index).copy()
+        if name == "tau":
+            return values.value(self._tau).copy()
+        return values.value(self._memory)[self._slices[name]].copy()
 
-    def _input_or(self, port, context: Context, default: np.ndarray) -> np.ndarray:
+    @staticmethod
+    def _eval_or(port, context: Context, default):
+        """`port`'s value, or `default` if it has none (unconnected and not fixed). (HasValue evaluates the port;
+        Eval then reads the cached value: an exception instead, for the unconnected case, costs ~50 µs.)"""
         return port.Eval(context) if port.HasValue(context) else default
 
     def _initialize(self, context: Context, discrete_state: DiscreteValues) -> None:
@@ -596,7 +598,7 @@ class HybridPositionForceController(LeafSystem):
         gravity) may still read their zeros here. The first periodic update starts the filter from the measured
         deflection instead."""
         self._update(context, discrete_state)
-        discrete_state.get_mutable_value(self._filter_initialised)[0] = 0.0
+        discrete_state.get_mutable_value(self._memory)[self._slices["filter_initialised"]] = 0.0
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         """One control step. `discrete_state` holds the current state on entry (LeafSystem initialises it from the
@@ -618,37 +620,38 @@ class HybridPositionForceController(LeafSystem):
         xd = discrete_state
         X_WCn, F_W, J, has_J = self._X_rest_vector, _ZERO6, self._no_J, False
         V_des, S, mass = _ZERO6, _ZERO6, self._no_mass
-        if valid:
-            if self._X_WCn_vector.HasValue(context):
-                X_WCn = self._X_WCn_vector.Eval(context)
-            else:
+        memory = xd.get_mutable_value(self._memory)
+        if valid:  # the vector inputs where connected (no Python upstream), else the Drake-typed ones
+            X_WCn = self._eval_or(self._X_WCn_vector, context, None)
+            if X_WCn is None:
                 X = self._X_WCn.Eval(context)
                 X_WCn = np.concatenate([X.translation(), X.rotation().matrix().ravel()])
-            if self._F_Cno_W_vector.HasValue(context):
-                F_W = self._F_Cno_W_vector.Eval(context)
-            else:
+            F_W = self._eval_or(self._F_Cno_W_vector, context, None)
+            if F_W is None:
                 F_W = self._F_Cno_W.Eval(context).get_coeffs()
-            if self._J_WCn_vector.HasValue(context):
-                J, has_J = self._J_WCn_vector.Eval(context), True
-            elif self._J_WCn.HasValue(context):
-                J, has_J = np.ravel(np.asarray(self._J_WCn.Eval(context), dtype=float), order="F"), True
-            V_des = self._input_or(self._V_WT_desired, context, _ZERO6)
-            S = self._input_or(self._selection, context, self._default_selection)
+            J = self._eval_or(self._J_WCn_vector, context, None)
+            if J is None:
+                J = self._eval_or(self._J_WCn, context, None)
+                J = self._no_J if J is None else np.ravel(np.asarray(J, dtype=float), order="F")
+            has_J = J is not self._no_J
+            V_des = self._eval_or(self._V_WT_desired, context, _ZERO6)
+            S = self._eval_or(self._selection, context, self._default_selection)
             if self._gains.joint_damping_rate:
                 mass = plant.CalcMassMatrix(pc).diagonal().copy()
             uses_targets = True
         else:
-            uses_targets = bool(np.any(xd.value(self._last_selection) > 0.5))  # the hold presses on
+            uses_targets = bool(np.any(memory[self._slices["last_selection"]] > 0.5))  # the hold presses on
         X_WTd, F_des = self._X_rest, _ZERO6
         if uses_targets:
-            if self._X_WT_desired_vector.HasValue(context):
-                X = self._X_WT_desired_vector.Eval(context)
-                X_WTd = np.column_stack([X[3:12].reshape(3, 3), X[:3]])  # [R | p], as GetAsMatrix34
-            else:
+            X = self._eval_or(self._X_WT_desired_vector, context, None)
+            if X is None:
                 X_WTd = self._X_WT_desired.Eval(context).GetAsMatrix34()
+            else:  # [R | p], as GetAsMatrix34 (column-major, as pydrake returns it: one compiled specialisation)
+                X_WTd = self._X_WTd
+                X_WTd[:, :3] = X[3:12].reshape(3, 3)
+                X_WTd[:, 3] = X[:3]
             F_des = self._F_desired_T.Eval(context)
         _control_step(
             state[:n], state[n:], valid, X_WCn, F_W, J, has_J, X_WTd, V_des, F_des, S,
-            *self._kinematics, gravity, mass, *self._constants,
-            *(xd.get_mutable_value(index) for index in self._groups),
+            *self._kinematics, gravity, mass, *self._constants, xd.get_mutable_value(self._tau), memory,
         )  # fmt: skip

@@ -247,12 +247,14 @@ class _TaskPose(LeafSystem):
 
     def __init__(self, orientations: list[_PhaseOrientation]) -> None:
         super().__init__()
-        # Per phase: R_k, and K, K² of its unit turn axis u_k's skew matrix: exp(ϑ u_k) = I + sin ϑ K + (1 − cos ϑ) K².
+        # Per phase: R_k, R_k K and R_k K², K the skew matrix of its unit turn axis u_k, flattened row-major:
+        # R_k exp(ϑ u_k) = R_k + sin ϑ R_k K + (1 − cos ϑ) R_k K² (Rodrigues), three 9-vectors per sample.
         self._turns = []
         for turn in orientations:
             u = np.asarray(turn.axis, dtype=float)
             K = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
-            self._turns.append((turn.R.matrix(), K, K @ K))
+            R_k = turn.R.matrix()
+            self._turns.append((R_k.ravel(), (R_k @ K).ravel(), (R_k @ K @ K).ravel()))
         self._input = self.DeclareVectorInputPort("schedule", _ROWS)
         self._cache = self.DeclareCacheEntry(
             "pose",
@@ -275,10 +277,11 @@ class _TaskPose(LeafSystem):
 
     def _calc_pose(self, context: Context, value: AbstractValue) -> None:
         y = self._input.Eval(context)
-        R_k, K, K2 = self._turns[round(y[18])]
+        R_k, R_kK, R_kK2 = self._turns[round(y[18])]
         angle = y[22]
-        R = R_k @ (np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * K2)
-        value.set_value(np.concatenate([y[19:22], R.ravel()]))
+        pose = value.get_mutable_value()  # [p; R row-major], written in place
+        pose[:3] = y[19:22]
+        pose[3:] = R_k + math.sin(angle) * R_kK + (1.0 - math.cos(angle)) * R_kK2
 
 
 def _pose_from_vector(vector: np.ndarray) -> RigidTransform:

@@ -33,6 +33,7 @@ __all__ = [
     "REVOLUTE",
     "SerialChain",
     "flange_kinematics",
+    "frame_pose_vector",
     "jacobian_from_frames",
     "joint_frames",
     "motion_from_frames",
@@ -122,6 +123,22 @@ def flange_kinematics(
     o = np.empty((n, 3))  # their frames' origins
     joint_frames(q, fixed, kinds, axes, position_index, w, o, X_WF)
     jacobian_from_frames(w, o, X_WF, kinds, velocity_index, J_F)
+
+
+@numba.njit(cache=True)
+def frame_pose_vector(
+    q: np.ndarray, fixed: np.ndarray, kinds: np.ndarray, axes: np.ndarray, position_index: np.ndarray, out: np.ndarray
+) -> None:
+    """out (12,) ← F's pose in the world at q as [p_WF (3); R_WF row-major (9)]: the pose pass alone."""
+    n = kinds.shape[0]
+    w = np.empty((n, 3))
+    o = np.empty((n, 3))
+    X = np.empty((3, 4))
+    joint_frames(q, fixed, kinds, axes, position_index, w, o, X)
+    for r in range(3):
+        out[r] = X[r, 3]
+        for c in range(3):
+            out[3 + 3 * r + c] = X[r, c]
 
 
 @numba.njit(cache=True)

@@ -14,6 +14,8 @@ from pydrake.multibody.plant import ContactResults, MultibodyPlant
 from pydrake.multibody.tree import Frame
 from pydrake.systems.framework import Context, LeafSystem, ValueProducer
 
+from flexdrake.core.serial_chain import SerialChain, frame_pose_vector
+
 __all__ = ["ContactForceSensor", "FramePoseTruth"]
 
 
@@ -25,19 +27,38 @@ class FramePoseTruth(LeafSystem):
         name: FramePoseTruth
         input_ports:
         - body_poses
+        - plant_state (with chain)
         output_ports:
         - X_WF
         - X_WF_vector
 
-    `X_WF_vector` is the same pose as [p_WF (3, m); R_WF row-major (9)], computed from the body pose with numpy (one
-    Python call per evaluation, no RigidTransform made: what the runs' loggers read).
+    `X_WF_vector` is the same pose as [p_WF (3, m); R_WF row-major (9)], what the runs' loggers read: computed from
+    the body pose with numpy (one Python call per evaluation, no RigidTransform made), or, given the world-to-frame
+    `chain` (`flexdrake.systems.serial_chain.serial_chain_from_plant`), from the plant's state [q; v] by the
+    compiled pose pass (`core.serial_chain.frame_pose_vector`: no list of every body's pose converted to Python,
+    the cost of the first; the same pose to round-off).
     """
 
-    def __init__(self, plant: MultibodyPlant, frame: Frame) -> None:
+    def __init__(self, plant: MultibodyPlant, frame: Frame, chain: SerialChain | None = None) -> None:
         super().__init__()
         self._body_index = int(frame.body().index())
         self._X_BF = frame.GetFixedPoseInBodyFrame()
         self._poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        if chain is not None:
+            if not isinstance(chain, SerialChain) or chain.num_positions != plant.num_positions():
+                got = getattr(chain, "num_positions", type(chain).__name__)
+                raise ValueError(
+                    f"FramePoseTruth: chain of {got} positions; expected the SerialChain of plant's path to the "
+                    f"frame ({plant.num_positions()} positions)"
+                )
+            state = self.DeclareVectorInputPort("plant_state", plant.num_multibody_states())
+            nq, arrays = plant.num_positions(), chain.arrays[:4]
+
+            def calc_compiled(context: Context, out) -> None:
+                pose = out.get_mutable_value()
+                frame_pose_vector(state.Eval(context)[:nq], *arrays, pose)
+
+            self.DeclareVectorOutputPort("X_WF_vector", 12, calc_compiled, prerequisites_of_calc={state.ticket()})
         self.DeclareAbstractOutputPort(
             "X_WF",
             lambda: Value(RigidTransform()),
@@ -52,7 +73,8 @@ class FramePoseTruth(LeafSystem):
             R_WB = X_WB[:, :3]
             out.SetFromVector(np.concatenate([X_WB[:, 3] + R_WB @ p_BF, (R_WB @ R_BF).ravel()]))
 
-        self.DeclareVectorOutputPort("X_WF_vector", 12, calc_vector, prerequisites_of_calc={self._poses.ticket()})
+        if chain is None:
+            self.DeclareVectorOutputPort("X_WF_vector", 12, calc_vector, prerequisites_of_calc={self._poses.ticket()})
 
 
 class ContactForceSensor(LeafSystem):

@@ -66,6 +66,7 @@ from flexdrake.sim.simulated_link import (
 from flexdrake.sim.truth import ContactForceSensor, FramePoseTruth
 from flexdrake.station.scenario import Scenario
 from flexdrake.station.simulated_sensing import AddSimulatedFlexibleLinkSensing, SimulatedFlexibleLinkSensing
+from flexdrake.systems.serial_chain import serial_chain_from_plant
 from flexdrake.systems.visualizer import (
     ContactPointVisualizer,
     EstimateVisualizer,
@@ -268,8 +269,11 @@ def BuildFlexibleArmStation(
         imu=dc.replace(scenario.imu, seed=scenario.random_seed),
     )
 
-    truth = builder.AddNamedSystem("truth_endpoint", FramePoseTruth(plant, link_model.endpoint_frame))
-    builder.Connect(plant.get_body_poses_output_port(), truth.get_input_port())
+    chain = serial_chain_from_plant(plant, link_model.endpoint_frame)  # the compiled truth pose for the logs
+    truth = builder.AddNamedSystem("truth_endpoint", FramePoseTruth(plant, link_model.endpoint_frame, chain=chain))
+    builder.Connect(plant.get_body_poses_output_port(), truth.GetInputPort("body_poses"))
+    if chain is not None:
+        builder.Connect(plant.get_state_output_port(), truth.GetInputPort("plant_state"))
     if link_model.probe_geometry is not None:
         contact = builder.AddNamedSystem("truth_contact", ContactForceSensor(plant, link_model.probe_geometry))
         builder.Connect(plant.get_contact_results_output_port(), contact.get_input_port())

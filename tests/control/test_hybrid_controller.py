@@ -365,7 +365,10 @@ def test_state_groups_are_named_and_actuation_is_the_torque_group(plant):
     context = c.CreateDefaultContext()
     sizes = {"tau": 6, "motion_integral": 6, "force_integral": 6, "q_hold": 6, "hold_active": 1}
     sizes |= {"last_selection": 6, "p_FT": 3, "deflection": 6, "filter_initialised": 1}
-    assert c.STATE_GROUPS == tuple(sizes) and context.num_discrete_state_groups() == len(sizes)
+    # Two Drake state groups: `tau` (served by C++ as `actuation`) and the others in one vector (one state access
+    # per update); `state_group` names each.
+    assert c.STATE_GROUPS == tuple(sizes) and context.num_discrete_state_groups() == 2
+    assert context.get_discrete_state(1).size() == sum(sizes.values()) - 6
     assert {name: c.state_group(context, name).size for name in c.STATE_GROUPS} == sizes
     X, _, _, _ = _kinematics(plant, Q0)
     _fix(c, context, plant, X_des=RigidTransform(X.rotation(), X.translation() + [0.0, 0.0, 0.003]))
