@@ -27,7 +27,7 @@ from pydrake.polynomial import Polynomial
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
-from pydrake.systems.primitives import Saturation, TrajectorySource, VectorLogSink
+from pydrake.systems.primitives import Saturation, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -35,6 +35,7 @@ from flexdrake.sim.simulated_link import SolveLinkStaticEquilibrium
 from flexdrake.station.flexible_arm_station import BuildFlexibleArmStation, MakeControlPlant, MakeFlexibleArmStation
 from flexdrake.station.hybrid_force_run import LOG_PERIOD
 from flexdrake.station.run_support import (
+    PortLogs,
     RecordingOverlay,
     collect_logs,
     log_vector_ports,
@@ -72,7 +73,7 @@ class JointSpaceRun:
     """The controller's model. Kept here on purpose: the controller does not keep it alive from Python."""
     trajectory: PiecewisePolynomial
     """Desired joint positions q_d(t) (rad)."""
-    loggers: dict[str, VectorLogSink]
+    loggers: PortLogs
     gains: dict[str, float]
     """The controller's kp (1/s²), kd (1/s), ki (1/s³)."""
 

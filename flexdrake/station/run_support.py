@@ -12,7 +12,8 @@
   the run's numbers and a `?t=` hook that opens the recording paused at a time (`recording.html?t=6.5`).
 - `simulate_with_progress`: advances a Simulator in chunks, printing progress and the real-time factor, and stops
   with a clear error if the state stops being finite (a diverging simulation).
-- `log_vector_ports`: VectorLogSinks on named output ports, collected into one dict of arrays for `.npz` logs.
+- `log_vector_ports`: named vector output ports logged by one VectorLogSink, collected into one dict of arrays for
+  `.npz` logs.
 - `run_record`, `write_summary`: summary.json with the scenario as run, the seed, the versions, the date, the
   cores and the wall time; results rounded to 4 significant digits.
 """
@@ -40,7 +41,7 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load
 from pydrake.geometry import Meshcat, MeshcatParams, Rgba
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, OutputPort
-from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
+from pydrake.systems.primitives import LogVectorOutput, Multiplexer, VectorLogSink
 
 from flexdrake.core.atomic_output import FOLDER_NAME_RULE, atomic_folder, folder_name_problem
 from flexdrake.station.scenario import Scenario
@@ -206,9 +207,28 @@ def simulate_with_progress(
     return duration / max(wall, 1e-9)
 
 
-def log_vector_ports(builder: DiagramBuilder, ports: dict[str, OutputPort], period: float) -> dict[str, VectorLogSink]:
-    """A VectorLogSink per named vector port, sampling every `period` s."""
-    return {name: LogVectorOutput(port, builder, publish_period=period) for name, port in ports.items()}
+@dc.dataclass(frozen=True, eq=False)
+class PortLogs:
+    """Named vector ports logged together (`log_vector_ports`): `sink`'s rows `layout[name]` are port `name`."""
+
+    sink: VectorLogSink
+    layout: dict[str, slice]
+
+
+def log_vector_ports(builder: DiagramBuilder, ports: dict[str, OutputPort], period: float) -> PortLogs:
+    """The named vector ports multiplexed into ONE VectorLogSink sampling every `period` s. (A sink per port costs
+    the simulator a system each at every step: measured, the main job's flexdrake run 9 % slower with thirteen.)"""
+    if not ports:
+        raise ValueError("log_vector_ports: no ports to log")
+    sizes = [port.size() for port in ports.values()]
+    mux = builder.AddSystem(Multiplexer(sizes))
+    mux.set_name(f"logged_ports@{id(mux):x}")
+    layout, start = {}, 0
+    for k, (name, port) in enumerate(ports.items()):
+        builder.Connect(port, mux.get_input_port(k))
+        layout[name] = slice(start, start + sizes[k])
+        start += sizes[k]
+    return PortLogs(LogVectorOutput(mux.get_output_port(), builder, publish_period=period), layout)
 
 
 def sampled_at_gauge_instants(builder: DiagramBuilder, port: OutputPort, period: float) -> OutputPort:
@@ -225,13 +245,13 @@ def sampled_at_gauge_instants(builder: DiagramBuilder, port: OutputPort, period:
     return hold.get_output_port()
 
 
-def collect_logs(loggers: dict[str, VectorLogSink], root_context) -> dict[str, np.ndarray]:
-    """{"t": times, name: (samples, size) data} from the loggers (all share one sampling period)."""
-    out: dict[str, np.ndarray] = {}
-    for name, sink in loggers.items():
-        log = sink.FindLog(root_context)
-        out.setdefault("t", log.sample_times())
-        out[name] = log.data().T
+def collect_logs(logs: PortLogs, root_context) -> dict[str, np.ndarray]:
+    """{"t": times, name: (samples, size) data} from `log_vector_ports`' sink."""
+    log = logs.sink.FindLog(root_context)
+    data = log.data()
+    out: dict[str, np.ndarray] = {"t": log.sample_times()}
+    for name, rows in logs.layout.items():
+        out[name] = np.ascontiguousarray(data[rows].T)
     return out
 
 
