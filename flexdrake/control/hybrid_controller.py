@@ -26,12 +26,15 @@ meanwhile. When `valid` returns, the task-space law resumes from the frozen inte
 
 The controller is a discrete system at `control_period`: each update computes the torque from the inputs and stores
 it in the `tau` state group; the `actuation` output is that group (zero-order hold, as on hardware, served by
-Drake's C++). An update crosses into Python once: it reads the inputs, takes gravity forces and (only when
-`joint_damping_rate` uses it) the mass matrix from the control plant, and runs the law above as one compiled (numba,
+Drake's C++). An update crosses into Python once: it reads the inputs and runs the law above as one compiled (numba,
 `cache=True`) kernel, `_control_step`, that writes the state groups in place. The flange's pose and spatial
 Jacobian are computed inside that kernel (`flexdrake.core.serial_chain`) when the control plant's path to the flange
 is a serial chain of revolute, prismatic and weld joints, else by Drake (`CalcPoseInWorld`,
-`CalcJacobianSpatialVelocity`); every point Jacobian it needs is the flange's shifted to that point. The estimates
+`CalcJacobianSpatialVelocity`); every point Jacobian it needs is the flange's shifted to that point. Gravity's
+generalized forces and (only when `joint_damping_rate` uses it) the mass matrix's diagonal come from the same pose
+pass when every moving body of the control plant moves with that chain (`core.serial_chain.
+gravity_and_mass_diagonal`, equal to Drake's to 1e-14), else from Drake (`CalcGravityGeneralizedForces`,
+`CalcMassMatrix`) before the kernel. The estimates
 are read from the vector inputs `X_WCn_vector`, `F_Cno_W_vector`, `J_WCn_vector` when they are connected (the fused
 sensor's C++ outputs: no Python on the sensor's side), else from the Drake-typed `X_WCn`, `F_Cno_W`, `J_WCn`.
 The first torque is computed at initialisation; the deflection low-pass starts at the first periodic update (see
@@ -57,8 +60,8 @@ from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 from flexdrake.core._packed_kernel import _rotation_from_vector
 from flexdrake.core.params import FlexibleLinkParams
-from flexdrake.core.serial_chain import flange_kinematics
-from flexdrake.systems.serial_chain import serial_chain_from_plant
+from flexdrake.core.serial_chain import gravity_and_mass_diagonal, jacobian_from_frames, joint_frames_with_children
+from flexdrake.systems.serial_chain import chain_inertia_from_plant, serial_chain_from_plant
 
 __all__ = ["HybridControllerGains", "HybridPositionForceController"]
 
@@ -188,7 +191,8 @@ def _in_frame(R: np.ndarray, x: np.ndarray, out: np.ndarray, transpose: bool) ->
 def _control_step(
     q, v, valid, X_WCn, F_W, J_in, has_J, X_WTd, V_des_W, F_des, S_in,
     use_chain, X_WF_given, J_F_given, fixed, kinds, axes, position_index, velocity_index,
-    generalized_gravity, mass_diagonal,
+    generalized_gravity, mass_diagonal, inertia_on, body_joint, body_mass, body_com, body_inertia, reflected,
+    gravity_vector,
     X_FC0, X_CnT, p_F_centroid, weight_W, p_C0Cn_straight, gains6, scalars, effort,
     tau_out, memory,
 ):  # fmt: skip
@@ -199,7 +203,10 @@ def _control_step(
     X_WCn is [p (3); R row-major (9)] in world, other poses [R | p] (3, 4); F_W the wrench on the link [m; f] at
     Cno, world; J_in (6 n,) the endpoint Jacobian column-major if `has_J`; the flange's pose and its origin's
     spatial Jacobian at q: `flange_kinematics` on the chain (fixed ... velocity_index) if `use_chain`, else
-    X_WF_given (3, 4) and J_F_given (6, n);
+    X_WF_given (3, 4) and J_F_given (6, n); the generalized gravity forces and the mass matrix's diagonal (read
+    only with a joint damping rate) from the same pose pass if `inertia_on` (`core.serial_chain.
+    gravity_and_mass_diagonal` with the `ChainInertia` arrays body_joint ... reflected and `gravity_vector`),
+    else `generalized_gravity` and `mass_diagonal` as given (Drake's);
     gains6 (5, 6): K_p, K_i, K_d, D, integral limits; scalars: [filter α, k_f, k_i force, period, hold k_p,
     hold k_d, joint damping rate, null-space damping]."""
     n = q.shape[0]
@@ -210,7 +217,19 @@ def _control_step(
     X_WF = np.empty((3, 4))
     J_F = np.empty((6, J_F_given.shape[1]))
     if use_chain:
-        flange_kinematics(q, fixed, kinds, axes, position_index, velocity_index, X_WF, J_F)
+        m = kinds.shape[0]
+        w, o = np.empty((m, 3)), np.empty((m, 3))
+        children = np.empty((m if inertia_on else 0, 3, 4))
+        joint_frames_with_children(q, fixed, kinds, axes, position_index, w, o, X_WF, children)
+        jacobian_from_frames(w, o, X_WF, kinds, velocity_index, J_F)
+        if inertia_on:
+            generalized_gravity = np.empty(J_F.shape[1])
+            wants_mass = scalars[6] > 0.0  # the joint damping rate: the only reader of the diagonal
+            mass_diagonal = np.empty(J_F.shape[1] if wants_mass else 0)
+            gravity_and_mass_diagonal(
+                children, w, o, kinds, velocity_index, body_joint, body_mass, body_com, body_inertia, reflected,
+                gravity_vector, generalized_gravity, mass_diagonal,
+            )  # fmt: skip
     else:
         X_WF[:, :] = X_WF_given
         J_F[:, :] = J_F_given
@@ -530,6 +549,16 @@ class HybridPositionForceController(LeafSystem):
         else:
             chain_arrays = self._chain.arrays
         self._kinematics = (self._chain is not None, self._X_WF, self._J_F, *chain_arrays)
+        # Gravity and the mass matrix's diagonal compiled from the same pose pass where the bodies allow (every body
+        # moving with the chain), else Drake's from Python (`_control_step`'s inertia arguments).
+        inertia = None if self._chain is None else chain_inertia_from_plant(control_plant, flange_frame)
+        self._compiled_inertia = inertia is not None
+        if inertia is None:
+            inertia_arrays = (np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros(0))
+        else:
+            inertia_arrays = inertia.arrays
+        self._inertia = (self._compiled_inertia, *inertia_arrays, np.asarray(self._gravity_W, dtype=float))
+        self._no_gravity = np.zeros(n)
         self._constants = (  # `_control_step`'s constant arguments
             np.ascontiguousarray(self._X_FC0.GetAsMatrix34()),
             np.ascontiguousarray(self._X_CnT.GetAsMatrix34()),
@@ -609,13 +638,15 @@ class HybridPositionForceController(LeafSystem):
         n = self._n
         state = self._arm_state.Eval(context)
         plant, pc = self._plant, self._plant_context
-        plant.SetPositions(pc, state[:n])
+        compiled = self._compiled_inertia  # gravity and the mass diagonal in `_control_step`: no Drake call here
+        if not compiled:
+            plant.SetPositions(pc, state[:n])
         if self._chain is None:
             self._X_WF[:] = self._flange.CalcPoseInWorld(pc).GetAsMatrix34()
             self._J_F[:] = plant.CalcJacobianSpatialVelocity(
                 pc, JacobianWrtVariable.kV, self._flange, _ZERO3, self._world, self._world
             )
-        gravity = plant.CalcGravityGeneralizedForces(pc)
+        gravity = self._no_gravity if compiled else plant.CalcGravityGeneralizedForces(pc)
         valid = self._valid.Eval(context)[0] > 0.5
         xd = discrete_state
         X_WCn, F_W, J, has_J = self._X_rest_vector, _ZERO6, self._no_J, False
@@ -636,7 +667,7 @@ class HybridPositionForceController(LeafSystem):
             has_J = J is not self._no_J
             V_des = self._eval_or(self._V_WT_desired, context, _ZERO6)
             S = self._eval_or(self._selection, context, self._default_selection)
-            if self._gains.joint_damping_rate:
+            if self._gains.joint_damping_rate and not compiled:
                 mass = plant.CalcMassMatrix(pc).diagonal().copy()
             uses_targets = True
         else:
@@ -653,5 +684,5 @@ class HybridPositionForceController(LeafSystem):
             F_des = self._F_desired_T.Eval(context)
         _control_step(
             state[:n], state[n:], valid, X_WCn, F_W, J, has_J, X_WTd, V_des, F_des, S,
-            *self._kinematics, gravity, mass, *self._constants, xd.get_mutable_value(self._tau), memory,
+            *self._kinematics, gravity, mass, *self._inertia, *self._constants, xd.get_mutable_value(self._tau), memory,
         )  # fmt: skip

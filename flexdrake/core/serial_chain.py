@@ -18,6 +18,13 @@ from a `MultibodyPlant`.
 
 `flange_kinematics` is the compiled kernel (`cache=True`); the hot paths (the fused sensor, the reference
 controller) call it from inside their own kernels.
+
+With the bodies' inertias along the chain (`ChainInertia`: each body's mass, centre of mass and rotational inertia
+in the child frame of the last moving joint it follows; `flexdrake.systems.serial_chain.chain_inertia_from_plant`),
+`gravity_and_mass_diagonal` gives, from the same pose pass, Drake's `CalcGravityGeneralizedForces` τ_g = Σ_b
+J_b,cmᵀ m_b g and the diagonal of `CalcMassMatrix`, M_cc = Σ_b [m_b |â_c × (p_b − o_c)|² + â_cᵀ I_b â_c] (revolute
+c) or Σ_b m_b (prismatic c), over the bodies b beyond joint c, plus the actuator's reflected inertia: the reference
+controller's whole step then runs compiled, without three Drake calls from Python per update.
 """
 
 from __future__ import annotations
@@ -31,11 +38,14 @@ import numpy as np
 __all__ = [
     "PRISMATIC",
     "REVOLUTE",
+    "ChainInertia",
     "SerialChain",
     "flange_kinematics",
     "frame_pose_vector",
+    "gravity_and_mass_diagonal",
     "jacobian_from_frames",
     "joint_frames",
+    "joint_frames_with_children",
     "motion_from_frames",
     "point_motion",
 ]
@@ -66,7 +76,25 @@ def joint_frames(
 ) -> None:
     """The pose pass: w (n, 3) ← the joints' axes in the world, o (n, 3) ← their frames' origins, X_WF (3, 4) ← F's
     pose [R | p], at q."""
+    joint_frames_with_children(q, fixed, kinds, axes, position_index, w, o, X_WF, np.empty((0, 3, 4)))
+
+
+@numba.njit(cache=True)
+def joint_frames_with_children(
+    q: np.ndarray,
+    fixed: np.ndarray,
+    kinds: np.ndarray,
+    axes: np.ndarray,
+    position_index: np.ndarray,
+    w: np.ndarray,
+    o: np.ndarray,
+    X_WF: np.ndarray,
+    children: np.ndarray,
+) -> None:
+    """`joint_frames`, and children (n, 3, 4) ← each moving joint's child frame pose X_WJi' [R | p] (the joint's
+    frame moved by q_i), unless `children` is empty."""
     n = kinds.shape[0]
+    keep = children.shape[0] > 0
     X = np.empty((3, 4))
     T = np.empty((3, 4))
     M = np.empty((3, 4))  # one buffer for every joint's motion (allocations dominate a loop this small)
@@ -95,6 +123,8 @@ def joint_frames(
             M[0, 0] = M[1, 1] = M[2, 2] = 1.0
             M[0, 3], M[1, 3], M[2, 3] = x * a0, x * a1, x * a2
         _compose_into(X, M, T)
+        if keep:
+            children[i, :, :] = T
         _compose_into(T, fixed[i + 1], X)
     for r in range(3):
         for c in range(4):
@@ -123,6 +153,65 @@ def flange_kinematics(
     o = np.empty((n, 3))  # their frames' origins
     joint_frames(q, fixed, kinds, axes, position_index, w, o, X_WF)
     jacobian_from_frames(w, o, X_WF, kinds, velocity_index, J_F)
+
+
+@numba.njit(cache=True)
+def gravity_and_mass_diagonal(
+    children: np.ndarray,
+    w: np.ndarray,
+    o: np.ndarray,
+    kinds: np.ndarray,
+    velocity_index: np.ndarray,
+    body_joint: np.ndarray,
+    body_mass: np.ndarray,
+    body_com: np.ndarray,
+    body_inertia: np.ndarray,
+    reflected: np.ndarray,
+    gravity_W: np.ndarray,
+    tau_g: np.ndarray,
+    mass_diagonal: np.ndarray,
+) -> None:
+    """tau_g (n_v,) ← the generalized forces of gravity (N·m or N; zero off the path); mass_diagonal (n_v,) ← the
+    mass matrix's diagonal (kg·m² or kg), unless empty; from the pose pass's child frames, axes w and origins o
+    (`joint_frames_with_children`) and a `ChainInertia`'s arrays (module docstring)."""
+    n = kinds.shape[0]
+    with_mass = mass_diagonal.shape[0] > 0
+    for c in range(tau_g.shape[0]):
+        tau_g[c] = 0.0
+    for c in range(mass_diagonal.shape[0]):
+        mass_diagonal[c] = 0.0
+    p = np.empty(3)
+    for b in range(body_joint.shape[0]):
+        j = body_joint[b]
+        m = body_mass[b]
+        T = children[j]
+        for r in range(3):
+            p[r] = T[r, 3] + T[r, 0] * body_com[b, 0] + T[r, 1] * body_com[b, 1] + T[r, 2] * body_com[b, 2]
+        f0, f1, f2 = m * gravity_W[0], m * gravity_W[1], m * gravity_W[2]
+        for i in range(j + 1):  # the moving joints the body follows: 0 ... j
+            u0, u1, u2 = w[i, 0], w[i, 1], w[i, 2]
+            c = velocity_index[i]
+            if kinds[i] == REVOLUTE:
+                d0, d1, d2 = p[0] - o[i, 0], p[1] - o[i, 1], p[2] - o[i, 2]
+                x0, x1, x2 = u1 * d2 - u2 * d1, u2 * d0 - u0 * d2, u0 * d1 - u1 * d0  # â × (p − o)
+                tau_g[c] += x0 * f0 + x1 * f1 + x2 * f2
+                if with_mass:
+                    # âᵀ R I Rᵀ â with â in the child frame's axes: Rᵀ â
+                    a0 = T[0, 0] * u0 + T[1, 0] * u1 + T[2, 0] * u2
+                    a1 = T[0, 1] * u0 + T[1, 1] * u1 + T[2, 1] * u2
+                    a2 = T[0, 2] * u0 + T[1, 2] * u1 + T[2, 2] * u2
+                    I = body_inertia[b]
+                    rot = (a0 * (I[0, 0] * a0 + I[0, 1] * a1 + I[0, 2] * a2)
+                           + a1 * (I[1, 0] * a0 + I[1, 1] * a1 + I[1, 2] * a2)
+                           + a2 * (I[2, 0] * a0 + I[2, 1] * a1 + I[2, 2] * a2))  # fmt: skip
+                    mass_diagonal[c] += m * (x0 * x0 + x1 * x1 + x2 * x2) + rot
+            else:
+                tau_g[c] += u0 * f0 + u1 * f1 + u2 * f2
+                if with_mass:
+                    mass_diagonal[c] += m
+    if with_mass:
+        for i in range(n):
+            mass_diagonal[velocity_index[i]] += reflected[i]
 
 
 @numba.njit(cache=True)
@@ -266,6 +355,35 @@ def motion_from_frames(
         out[9 + r] = a_ref[r]
 
 
+@dc.dataclass(frozen=True, eq=False)
+class ChainInertia:
+    """The inertias of the bodies that move with a `SerialChain` (module docstring): for each body b (every body of
+    the plant but those fixed to the world), `body_joint` (B,) int64, the index of the last moving joint of the chain
+    it follows; `body_mass` (B,) kg; `body_com` (B, 3) its centre of mass in that joint's child frame (m);
+    `body_inertia` (B, 3, 3) its rotational inertia about the centre of mass in that frame's axes (kg·m²); and
+    `reflected` (n,) each moving joint's reflected actuator inertia (kg·m² or kg)."""
+
+    body_joint: np.ndarray
+    body_mass: np.ndarray
+    body_com: np.ndarray
+    body_inertia: np.ndarray
+    reflected: np.ndarray
+
+    def __post_init__(self) -> None:
+        b = len(self.body_joint)
+        for name, shape in (("body_mass", (b,)), ("body_com", (b, 3)), ("body_inertia", (b, 3, 3))):
+            if np.shape(getattr(self, name)) != shape:
+                raise ValueError(f"ChainInertia: {name} has shape {np.shape(getattr(self, name))}; expected {shape}")
+        for name, dtype in (("body_joint", np.int64), ("body_mass", np.float64), ("body_com", np.float64),
+                            ("body_inertia", np.float64), ("reflected", np.float64)):  # fmt: skip
+            object.__setattr__(self, name, np.ascontiguousarray(getattr(self, name), dtype=dtype))
+
+    @property
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        """(body_joint, body_mass, body_com, body_inertia, reflected): `gravity_and_mass_diagonal`'s arguments."""
+        return self.body_joint, self.body_mass, self.body_com, self.body_inertia, self.reflected
+
+
 @dc.dataclass(frozen=True)
 class SerialChain:
     """The path from the world to a frame F through revolute and prismatic joints (module docstring).
@@ -305,6 +423,22 @@ class SerialChain:
     def arrays(self) -> tuple[np.ndarray, ...]:
         """(fixed, kinds, axes, position_index, velocity_index): `flange_kinematics`' chain arguments."""
         return self.fixed, self.kinds, self.axes, self.position_index, self.velocity_index
+
+    def gravity_and_mass_diagonal(
+        self, q: np.ndarray, inertia: ChainInertia, gravity_W: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(τ_g (n_v,), the mass matrix's diagonal (n_v,)) at q (n_q,), with the bodies' `inertia` and gravity
+        `gravity_W` (3, m/s²): Drake's `CalcGravityGeneralizedForces` and `CalcMassMatrix().diagonal()`."""
+        q = np.ascontiguousarray(q, dtype=float)
+        n = len(self.kinds)
+        w, o, X, children = np.empty((n, 3)), np.empty((n, 3)), np.empty((3, 4)), np.empty((n, 3, 4))
+        joint_frames_with_children(q, self.fixed, self.kinds, self.axes, self.position_index, w, o, X, children)
+        tau, mass = np.empty(self.num_velocities), np.empty(self.num_velocities)
+        gravity_and_mass_diagonal(
+            children, w, o, self.kinds, self.velocity_index, *inertia.arrays,
+            np.asarray(gravity_W, dtype=float), tau, mass,
+        )  # fmt: skip
+        return tau, mass
 
     def kinematics(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(X_WF as [R | p] (3, 4), J_F (6, n_v)) at q (n_q,)."""

@@ -5,6 +5,12 @@ each body and reads each joint's fixed frames (`frame_on_parent`, `frame_on_chil
 folded into the fixed poses. It returns None when that path is not a serial chain of revolute, prismatic and weld
 joints (a floating base, a ball or universal joint, a planar joint, a body reached only through a reversed joint, a
 plant that is not finalised): the callers then use Drake's own kinematics.
+
+`chain_inertia_from_plant(plant, frame)` reads, for every body that moves, its mass, centre of mass and rotational
+inertia (its default spatial inertia) in the child frame of the last moving joint it follows, and each moving
+joint's reflected actuator inertia (`flexdrake.core.serial_chain.ChainInertia`, for the compiled gravity and
+mass-matrix diagonal); None when some body moves by a joint off the chain (a branch), or the path is not a serial
+chain.
 """
 
 from __future__ import annotations
@@ -12,25 +18,26 @@ from __future__ import annotations
 import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import Frame
+from pydrake.multibody.tree import BodyIndex, Frame
 
-from flexdrake.core.serial_chain import PRISMATIC, REVOLUTE, SerialChain
+from flexdrake.core.serial_chain import PRISMATIC, REVOLUTE, ChainInertia, SerialChain
 
-__all__ = ["serial_chain_from_plant"]
+__all__ = ["chain_inertia_from_plant", "serial_chain_from_plant"]
 
 
-def serial_chain_from_plant(plant: MultibodyPlant, frame: Frame) -> SerialChain | None:
-    """The chain from the world to `frame` of the finalised `plant` (module docstring), or None if it is not a
-    serial chain of revolute, prismatic and weld joints."""
-    if not plant.is_finalized() or frame.GetParentPlant() is not plant:
-        return None
+def _joints_by_child(plant: MultibodyPlant) -> dict:
     by_child = {}
     for index in plant.GetJointIndices():
         joint = plant.get_joint(index)
         by_child.setdefault(joint.child_body().index(), []).append(joint)
+    return by_child
+
+
+def _path_to_world(plant: MultibodyPlant, body, by_child: dict, stop_at_moving: bool = False) -> list | None:
+    """The joints from `body` down to the world (or to the first moving one, with `stop_at_moving`), or None if
+    that is not a path of revolute, prismatic and weld joints."""
     world = plant.world_body().index()
-    path = []  # from the frame's body down to the world
-    body = frame.body().index()
+    path = []
     while body != world:
         joints = by_child.get(body, [])
         if len(joints) != 1:
@@ -39,9 +46,22 @@ def serial_chain_from_plant(plant: MultibodyPlant, frame: Frame) -> SerialChain 
         if joint.type_name() not in ("revolute", "prismatic", "weld"):
             return None
         path.append(joint)
+        if stop_at_moving and joint.type_name() != "weld":
+            break
         body = joint.parent_body().index()
         if len(path) > plant.num_bodies():  # a loop: not a tree path
             return None
+    return path
+
+
+def serial_chain_from_plant(plant: MultibodyPlant, frame: Frame) -> SerialChain | None:
+    """The chain from the world to `frame` of the finalised `plant` (module docstring), or None if it is not a
+    serial chain of revolute, prismatic and weld joints."""
+    if not plant.is_finalized() or frame.GetParentPlant() is not plant:
+        return None
+    path = _path_to_world(plant, frame.body().index(), _joints_by_child(plant))  # from the frame's body down
+    if path is None:
+        return None
     fixed, kinds, axes, positions, velocities = [], [], [], [], []
     T = RigidTransform()  # the pose accumulated since the last moving joint's child frame
     for joint in reversed(path):
@@ -71,4 +91,45 @@ def serial_chain_from_plant(plant: MultibodyPlant, frame: Frame) -> SerialChain 
         velocity_index=np.array(velocities, dtype=np.int64),
         num_positions=plant.num_positions(),
         num_velocities=plant.num_velocities(),
+    )
+
+
+def chain_inertia_from_plant(plant: MultibodyPlant, frame: Frame) -> ChainInertia | None:
+    """The inertias of the bodies moving with the chain from the world to `frame` (module docstring), in the order
+    of `serial_chain_from_plant(plant, frame)`'s moving joints, or None."""
+    if serial_chain_from_plant(plant, frame) is None:
+        return None
+    by_child = _joints_by_child(plant)
+    moving = [j for j in reversed(_path_to_world(plant, frame.body().index(), by_child)) if j.type_name() != "weld"]
+    order = {int(joint.index()): k for k, joint in enumerate(moving)}
+    context = plant.CreateDefaultContext()
+    rows = []
+    for b in range(1, plant.num_bodies()):  # every body but the world
+        body = plant.get_body(BodyIndex(b))
+        path = _path_to_world(plant, body.index(), by_child, stop_at_moving=True)
+        if path is None:
+            return None
+        if not path or path[-1].type_name() == "weld":  # fixed to the world: no generalized force, no inertia
+            continue
+        k = order.get(int(path[-1].index()))
+        if k is None:  # moves by a joint off the chain
+            return None
+        X_JB = path[-1].frame_on_child().CalcPoseInWorld(context).inverse() @ body.EvalPoseInWorld(context)
+        M_BBo_B = body.default_spatial_inertia()
+        p_BoBcm_B = M_BBo_B.get_com()
+        I_Bcm_B = M_BBo_B.Shift(p_BoBcm_B).CalcRotationalInertia().CopyToFullMatrix3()
+        R = X_JB.rotation().matrix()
+        rows.append((k, M_BBo_B.get_mass(), X_JB @ p_BoBcm_B, R @ I_Bcm_B @ R.T))
+    reflected = np.zeros(len(moving))
+    for index in plant.GetJointActuatorIndices():
+        actuator = plant.get_joint_actuator(index)
+        k = order.get(int(actuator.joint().index()))
+        if k is not None:
+            reflected[k] += actuator.default_reflected_inertia()
+    return ChainInertia(
+        body_joint=np.array([r[0] for r in rows], dtype=np.int64),
+        body_mass=np.array([r[1] for r in rows], dtype=float),
+        body_com=np.array([r[2] for r in rows], dtype=float).reshape(-1, 3),
+        body_inertia=np.array([r[3] for r in rows], dtype=float).reshape(-1, 3, 3),
+        reflected=reflected,
     )

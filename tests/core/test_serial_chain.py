@@ -15,12 +15,13 @@ from pydrake.multibody.tree import (
     JacobianWrtVariable,
     PrismaticJoint,
     RevoluteJoint,
+    RotationalInertia,
     SpatialInertia,
     UnitInertia,
     WeldJoint,
 )
 
-from flexdrake.systems.serial_chain import serial_chain_from_plant
+from flexdrake.systems.serial_chain import chain_inertia_from_plant, serial_chain_from_plant
 
 # Both sides compose the same few transforms in double precision (|q| ≤ 2π, lengths ≤ 1 m): a few ulps of 1.
 TOLERANCE = 1e-12
@@ -30,16 +31,27 @@ def _pose(rng: np.random.Generator) -> RigidTransform:
     return RigidTransform(RollPitchYaw(rng.uniform(-np.pi, np.pi, 3)), rng.uniform(-0.5, 0.5, 3))
 
 
-def _mixed_chain():
+def _mixed_chain(branch: str = "revolute"):
     """world ─weld(offset)─ b0 ─revolute─ b1 ─prismatic─ b2 ─weld─ b3 ─revolute─ b4 ─prismatic─ b5, plus a branch
-    world ─revolute─ branch_body (its velocity is off the path), joint frames at random offsets in both bodies,
-    random axes; the target an offset frame on b5."""
+    world ─revolute─ branch_body (its velocity is off the path; or, with `branch` "weld", a body welded to b3 off
+    the path), joint frames at random offsets in both bodies, random axes, random masses, centres of mass and
+    inertias; the target an offset frame on b5."""
     rng = np.random.default_rng(7)
     plant = MultibodyPlant(0.0)
-    inertia = SpatialInertia(1.0, np.zeros(3), UnitInertia.SolidSphere(0.1))
-    branch = plant.AddRigidBody("branch_body", inertia)
-    plant.AddJoint(RevoluteJoint("branch", plant.world_frame(), branch.body_frame(), [0.0, 0.0, 1.0]))
-    bodies = [plant.AddRigidBody(f"b{k}", inertia) for k in range(6)]
+
+    def inertia():  # a box of random size and mass about a random centre of mass, turned at random
+        m, (a, b, c) = rng.uniform(0.5, 3.0), rng.uniform(0.05, 0.4, 3)
+        I_box = RotationalInertia(m * (b * b + c * c) / 12, m * (a * a + c * c) / 12, m * (a * a + b * b) / 12)
+        return SpatialInertia.MakeFromCentralInertia(
+            m, rng.uniform(-0.2, 0.2, 3), I_box.ReExpress(_pose(rng).rotation())
+        )
+
+    branch_body = plant.AddRigidBody("branch_body", inertia())
+    bodies = [plant.AddRigidBody(f"b{k}", inertia()) for k in range(6)]
+    if branch == "revolute":
+        plant.AddJoint(RevoluteJoint("branch", plant.world_frame(), branch_body.body_frame(), [0.0, 0.0, 1.0]))
+    else:
+        plant.AddJoint(WeldJoint("branch", bodies[3].body_frame(), branch_body.body_frame(), _pose(rng)))
     kinds = ["weld", "revolute", "prismatic", "weld", "revolute", "prismatic"]
     parent = plant.world_body()
     for k, (body, kind) in enumerate(zip(bodies, kinds, strict=True)):
@@ -147,3 +159,35 @@ def test_the_chain_refuses_bad_arrays(ur5e):
     chain = serial_chain_from_plant(ur5e, ur5e.GetFrameByName("flange"))
     with pytest.raises(ValueError, match=r"q has shape \(5,\); expected \(6,\)"):
         chain.kinematics(np.zeros(5))
+
+
+def _check_inertia(plant, frame, q):
+    """The compiled gravity forces and mass-matrix diagonal against Drake's."""
+    chain, inertia = serial_chain_from_plant(plant, frame), chain_inertia_from_plant(plant, frame)
+    assert inertia is not None
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    tau_g, diagonal = chain.gravity_and_mass_diagonal(q, inertia, plant.gravity_field().gravity_vector())
+    # Sums of a few bodies' m g · (â × r) (≤ 10 kg, 9.81 m/s², ≤ 1 m): round-off ~1e-14 N·m; M_jj likewise.
+    np.testing.assert_allclose(tau_g, plant.CalcGravityGeneralizedForces(context), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(diagonal, plant.CalcMassMatrix(context).diagonal(), rtol=0, atol=1e-12)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.floats(-2 * np.pi, 2 * np.pi), min_size=6, max_size=6))
+def test_the_ur5e_gravity_forces_and_mass_diagonal_equal_drakes(ur5e, q):
+    """The shipped UR5e, its actuators' reflected inertias included."""
+    assert np.any(chain_inertia_from_plant(ur5e, ur5e.GetFrameByName("flange")).reflected > 0)
+    _check_inertia(ur5e, ur5e.GetFrameByName("flange"), np.array(q))
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.floats(-2 * np.pi, 2 * np.pi), min_size=4, max_size=4))
+def test_gravity_and_mass_through_prismatic_joints_welds_and_a_welded_branch_equal_drakes(q):
+    plant, target = _mixed_chain(branch="weld")
+    _check_inertia(plant, target, np.array(q))
+
+
+def test_no_compiled_inertia_when_a_body_moves_off_the_chain():
+    plant, target = _mixed_chain()  # the revolute branch: its body's gravity is not the chain's
+    assert serial_chain_from_plant(plant, target) is not None and chain_inertia_from_plant(plant, target) is None
