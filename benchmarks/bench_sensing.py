@@ -20,7 +20,10 @@ vector ports the reference controller reads (`X_WCn_vector`, `F_Cno_W_vector`, `
 of its state);
 "main job's settings" is 500 Hz, selfweight "model", the axial prior, 1 µε gauge noise.
 
-Reported: wall time per simulated step of each case, the increments, and the ratio (case − plant) / plant.
+Reported: wall time per simulated step of each case, the increments, and the ratio (case − plant) / plant. The last
+row, for information, is what the four stand-in readers cost by themselves (the same ZeroOrderHolds on C++ constant
+sources of the fused rows' port sizes): part of every fused row's figure, though a controller reading the ports in
+its own update would not add four systems.
 Targets (issue 11): the fused chain ≤ 15 % at the main job's settings and ≤ 20 % at 1 kHz ideal gauges, at N = 20
 (the basis of the issue's figures; the N = 5 rows are reported too); ≤ 20 % with the inertial compensation
 (`inertia: imu`: Drake's accelerometer and gyroscope at the clamp, the station's MEMS noise with the main job's
@@ -49,7 +52,7 @@ from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder, PortDataType
-from pydrake.systems.primitives import TrajectorySource, ZeroOrderHold
+from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource, ZeroOrderHold
 from pydrake.trajectories import PiecewisePolynomial
 
 from benchmarks._common import print_table, write_json
@@ -79,7 +82,7 @@ assert PLANT_CONFIG.time_step == TIME_STEP
 @dc.dataclass(frozen=True)
 class Case:
     label: str
-    stage: int  # 0 plant only, 1 + gauges, 2 + estimator, 3 + endpoint
+    stage: int  # 0 plant only, 1 + gauges, 2 + estimator, 3 + endpoint, 4 fused; -1 the readers alone (information)
     selfweight: str = "none"
     sample_period: float = 1e-3  # s, gauges and estimator
     null_core: bool = False  # the estimator's core replaced by a constant (diagnostic)
@@ -104,6 +107,7 @@ CASES = (
     Case("fused, 1 kHz ideal, model, inertia 'imu'", 4, "model", inertia="imu", target=TARGET_INERTIA),
     Case("fused, main job's settings, inertia 'imu' (MEMS IMU)", 4, "model", 2e-3, noise=1e-6, inertia="imu",
          target=TARGET_INERTIA),
+    Case("the 4 readers alone, on constant sources (information)", -1),
 )  # fmt: skip
 
 
@@ -163,7 +167,10 @@ def build(case: Case, link: FlexibleLinkParams, duration: float, num_segments: i
     builder.Connect(controller.get_output_port_control(), plant.get_actuation_input_port(arm))
 
     ports: list = []
-    if case.stage == 1:
+    if case.stage == -1:  # what the stand-in readers cost by themselves: the fused rows' four ports' sizes
+        sources = [builder.AddSystem(ConstantVectorSource(np.zeros(size))) for size in (12, 6, 36, 1)]
+        ports = [(source, source.get_output_port().get_name()) for source in sources]
+    elif case.stage == 1:
         gauges = StrainGaugeArray.AddToBuilder(builder=builder, plant=plant, link_model=model)
         ports = [(gauges, "strains")]
     elif case.stage == 2:

@@ -60,7 +60,7 @@ from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 from flexdrake.core._packed_kernel import _rotation_from_vector
 from flexdrake.core.params import FlexibleLinkParams
-from flexdrake.core.serial_chain import gravity_and_mass_diagonal, jacobian_from_frames, joint_frames_with_children
+from flexdrake.core.serial_chain import gravity_and_mass_diagonal, jacobian_from_frames, joint_frames
 from flexdrake.systems.serial_chain import chain_inertia_from_plant, serial_chain_from_plant
 
 __all__ = ["HybridControllerGains", "HybridPositionForceController"]
@@ -220,7 +220,7 @@ def _control_step(
         m = kinds.shape[0]
         w, o = np.empty((m, 3)), np.empty((m, 3))
         children = np.empty((m if inertia_on else 0, 3, 4))
-        joint_frames_with_children(q, fixed, kinds, axes, position_index, w, o, X_WF, children)
+        joint_frames(q, fixed, kinds, axes, position_index, w, o, X_WF, children)
         jacobian_from_frames(w, o, X_WF, kinds, velocity_index, J_F)
         if inertia_on:
             generalized_gravity = np.empty(J_F.shape[1])

@@ -45,7 +45,6 @@ __all__ = [
     "gravity_and_mass_diagonal",
     "jacobian_from_frames",
     "joint_frames",
-    "joint_frames_with_children",
     "motion_from_frames",
     "point_motion",
 ]
@@ -73,28 +72,12 @@ def joint_frames(
     w: np.ndarray,
     o: np.ndarray,
     X_WF: np.ndarray,
+    children: np.ndarray | None = None,
 ) -> None:
     """The pose pass: w (n, 3) ← the joints' axes in the world, o (n, 3) ← their frames' origins, X_WF (3, 4) ← F's
-    pose [R | p], at q."""
-    joint_frames_with_children(q, fixed, kinds, axes, position_index, w, o, X_WF, np.empty((0, 3, 4)))
-
-
-@numba.njit(cache=True)
-def joint_frames_with_children(
-    q: np.ndarray,
-    fixed: np.ndarray,
-    kinds: np.ndarray,
-    axes: np.ndarray,
-    position_index: np.ndarray,
-    w: np.ndarray,
-    o: np.ndarray,
-    X_WF: np.ndarray,
-    children: np.ndarray,
-) -> None:
-    """`joint_frames`, and children (n, 3, 4) ← each moving joint's child frame pose X_WJi' [R | p] (the joint's
-    frame moved by q_i), unless `children` is empty."""
+    pose [R | p], at q; and children (n, 3, 4) ← each moving joint's child frame pose X_WJi' [R | p] (the joint's
+    frame moved by q_i), if given."""
     n = kinds.shape[0]
-    keep = children.shape[0] > 0
     X = np.empty((3, 4))
     T = np.empty((3, 4))
     M = np.empty((3, 4))  # one buffer for every joint's motion (allocations dominate a loop this small)
@@ -123,7 +106,7 @@ def joint_frames_with_children(
             M[0, 0] = M[1, 1] = M[2, 2] = 1.0
             M[0, 3], M[1, 3], M[2, 3] = x * a0, x * a1, x * a2
         _compose_into(X, M, T)
-        if keep:
+        if children is not None:  # (numba prunes the branch when it is None)
             children[i, :, :] = T
         _compose_into(T, fixed[i + 1], X)
     for r in range(3):
@@ -173,7 +156,7 @@ def gravity_and_mass_diagonal(
 ) -> None:
     """tau_g (n_v,) ← the generalized forces of gravity (N·m or N; zero off the path); mass_diagonal (n_v,) ← the
     mass matrix's diagonal (kg·m² or kg), unless empty; from the pose pass's child frames, axes w and origins o
-    (`joint_frames_with_children`) and a `ChainInertia`'s arrays (module docstring)."""
+    (`joint_frames` with `children`) and a `ChainInertia`'s arrays (module docstring)."""
     n = kinds.shape[0]
     with_mass = mass_diagonal.shape[0] > 0
     for c in range(tau_g.shape[0]):
@@ -432,7 +415,7 @@ class SerialChain:
         q = np.ascontiguousarray(q, dtype=float)
         n = len(self.kinds)
         w, o, X, children = np.empty((n, 3)), np.empty((n, 3)), np.empty((3, 4)), np.empty((n, 3, 4))
-        joint_frames_with_children(q, self.fixed, self.kinds, self.axes, self.position_index, w, o, X, children)
+        joint_frames(q, self.fixed, self.kinds, self.axes, self.position_index, w, o, X, children)
         tau, mass = np.empty(self.num_velocities), np.empty(self.num_velocities)
         gravity_and_mass_diagonal(
             children, w, o, self.kinds, self.velocity_index, *inertia.arrays,
