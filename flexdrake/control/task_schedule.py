@@ -254,7 +254,8 @@ class _TaskPose(LeafSystem):
             u = np.asarray(turn.axis, dtype=float)
             K = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
             R_k = turn.R.matrix()
-            self._turns.append((R_k.ravel(), (R_k @ K).ravel(), (R_k @ K @ K).ravel()))
+            self._turns.append(np.stack([R_k.ravel(), (R_k @ K).ravel(), (R_k @ K @ K).ravel()]))  # (3, 9)
+        self._coefficients = np.empty(3)  # [1, sin ϑ, 1 − cos ϑ]
         self._input = self.DeclareVectorInputPort("schedule", _ROWS)
         self._cache = self.DeclareCacheEntry(
             "pose",
@@ -277,11 +278,11 @@ class _TaskPose(LeafSystem):
 
     def _calc_pose(self, context: Context, value: AbstractValue) -> None:
         y = self._input.Eval(context)
-        R_k, R_kK, R_kK2 = self._turns[round(y[18])]
-        angle = y[22]
+        turn, angle, a = self._turns[int(y[18] + 0.5)], y[22], self._coefficients
+        a[0], a[1], a[2] = 1.0, math.sin(angle), 1.0 - math.cos(angle)
         pose = value.get_mutable_value()  # [p; R row-major], written in place
         pose[:3] = y[19:22]
-        pose[3:] = R_k + math.sin(angle) * R_kK + (1.0 - math.cos(angle)) * R_kK2
+        np.dot(a, turn, out=pose[3:])
 
 
 def _pose_from_vector(vector: np.ndarray) -> RigidTransform:

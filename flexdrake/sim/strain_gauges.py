@@ -283,6 +283,7 @@ class StrainGaugeArray(Diagram):
         - strains
         - strains_true
         - strains_now
+        - strains_true_now (sampled_by_consumer: its only output)
 
     `plant_state` is the plant's [q; v] (size plant.num_multibody_states()); `strains`, `strains_true` and
     `strains_now` have size 3·N_e (channels [ε_α, ε_y, ε_z] per station, stations concatenated), dimensionless.
