@@ -33,7 +33,7 @@ is a serial chain of revolute, prismatic and weld joints, else by Drake (`CalcPo
 `CalcJacobianSpatialVelocity`); every point Jacobian it needs is the flange's shifted to that point. Gravity's
 generalized forces and (only when `joint_damping_rate` uses it) the mass matrix's diagonal come from the same pose
 pass when every moving body of the control plant moves with that chain (`core.serial_chain.
-gravity_and_mass_diagonal`, equal to Drake's to 1e-14), else from Drake (`CalcGravityGeneralizedForces`,
+gravity_and_mass_diagonal`, equal to Drake's to 1e-12), else from Drake (`CalcGravityGeneralizedForces`,
 `CalcMassMatrix`) before the kernel. The estimates
 are read from the vector inputs `X_WCn_vector`, `F_Cno_W_vector`, `J_WCn_vector` when they are connected (the fused
 sensor's C++ outputs: no Python on the sensor's side), else from the Drake-typed `X_WCn`, `F_Cno_W`, `J_WCn`.
@@ -219,10 +219,9 @@ def _control_step(
     if use_chain:
         m = kinds.shape[0]
         w, o = np.empty((m, 3)), np.empty((m, 3))
-        children = np.empty((m if inertia_on else 0, 3, 4))
-        joint_frames(q, fixed, kinds, axes, position_index, w, o, X_WF, children)
-        jacobian_from_frames(w, o, X_WF, kinds, velocity_index, J_F)
-        if inertia_on:
+        if inertia_on:  # the pose pass keeps the joints' child frames for the bodies' positions
+            children = np.empty((m, 3, 4))
+            joint_frames(q, fixed, kinds, axes, position_index, w, o, X_WF, children)
             generalized_gravity = np.empty(J_F.shape[1])
             wants_mass = scalars[6] > 0.0  # the joint damping rate: the only reader of the diagonal
             mass_diagonal = np.empty(J_F.shape[1] if wants_mass else 0)
@@ -230,6 +229,9 @@ def _control_step(
                 children, w, o, kinds, velocity_index, body_joint, body_mass, body_com, body_inertia, reflected,
                 gravity_vector, generalized_gravity, mass_diagonal,
             )  # fmt: skip
+        else:
+            joint_frames(q, fixed, kinds, axes, position_index, w, o, X_WF)
+        jacobian_from_frames(w, o, X_WF, kinds, velocity_index, J_F)
     else:
         X_WF[:, :] = X_WF_given
         J_F[:, :] = J_F_given

@@ -141,11 +141,6 @@ class GaugeBridges:
         return self._noisy
 
     @property
-    def has_stuck_channels(self) -> bool:
-        """Some channel freezes (its frozen value is the model's memory)."""
-        return len(self._stuck) > 0
-
-    @property
     def ideal(self) -> bool:
         """No non-ideality at all: the reading is the true strain, exactly."""
         return (
@@ -180,12 +175,7 @@ class GaugeBridges:
 
     def noise_at(self, time: float) -> np.ndarray:
         """`bridge_reading`'s `noise` argument for the sample taken at `time`: its draws, or empty if not noisy."""
-        if not self._noisy:  # (called once per sample in the fused sensor's update: kept lean)
-            return self._no_noise
-        block, row = divmod(max(0, round(time / self._period)), NOISE_BLOCK)
-        if block != self._noise_block_index:
-            return self.white_noise(block * NOISE_BLOCK + row)
-        return self._noise_block[row]
+        return self.white_noise(self.sample_index(time)) if self._noisy else self._no_noise
 
     def reading(self, true: np.ndarray, time: float, frozen: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(reading, frozen after this sample), both (3·N_e,): the reading of the true strains `true` (3·N_e,) for

@@ -42,8 +42,9 @@ import math
 import typing
 
 import numpy as np
+from pydrake.common.value import AbstractValue
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.systems.framework import Context, Diagram, DiagramBuilder, DiscreteValues, LeafSystem
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder, DiscreteValues, LeafSystem, ValueProducer
 from pydrake.systems.primitives import MatrixGain
 
 from flexdrake.core.checks import is_finite_real, is_real
@@ -243,32 +244,35 @@ class _GaugeBridges(LeafSystem):
         self._frozen_index = self.DeclareDiscreteState(num_channels)  # the stuck channels' frozen readings
         self.DeclareStateOutputPort("strains", self._measured_index)
         self.DeclareStateOutputPort("strains_true", self._true_index)
-        self._now = self.DeclareVectorOutputPort(
-            "strains_now",
-            num_channels,
-            self._calc_now,
+        # The reading of the current sample and the frozen values after it, computed once for the output and the
+        # update that stores both.
+        self._reading = self.DeclareCacheEntry(
+            "reading",
+            ValueProducer(allocate=lambda: AbstractValue.Make((np.zeros(0), np.zeros(0))), calc=self._calc_reading),
             prerequisites_of_calc={
                 self._true_input.ticket(),
                 self.time_ticket(),
                 self.discrete_state_ticket(self._frozen_index),
             },
         )
+        self.DeclareVectorOutputPort(
+            "strains_now",
+            num_channels,
+            lambda context, out: out.SetFromVector(self._reading.Eval(context)[0]),
+            prerequisites_of_calc={self._reading.ticket()},
+        )
         self.DeclareInitializationDiscreteUpdateEvent(self._sample)
         self.DeclarePeriodicDiscreteUpdateEvent(bridges.sample_period, 0.0, self._sample)
 
-    def _reading(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
-        """The reading of the sample of the current time, and the stuck channels' frozen values after it."""
+    def _calc_reading(self, context: Context, value: AbstractValue) -> None:
         frozen = context.get_discrete_state(self._frozen_index).get_value()
-        return self._bridges.reading(self._true_input.Eval(context), context.get_time(), frozen)
-
-    def _calc_now(self, context: Context, out) -> None:
-        out.SetFromVector(self._reading(context)[0])
+        value.set_value(self._bridges.reading(self._true_input.Eval(context), context.get_time(), frozen))
 
     def _sample(self, context: Context, discrete_state: DiscreteValues) -> None:
-        discrete_state.set_value(self._measured_index, self._now.Eval(context))
+        reading, frozen = self._reading.Eval(context)
+        discrete_state.set_value(self._measured_index, reading)
         discrete_state.set_value(self._true_index, self._true_input.Eval(context))
-        if self._bridges.has_stuck_channels:
-            discrete_state.set_value(self._frozen_index, self._reading(context)[1])
+        discrete_state.set_value(self._frozen_index, frozen)
 
 
 class StrainGaugeArray(Diagram):

@@ -45,14 +45,18 @@ class FramePoseTruth(LeafSystem):
         self._X_BF = frame.GetFixedPoseInBodyFrame()
         self._poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
         if chain is not None:
-            if not isinstance(chain, SerialChain) or chain.num_positions != plant.num_positions():
+            nq, arrays = plant.num_positions(), getattr(chain, "arrays", ())[:4]
+            if (
+                not isinstance(chain, SerialChain)
+                or chain.num_positions != nq
+                or not self._reaches(plant, frame, arrays)
+            ):
                 got = getattr(chain, "num_positions", type(chain).__name__)
                 raise ValueError(
                     f"FramePoseTruth: chain of {got} positions; expected the SerialChain of plant's path to the "
-                    f"frame ({plant.num_positions()} positions)"
+                    f"frame ({nq} positions)"
                 )
             state = self.DeclareVectorInputPort("plant_state", plant.num_multibody_states())
-            nq, arrays = plant.num_positions(), chain.arrays[:4]
 
             def calc_compiled(context: Context, out) -> None:
                 pose = out.get_mutable_value()
@@ -75,6 +79,15 @@ class FramePoseTruth(LeafSystem):
 
         if chain is None:
             self.DeclareVectorOutputPort("X_WF_vector", 12, calc_vector, prerequisites_of_calc={self._poses.ticket()})
+
+    @staticmethod
+    def _reaches(plant: MultibodyPlant, frame: Frame, arrays: tuple) -> bool:
+        """Whether the chain's pose pass gives `frame`'s pose at the plant's default positions."""
+        context = plant.CreateDefaultContext()
+        pose = np.empty(12)
+        frame_pose_vector(plant.GetPositions(context), *arrays, pose)
+        X = frame.CalcPoseInWorld(context)
+        return bool(np.allclose(pose, np.concatenate([X.translation(), X.rotation().matrix().ravel()]), atol=1e-12))
 
 
 class ContactForceSensor(LeafSystem):

@@ -507,3 +507,30 @@ def test_compiled_rotation_vector_is_drakes_angle_axis(axis, angle):
         back = RotationMatrix(AngleAxis(np.linalg.norm(got), got / np.linalg.norm(got)))
         np.testing.assert_allclose(back.matrix(), R.matrix(), rtol=0, atol=1e-12)
         assert np.linalg.norm(got) == pytest.approx(reference.angle(), abs=1e-9)
+
+
+def test_compiled_gravity_and_damping_equal_drakes_from_python(plant, monkeypatch):
+    """The controller's gravity forces and inertia-scaled joint damping from its compiled pose pass against the same
+    controller taking them from Drake (as it does when a body moves off the chain), over steps that move the arm
+    and hold, press and damp: the same torques."""
+    import flexdrake.control.hybrid_controller as module
+
+    compiled = _controller(plant)
+    monkeypatch.setattr(module, "chain_inertia_from_plant", lambda *args: None)
+    drakes = _controller(plant)
+    assert compiled._compiled_inertia and not drakes._compiled_inertia
+    rng = np.random.default_rng(3)
+    contexts = [c.CreateDefaultContext() for c in (compiled, drakes)]
+    for k in range(6):
+        q, v = Q0 + rng.uniform(-0.3, 0.3, 6), rng.uniform(-0.5, 0.5, 6)
+        X, _, _, _ = _kinematics(plant, q)
+        X_des = RigidTransform(X.rotation(), X.translation() + rng.uniform(-0.01, 0.01, 3))
+        S = np.array([0, 0, 0, 0, 0, k % 2], dtype=float)  # every other step presses along z
+        taus = []
+        for controller, context in zip((compiled, drakes), contexts, strict=True):
+            _fix(controller, context, plant, q=q, v=v, X_des=X_des, S=S, F_des=np.array([0, 0, 0, 0, 0, 5.0]),
+                 valid=0.0 if k == 4 else 1.0)  # fmt: skip
+            taus.append(_step(controller, context))
+        # gravity up to ~50 N·m and M_jj ~1 kg·m², summed in another order: round-off of those (measured 7e-15 N·m)
+        np.testing.assert_allclose(taus[0], taus[1], rtol=0, atol=1e-11)
+    assert np.abs(taus[0]).max() > 1.0  # torques that carry gravity

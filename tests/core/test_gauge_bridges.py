@@ -93,7 +93,7 @@ def test_faults_and_the_signal_chain() -> None:
     np.testing.assert_array_equal(ours[[2, 4], 0], [2 * q, 2 * q])  # frozen at the reading of t = 1 ms
     np.testing.assert_array_equal(ours, theirs)
     ideal = GaugeBridges(sample_period=PERIOD, bridge=np.eye(n), bias=np.zeros(n), sigma=np.zeros(n))
-    assert ideal.ideal and not bridges.ideal and bridges.has_stuck_channels
+    assert ideal.ideal and not bridges.ideal
     np.testing.assert_array_equal(_run(ideal, true)[0], true)  # the reading is the true strain, exactly
 
 

@@ -51,12 +51,15 @@ def test_the_compiled_truth_pose_is_drakes() -> None:
         np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-14)
 
 
-def test_a_chain_of_another_plant_is_refused() -> None:
-    plant, _, model = _arm_with_link()
+def test_a_chain_of_another_plant_or_frame_is_refused() -> None:
+    plant, arm, model = _arm_with_link()
     other = MultibodyPlant(0.0)
     AddUr5e(other)
     other.Finalize()
     chain = serial_chain_from_plant(other, other.GetFrameByName("flange"))
+    flange_chain = serial_chain_from_plant(plant, plant.GetFrameByName("flange", arm))  # the right plant, not the tip
+    with pytest.raises(ValueError, match=r"^FramePoseTruth: chain of \d+ positions; expected the SerialChain"):
+        FramePoseTruth(plant, model.endpoint_frame, chain=flange_chain)
     expected = r"^FramePoseTruth: chain of 6 positions; expected the SerialChain of plant's path to the frame \(\d+ "
     with pytest.raises(ValueError, match=expected + r"positions\)$"):
         FramePoseTruth(plant, model.endpoint_frame, chain=chain)
