@@ -21,9 +21,14 @@ of its state);
 "main job's settings" is 500 Hz, selfweight "model", the axial prior, 1 µε gauge noise.
 
 Reported: wall time per simulated step of each case, the increments, and the ratio (case − plant) / plant. The last
-row, for information, is what the four stand-in readers cost by themselves (the same ZeroOrderHolds on C++ constant
-sources of the fused rows' port sizes): part of every fused row's figure, though a controller reading the ports in
-its own update would not add four systems.
+row is what the four stand-in readers cost by themselves (the same ZeroOrderHolds on C++ constant sources of the
+fused rows' port sizes, in the same interleaved runs). They stand for the consumer, not the chain: a controller
+reads the ports in its own update (the main job's does) and adds no such systems. So each fused row is also given
+net of them, (case − plant − readers) / plant: what the sensing chain itself adds to a loop that reads its
+outputs (serving the outputs from its state included: the readers on constants pay no recomputation). The targets
+are judged on that net figure; the gross one is printed beside it and kept in the JSON (per case
+`overhead_ratio` and `net_of_readers_ratio`, `target_met` (net) and `target_met_gross`; per target
+`net_of_readers_ratio`, `ratio_with_readers`, `pass_net_of_readers`, `pass_with_readers`).
 Targets (issue 11): the fused chain ≤ 15 % at the main job's settings and ≤ 20 % at 1 kHz ideal gauges, at N = 20
 (the basis of the issue's figures; the N = 5 rows are reported too); ≤ 20 % with the inertial compensation
 (`inertia: imu`: Drake's accelerometer and gyroscope at the clamp, the station's MEMS noise with the main job's
@@ -82,7 +87,7 @@ assert PLANT_CONFIG.time_step == TIME_STEP
 @dc.dataclass(frozen=True)
 class Case:
     label: str
-    stage: int  # 0 plant only, 1 + gauges, 2 + estimator, 3 + endpoint, 4 fused; -1 the readers alone (information)
+    stage: int  # 0 plant only, 1 + gauges, 2 + estimator, 3 + endpoint, 4 fused; -1 the readers alone (subtracted)
     selfweight: str = "none"
     sample_period: float = 1e-3  # s, gauges and estimator
     null_core: bool = False  # the estimator's core replaced by a constant (diagnostic)
@@ -107,7 +112,7 @@ CASES = (
     Case("fused, 1 kHz ideal, model, inertia 'imu'", 4, "model", inertia="imu", target=TARGET_INERTIA),
     Case("fused, main job's settings, inertia 'imu' (MEMS IMU)", 4, "model", 2e-3, noise=1e-6, inertia="imu",
          target=TARGET_INERTIA),
-    Case("the 4 readers alone, on constant sources (information)", -1),
+    Case("the 4 readers alone, on constant sources (subtracted: net of readers)", -1),
 )  # fmt: skip
 
 
@@ -287,15 +292,18 @@ def measure(num_segments: int, link: FlexibleLinkParams, args: argparse.Namespac
     steps = round(args.duration / TIME_STEP)
     per_step = [float(np.min(r, axis=0).sum()) / steps * 1e6 for r in runs]  # µs
     plant_cost = per_step[0]
+    readers_cost = next(per_step[k] for k, c in enumerate(CASES) if c.stage == -1) - plant_cost
     rows, cases = [], []
     for k, case in enumerate(CASES):
         increment = per_step[k] - per_step[k - 1] if k and case.stage == CASES[k - 1].stage + 1 else None
         ratio = (per_step[k] - plant_cost) / plant_cost
-        verdict = "" if case.target is None else ("pass" if ratio <= case.target else "FAIL")
+        net = (per_step[k] - plant_cost - readers_cost) / plant_cost if case.stage == 4 else None
+        judged = ratio if net is None else net
+        verdict = "" if case.target is None else ("pass" if judged <= case.target else "FAIL")
         target = "" if case.target is None else f"≤ {100 * case.target:.0f} %"
         rows.append(
             [case.label, per_step[k], "" if increment is None else f"{increment:.1f}", f"{100 * ratio:.1f} %",
-             target, verdict]
+             "" if net is None else f"{100 * net:.1f} %", target, verdict]
         )  # fmt: skip
         cases.append(
             {
@@ -313,14 +321,16 @@ def measure(num_segments: int, link: FlexibleLinkParams, args: argparse.Namespac
                 "us_per_step": per_step[k],
                 "us_per_step_runs": [sum(r) / steps * 1e6 for r in runs[k]],
                 "overhead_ratio": ratio,
+                "net_of_readers_ratio": net,
                 "target_ratio": case.target,
-                "target_met": None if case.target is None else bool(ratio <= case.target),
+                "target_met": None if case.target is None else bool(judged <= case.target),
+                "target_met_gross": None if case.target is None else bool(ratio <= case.target),
             }
         )
     print_table(
         f"Sensing cost per 1 ms step, UR5e + {PLACEMENT[num_segments]} N={num_segments} link ({args.repeats} runs "
         f"of {args.duration} s interleaved, best per {args.slice} s slice)",
-        ["case", "µs/step", "increment µs", "vs plant", "target", ""],
+        ["case", "µs/step", "increment µs", "vs plant", "net of readers", "target", ""],
         rows,
     )
     return cases
@@ -335,6 +345,8 @@ def main() -> None:
     link = FlexibleLinkParams.paper_link()
     numba_times = numba_first_call()
     cases = [c for n in NUM_SEGMENTS for c in measure(n, link, args)]
+    plant = {c["num_segments"]: c["us_per_step"] for c in cases if c["stage"] == 0}
+    readers = {c["num_segments"]: c["us_per_step"] - plant[c["num_segments"]] for c in cases if c["stage"] == -1}
     print(
         f"\nnumba kernels (the fused sensor's update), fresh process: first call "
         f"{numba_times['compile_empty_cache_s']:.2f} s with an empty cache (compilation), "
@@ -342,18 +354,27 @@ def main() -> None:
         f"{1e6 * numba_times['warm_call_s']:.0f} µs"
     )
     targets = [c for c in cases if c["target_ratio"] is not None and c["num_segments"] == NUM_SEGMENTS[0]]
+    print(", ".join(f"the four readers alone at N={n}: {readers[n]:.1f} µs per step" for n in NUM_SEGMENTS))
     for c in targets:
-        print(
-            f"{c['label']} at N={c['num_segments']}: {100 * c['overhead_ratio']:.1f} % of the plant step "
-            f"(target ≤ {100 * c['target_ratio']:.0f} %: {'pass' if c['target_met'] else 'FAIL'})"
+        net = c["net_of_readers_ratio"]
+        judged = (
+            f"{100 * c['overhead_ratio']:.1f} %"
+            if net is None
+            else (f"{100 * net:.1f} % net of the readers, {100 * c['overhead_ratio']:.1f} % with them")
         )
+        print(
+            f"{c['label']} at N={c['num_segments']}: {judged} of the plant step "
+            f"(target ≤ {100 * c['target_ratio']:.0f} %: {'pass' if c['target_met'] else 'FAIL'})"
+        )  # fmt: skip
     write_json(
         "sensing",
         {
             "benchmark": "sensing",
             "description": "UR5e + flexible link, InverseDynamicsController move, 1 ms SAP (lagged) step, unsampled "
             "output ports; cost of gauges + estimator + endpoint (separate) or the fused FlexibleLinkSensor (outputs "
-            "read every step) relative to the plant + controller, interleaved in one process",
+            "read every step by four ZeroOrderHolds) relative to the plant + controller, interleaved in one process; "
+            "the fused rows also net of those readers (the same holds on constant sources, measured alone), on which "
+            "the targets are judged",
             "drake_version": importlib.metadata.version("drake"),
             "cpu_count": os.cpu_count(),
             "num_segments": list(NUM_SEGMENTS),
@@ -367,13 +388,17 @@ def main() -> None:
                 {
                     "label": c["label"],
                     "num_segments": c["num_segments"],
-                    "ratio": c["overhead_ratio"],
+                    "net_of_readers_ratio": c["net_of_readers_ratio"],
+                    "ratio_with_readers": c["overhead_ratio"],
                     "target": c["target_ratio"],
-                    "pass": c["target_met"],
+                    "pass_net_of_readers": c["target_met"],
+                    "pass_with_readers": c["target_met_gross"],
                 }
                 for c in targets
             ],
+            "readers_us_per_step": {str(n): readers[n] for n in NUM_SEGMENTS},
             "all_targets_met": all(c["target_met"] for c in targets),
+            "all_targets_met_with_readers": all(c["target_met_gross"] for c in targets),
         },
     )
 

@@ -58,7 +58,9 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, JacobianWrtVariable
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
+from flexdrake.core import flat_arguments
 from flexdrake.core._packed_kernel import _rotation_from_vector
+from flexdrake.core.flat_arguments import item, view1, view2, view3
 from flexdrake.core.params import FlexibleLinkParams
 from flexdrake.core.serial_chain import gravity_and_mass_diagonal, jacobian_from_frames, joint_frames
 from flexdrake.systems.serial_chain import chain_inertia_from_plant, serial_chain_from_plant
@@ -380,6 +382,51 @@ def _control_step(
         tau_out[c] = min(max(tau[c], -effort[c]), effort[c])
 
 
+_CONTROL_CONSTANTS = (
+    ("use_chain", "b0"),
+    ("fixed", "f3"),
+    ("kinds", "i1"),
+    ("axes", "f2"),
+    ("position_index", "i1"),
+    ("velocity_index", "i1"),
+    ("inertia_on", "b0"),
+    ("body_joint", "i1"),
+    ("body_mass", "f1"),
+    ("body_com", "f2"),
+    ("body_inertia", "f3"),
+    ("reflected", "f1"),
+    ("gravity_vector", "f1"),
+    ("X_FC0", "f2"),
+    ("X_CnT", "f2"),
+    ("p_F_centroid", "f1"),
+    ("weight_W", "f1"),
+    ("p_C0Cn_straight", "f1"),
+    ("gains6", "f2"),
+    ("scalars", "f1"),
+    ("effort", "f1"),
+)
+"""`_control_step`'s arguments that a controller keeps from call to call, in its order, with their kinds
+(`core.flat_arguments.pack`): what `_control_step_flat` reads from the packed buffers."""
+
+
+@numba.njit(cache=True)
+def _control_step_flat(
+    q, v, valid, X_WCn, F_W, J_in, has_J, X_WTd, V_des_W, F_des, S_in, X_WF_given, J_F_given, generalized_gravity,
+    mass_diagonal, tau_out, memory, floats, ints, flags, spec,
+):  # fmt: skip
+    """`_control_step` with the arguments of `_CONTROL_CONSTANTS` read from `core.flat_arguments.pack`'s buffers
+    (a call unboxes 21 arguments instead of 38); the others as `_control_step` takes them, in its order."""
+    _control_step(
+        q, v, valid, X_WCn, F_W, J_in, has_J, X_WTd, V_des_W, F_des, S_in, item(flags, spec, 0), X_WF_given,
+        J_F_given, view3(floats, spec, 1), view1(ints, spec, 2), view2(floats, spec, 3), view1(ints, spec, 4),
+        view1(ints, spec, 5), generalized_gravity, mass_diagonal, item(flags, spec, 6), view1(ints, spec, 7),
+        view1(floats, spec, 8), view2(floats, spec, 9), view3(floats, spec, 10), view1(floats, spec, 11),
+        view1(floats, spec, 12), view2(floats, spec, 13), view2(floats, spec, 14), view1(floats, spec, 15),
+        view1(floats, spec, 16), view1(floats, spec, 17), view2(floats, spec, 18), view1(floats, spec, 19),
+        view1(floats, spec, 20), tau_out, memory,
+    )  # fmt: skip
+
+
 class HybridPositionForceController(LeafSystem):
     """Raibert–Craig hybrid position/force control of the endpoint of a flexible link (see module docstring).
 
@@ -550,7 +597,6 @@ class HybridPositionForceController(LeafSystem):
                             np.zeros(0, np.int64))  # fmt: skip
         else:
             chain_arrays = self._chain.arrays
-        self._kinematics = (self._chain is not None, self._X_WF, self._J_F, *chain_arrays)
         # Gravity and the mass matrix's diagonal compiled from the same pose pass where the bodies allow (every body
         # moving with the chain), else Drake's from Python (`_control_step`'s inertia arguments).
         inertia = None if self._chain is None else chain_inertia_from_plant(control_plant, flange_frame)
@@ -559,16 +605,19 @@ class HybridPositionForceController(LeafSystem):
             inertia_arrays = (np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros(0))
         else:
             inertia_arrays = inertia.arrays
-        self._inertia = (self._compiled_inertia, *inertia_arrays, np.asarray(self._gravity_W, dtype=float))
         self._no_gravity = np.zeros(n)
-        self._constants = (  # `_control_step`'s constant arguments
-            np.ascontiguousarray(self._X_FC0.GetAsMatrix34()),
-            np.ascontiguousarray(self._X_CnT.GetAsMatrix34()),
-            np.asarray(self._p_F_link_centroid, dtype=float),
-            self._link_weight * np.asarray(self._gravity_W, dtype=float),
-            self._p_C0Cn_straight,
-            np.stack([self._kp, self._ki, self._kd, self._df, self._ilim]),
-            np.array(
+        # `_control_step`'s constant arguments by name, packed once (`_CONTROL_CONSTANTS`).
+        named = {
+            "use_chain": self._chain is not None,
+            "inertia_on": self._compiled_inertia,
+            "gravity_vector": np.asarray(self._gravity_W, dtype=float),
+            "X_FC0": np.ascontiguousarray(self._X_FC0.GetAsMatrix34()),
+            "X_CnT": np.ascontiguousarray(self._X_CnT.GetAsMatrix34()),
+            "p_F_centroid": np.asarray(self._p_F_link_centroid, dtype=float),
+            "weight_W": self._link_weight * np.asarray(self._gravity_W, dtype=float),
+            "p_C0Cn_straight": self._p_C0Cn_straight,
+            "gains6": np.stack([self._kp, self._ki, self._kd, self._df, self._ilim]),
+            "scalars": np.array(
                 [
                     self._filter_alpha,
                     g.kf,
@@ -581,8 +630,12 @@ class HybridPositionForceController(LeafSystem):
                 ],
                 dtype=float,
             ),
-            self._effort,
-        )
+            "effort": self._effort,
+        }
+        named.update(zip(("fixed", "kinds", "axes", "position_index", "velocity_index"), chain_arrays, strict=True))
+        inertia_names = ("body_joint", "body_mass", "body_com", "body_inertia", "reflected")
+        named.update(zip(inertia_names, inertia_arrays, strict=True))
+        self._constants = flat_arguments.pack(_CONTROL_CONSTANTS, named).arguments()
         self._no_J = np.zeros(6 * n)  # placeholders of the inputs a step does not read
         self._no_mass = np.zeros(n)
         self._X_rest = np.asfortranarray(RigidTransform().GetAsMatrix34())  # the layout pydrake returns
@@ -684,7 +737,7 @@ class HybridPositionForceController(LeafSystem):
                 X_WTd[:, :3] = X[3:12].reshape(3, 3)
                 X_WTd[:, 3] = X[:3]
             F_des = self._F_desired_T.Eval(context)
-        _control_step(
-            state[:n], state[n:], valid, X_WCn, F_W, J, has_J, X_WTd, V_des, F_des, S,
-            *self._kinematics, gravity, mass, *self._inertia, *self._constants, xd.get_mutable_value(self._tau), memory,
+        _control_step_flat(
+            state[:n], state[n:], valid, X_WCn, F_W, J, has_J, X_WTd, V_des, F_des, S, self._X_WF, self._J_F,
+            gravity, mass, xd.get_mutable_value(self._tau), memory, *self._constants,
         )  # fmt: skip

@@ -151,9 +151,11 @@ class TaskSchedule:
 
 
 # Rows of the schedule's trajectory: [ω_WT (3), v_WT (3), F_desired_T (6), force_selection (6), phase (1), p_WT (3),
-# ϑ (1): the angle turned so far in the phase about its fixed axis].
-_ROWS = 23
-_SPLIT = [6, 6, 6, 1, 4]  # V_WT_desired, F_desired_T, force_selection, phase, [p_WT; ϑ]
+# R_k (9, row-major: the phase's start orientation, constant in the phase), ϑ (1): the angle turned so far in the
+# phase about its fixed axis]. Without a turn (ϑ ≡ 0) rows 19..30 are [p_WT; R_WT] exactly.
+_ROWS = 32
+_THETA = 31
+_SPLIT = [6, 6, 6, 1, 12, 1]  # V_WT_desired, F_desired_T, force_selection, phase, [p_WT; R_k], ϑ
 _HOLD = 1.0  # s: the constant segment after the schedule's end (a PiecewisePolynomial holds its end value beyond)
 
 
@@ -176,8 +178,12 @@ class _PhaseOrientation:
     """A phase's start orientation R_k, its turn's axis (in R_k's axes) and angle (`TaskSchedule.orientation`)."""
 
     def __init__(self, R: RotationMatrix, target: RotationMatrix) -> None:
-        turn = (R.inverse() @ target).ToAngleAxis()
-        self.R, self.axis, self.angle = R, turn.axis(), turn.angle()
+        self.R = R
+        if np.array_equal(R.matrix(), target.matrix()):  # no turn: exactly none (R_k, not R_k · exp of round-off)
+            self.axis, self.angle = np.array([0.0, 0.0, 1.0]), 0.0
+        else:
+            turn = (R.inverse() @ target).ToAngleAxis()
+            self.axis, self.angle = turn.axis(), turn.angle()
         self.axis_W = R.matrix() @ self.axis
 
 
@@ -211,6 +217,8 @@ def schedule_trajectory(schedule: TaskSchedule) -> tuple[PiecewisePolynomial, li
                 rows[i] = ds_k * turn.angle * turn.axis_W[i]
                 rows[3 + i] = ds_k * (target[i] - p[i])
                 rows[19 + i] = np.concatenate([[p[i]], np.zeros(len(s_k) - 1)]) + s_k * (target[i] - p[i])
+            for i, r in enumerate(turn.R.matrix().ravel()):
+                rows[22 + i] = np.array([r])
             for i in range(6):
                 if ramp > 0.0 and delta == 0.0:  # the ramp, linear from the previous phase's wrench
                     rows[6 + i] = np.array([wrench[i], (w_target[i] - wrench[i]) / ramp])
@@ -218,14 +226,16 @@ def schedule_trajectory(schedule: TaskSchedule) -> tuple[PiecewisePolynomial, li
                     rows[6 + i] = np.array([w_target[i]])
                 rows[12 + i] = np.array([float(phase.force_axes[i])])
             rows[18] = np.array([float(k)])
-            rows[22] = s_k * turn.angle
+            rows[_THETA] = s_k * turn.angle
             breaks.append(t0 + delta)
             segments.append(_polynomial_column(rows))
         p, wrench, R, t0 = target, w_target, R_target, t0 + phase.duration
     last = schedule.phases[-1]
     rows = [np.zeros(1)] * 6 + [np.array([w]) for w in wrench]
     rows += [np.array([float(a)]) for a in last.force_axes] + [np.array([float(len(schedule.phases) - 1)])]
-    rows += [np.array([v]) for v in p] + [np.array([orientations[-1].angle])]
+    last_turn = orientations[-1]  # the last phase's start orientation and whole turn: its end orientation
+    rows += [np.array([v]) for v in p] + [np.array([r]) for r in last_turn.R.matrix().ravel()]
+    rows += [np.array([last_turn.angle])]
     breaks += [t0, t0 + _HOLD]
     segments.append(_polynomial_column(rows))
     return PiecewisePolynomial(segments, breaks), orientations
@@ -278,7 +288,7 @@ class _TaskPose(LeafSystem):
 
     def _calc_pose(self, context: Context, value: AbstractValue) -> None:
         y = self._input.Eval(context)
-        turn, angle, a = self._turns[int(y[18] + 0.5)], y[22], self._coefficients
+        turn, angle, a = self._turns[int(y[18] + 0.5)], y[_THETA], self._coefficients
         a[0], a[1], a[2] = 1.0, math.sin(angle), 1.0 - math.cos(angle)
         pose = value.get_mutable_value()  # [p; R row-major], written in place
         pose[:3] = y[19:22]
@@ -312,10 +322,12 @@ class TaskScheduleSource(Diagram):
 
     Inside: `trajectory`, a C++ `TrajectorySource` of the schedule as an exact piecewise polynomial
     (`schedule_trajectory`: min-jerk positions are quintics, linear slides and force ramps lines, selections and
-    the phase constants; the orientation as ϑ, the angle turned about the phase's fixed axis, polynomial too) →
-    `outputs` (`Demultiplexer`): the vector ports, in C++; `pose` (a Python LeafSystem: R_WT = R_k · exp(ϑ u_k),
-    which is not polynomial, and the abstract RigidTransform), one cache entry per time read, for the two pose
-    ports.
+    the phase constants; the orientation as the phase's start orientation R_k, constant, and ϑ, the angle turned
+    about the phase's fixed axis, polynomial too) → `outputs` (`Demultiplexer`): the vector ports, in C++; `pose`
+    (a Python LeafSystem: R_WT = R_k · exp(ϑ u_k), which is not polynomial, and the abstract RigidTransform), one
+    cache entry per time read. A schedule that never turns T (no phase's `rpy_WT` differs from the orientation
+    before it) has R_WT = R_k: its `X_WT_desired_vector` is the trajectory's [p_WT; R_k] rows, served in C++ (no
+    Python per read, the same numbers), and `pose` serves only the RigidTransform.
     """
 
     def __init__(self, schedule: TaskSchedule) -> None:
@@ -334,9 +346,17 @@ class TaskScheduleSource(Diagram):
         builder.ExportOutput(pose.GetOutputPort("X_WT_desired"), "X_WT_desired")
         for i, name in enumerate(("V_WT_desired", "F_desired_T", "force_selection", "phase")):
             builder.ExportOutput(outputs.get_output_port(i), name)
-        builder.ExportOutput(pose.GetOutputPort("X_WT_desired_vector"), "X_WT_desired_vector")
+        self._turns = any(turn.angle != 0.0 for turn in orientations)
+        # Without a turn the trajectory's [p_WT; R_k] rows are the pose vector itself, served in C++.
+        vector = pose.GetOutputPort("X_WT_desired_vector") if self._turns else outputs.get_output_port(4)
+        builder.ExportOutput(vector, "X_WT_desired_vector")
         builder.BuildInto(self)
 
     @property
     def schedule(self) -> TaskSchedule:
         return self._schedule
+
+    @property
+    def turns(self) -> bool:
+        """Whether some phase turns T (then `X_WT_desired_vector` is computed in Python, `_TaskPose`)."""
+        return self._turns

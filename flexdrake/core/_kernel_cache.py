@@ -24,6 +24,7 @@ _PACKAGE = Path(__file__).resolve().parents[1]
 KERNEL_MODULES = (
     "core/_packed_kernel.py",
     "core/_sample_state.py",
+    "core/flat_arguments.py",
     "core/gauge_bridges.py",
     "core/imu_readout.py",
     "core/joint_motion.py",

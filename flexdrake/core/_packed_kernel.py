@@ -28,6 +28,7 @@ import math
 import numba
 import numpy as np
 
+from flexdrake.core.flat_arguments import item, view1, view2, view3
 from flexdrake.core.gauge_bridges import bridge_reading
 from flexdrake.core.imu_readout import IMU_STATE_SIZE, imu_sample
 from flexdrake.core.joint_motion import filtered_joint_acceleration, joint_state_size
@@ -40,9 +41,11 @@ __all__ = [
     "GRAVITY_ONLY",
     "INVALID",
     "OK",
+    "SENSOR_CONSTANTS",
     "estimate_one",
     "sensor_state_layout",
     "sensor_step",
+    "sensor_step_flat",
 ]
 
 OK, GENERAL, INVALID = 0, 1, 2
@@ -640,3 +643,81 @@ def sensor_step(
     state[o_valid] = 1.0 if valid else 0.0
     state[o_ratio] = ratio
     return status, ratio
+
+
+SENSOR_CONSTANTS = (
+    ("use_chain", "b0"),
+    ("fixed", "f3"),
+    ("kinds", "i1"),
+    ("axes", "f2"),
+    ("position_index", "i1"),
+    ("velocity_index", "i1"),
+    ("X_FC0", "f2"),
+    ("gravity_W", "f1"),
+    ("imu_on", "b0"),
+    ("imu_params", "f1"),
+    ("imu_knots", "f1"),
+    ("imu_slopes", "f1"),
+    ("joints_on", "b0"),
+    ("joint_params", "f1"),
+    ("contact_force", "f0"),
+    ("bridge_params", "f1"),
+    ("tare", "f1"),
+    ("mode", "i0"),
+    ("saturation", "f0"),
+    ("fit_T", "f2"),
+    ("reconstruction", "f2"),
+    ("sizes", "i1"),
+    ("chi2_table", "f1"),
+    ("strain_noise", "f0"),
+    ("test_consistency", "b0"),
+    ("isolation_T", "f3"),
+    ("isolation_ok", "b1"),
+    ("theta_map", "f2"),
+    ("series_power", "f0"),
+    ("series_coef", "f0"),
+    ("series_limit", "f0"),
+    ("forms_W", "f2"),
+    ("forms_const", "f1"),
+    ("integ_W", "f2"),
+    ("integ_const", "f1"),
+    ("arm", "f1"),
+    ("mass_per_length", "f0"),
+    ("inv_ce", "f1"),
+    ("scale", "f1"),
+    ("axial_weight", "f0"),
+    ("length", "f0"),
+    ("reach", "f0"),
+    ("motion_W", "f2"),
+    ("motion_const", "f1"),
+    ("motion_weights", "f2"),
+    ("motion_lagrange", "f2"),
+)
+"""`sensor_step`'s arguments that a sensor keeps from call to call, in its order, with their kinds
+(`flat_arguments.pack`): what `sensor_step_flat` reads from the packed buffers."""
+
+
+@numba.njit(cache=True)
+def sensor_step_flat(
+    q, strains_in, motion, X_WF_given, J_F_given, imu_readings, v, vdot, time, bridge_noise, estimate, given_packed,
+    given_valid, given_ratio, floats, ints, flags, spec, state,
+):  # fmt: skip
+    """`sensor_step` with the arguments of `SENSOR_CONSTANTS` read from `flat_arguments.pack`'s buffers (a call
+    unboxes 19 arguments instead of 61; an empty kernel of 61 arguments costs 3.6 µs a call against 1.0 µs for 14);
+    the others as `sensor_step` takes them, in its order. The views are C-contiguous, as the arrays the sensor
+    used to pass: `sensor_step` computes the same numbers (tests/core/test_flat_arguments.py)."""
+    return sensor_step(
+        q, strains_in, motion, item(flags, spec, 0), X_WF_given, J_F_given, view3(floats, spec, 1),
+        view1(ints, spec, 2), view2(floats, spec, 3), view1(ints, spec, 4), view1(ints, spec, 5),
+        view2(floats, spec, 6), view1(floats, spec, 7), item(flags, spec, 8), imu_readings, v, vdot, time,
+        view1(floats, spec, 9), view1(floats, spec, 10), view1(floats, spec, 11), item(flags, spec, 12),
+        view1(floats, spec, 13), item(floats, spec, 14), view1(floats, spec, 15), bridge_noise, estimate,
+        given_packed, given_valid, given_ratio, view1(floats, spec, 16), item(ints, spec, 17),
+        item(floats, spec, 18), view2(floats, spec, 19), view2(floats, spec, 20), view1(ints, spec, 21),
+        view1(floats, spec, 22), item(floats, spec, 23), item(flags, spec, 24), view3(floats, spec, 25),
+        view1(flags, spec, 26), view2(floats, spec, 27), item(floats, spec, 28), item(floats, spec, 29),
+        item(floats, spec, 30), view2(floats, spec, 31), view1(floats, spec, 32), view2(floats, spec, 33),
+        view1(floats, spec, 34), view1(floats, spec, 35), item(floats, spec, 36), view1(floats, spec, 37),
+        view1(floats, spec, 38), item(floats, spec, 39), item(floats, spec, 40), item(floats, spec, 41),
+        view2(floats, spec, 42), view1(floats, spec, 43), view2(floats, spec, 44), view2(floats, spec, 45), state,
+    )  # fmt: skip

@@ -56,6 +56,7 @@ before estimating it; the readings and the true strains of the sample are output
 from __future__ import annotations
 
 import dataclasses as dc
+import inspect
 import math
 
 import numpy as np
@@ -67,7 +68,7 @@ from pydrake.multibody.tree import Frame, JacobianWrtVariable
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder, InputPort, LeafSystem, State
 from pydrake.systems.primitives import Demultiplexer
 
-from flexdrake.core import _packed_kernel
+from flexdrake.core import _packed_kernel, flat_arguments
 from flexdrake.core.estimator import LinkEstimator
 from flexdrake.core.estimator_config import EstimatorConfig
 from flexdrake.core.gauge_bridges import GaugeBridges
@@ -76,6 +77,11 @@ from flexdrake.core.joint_motion import JointMotionReadout
 from flexdrake.core.params import FlexibleLinkParams
 from flexdrake.systems.link_estimator import shape_arc_lengths_for, shape_poses, wrench_std
 from flexdrake.systems.serial_chain import serial_chain_from_plant
+
+_STEP_PARAMETERS = tuple(
+    inspect.signature(getattr(_packed_kernel.sensor_step, "py_func", _packed_kernel.sensor_step)).parameters
+)
+"""`sensor_step`'s parameter names, in order (the sensor's constants are packed by name)."""
 
 __all__ = ["FlexibleLinkSensor"]
 
@@ -189,23 +195,30 @@ class _SensorUpdate(LeafSystem):
             constants = LinkEstimator.from_config(link, dc.replace(config, order="second"))._kernel_constants
         self._moves = self._motion is not None or self._reads_imu or self._joints
         quadrature = core._kernel_motion_constants() if self._moves else core._no_motion_constants
-        self._X_FC0 = np.ascontiguousarray(RigidTransform(X_FC0).GetAsMatrix34())
-        self._gravity_W = np.array(control_plant.gravity_field().gravity_vector(), dtype=float)
-        self._head = (chain is not None, self._X_WF, self._J_F, *chain_arrays, self._X_FC0, self._gravity_W)
-        if imu is None:
-            self._imu_args = (np.zeros(0), np.zeros(0), np.zeros(0))
-        else:
-            self._imu_args = (imu.kernel_params(), *lower_half_pwl())
-        self._joint_params = np.zeros(0) if joint_motion is None else joint_motion.kernel_params()
         self._bridges = bridges
-        self._bridge_params = np.zeros(0) if bridges is None else np.array(bridges.kernel_params)
         self._no_noise = np.zeros(0)
         self._no_readings = np.zeros(6)
         self._no_velocity = np.zeros(0)
         gate = core.inertia_contact_force
         self._contact_force = math.inf if gate is None or not self._moves else gate
         self._no_packed = np.zeros(24)
-        self._tail = (tare, *constants, *quadrature)
+        # `sensor_step`'s constant arguments by name, packed once (`SENSOR_CONSTANTS`): a call unboxes 19 arguments.
+        named = {
+            "use_chain": chain is not None,
+            "X_FC0": np.ascontiguousarray(RigidTransform(X_FC0).GetAsMatrix34()),
+            "gravity_W": np.array(control_plant.gravity_field().gravity_vector(), dtype=float),
+            "imu_on": self._reads_imu,
+            "joints_on": self._joints,
+            "joint_params": np.zeros(0) if joint_motion is None else joint_motion.kernel_params(),
+            "contact_force": self._contact_force,
+            "bridge_params": np.zeros(0) if bridges is None else np.array(bridges.kernel_params),
+        }
+        named.update(zip(("fixed", "kinds", "axes", "position_index", "velocity_index"), chain_arrays, strict=True))
+        imu_args = (np.zeros(0), np.zeros(0), np.zeros(0)) if imu is None else (imu.kernel_params(), *lower_half_pwl())
+        named.update(zip(("imu_params", "imu_knots", "imu_slopes"), imu_args, strict=True))
+        tail = _STEP_PARAMETERS[_STEP_PARAMETERS.index("tare") : -1]  # estimate_one's constants, in its order
+        named.update(zip(tail, (tare, *constants, *quadrature), strict=True))
+        self._constants = flat_arguments.pack(_packed_kernel.SENSOR_CONSTANTS, named).arguments()
 
     @property
     def uses_jit_kinematics(self) -> bool:
@@ -250,11 +263,10 @@ class _SensorUpdate(LeafSystem):
     def _call(
         self, q, strains, motion, readings, v, vdot, time, noise, step, given, valid, ratio, out
     ) -> tuple[int, float]:
-        """`sensor_step` with this sensor's constants."""
-        return _packed_kernel.sensor_step(
-            q, strains, motion, *self._head, self._reads_imu, readings, v, vdot, time, *self._imu_args,
-            self._joints, self._joint_params, self._contact_force, self._bridge_params, noise, step, given, valid,
-            ratio, *self._tail, out,
+        """`sensor_step` with this sensor's constants (packed once: `sensor_step_flat`)."""
+        return _packed_kernel.sensor_step_flat(
+            q, strains, motion, self._X_WF, self._J_F, readings, v, vdot, time, noise, step, given, valid, ratio,
+            *self._constants, out,
         )  # fmt: skip
 
 

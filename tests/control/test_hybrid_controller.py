@@ -17,6 +17,7 @@ from pydrake.systems.framework import DiagramBuilder
 from flexdrake.control.hybrid_controller import HybridControllerGains, HybridPositionForceController
 from flexdrake.core.params import FlexibleLinkParams
 from flexdrake.sim.models import AddUr5e
+from tests.flat_kernels import checked
 
 Q0 = np.array([0.0, -1.666, 1.757, -0.092, 1.570, 0.0])
 X_FC0 = RigidTransform(RollPitchYaw(0.0, -np.pi / 2, 0.0), [0.0, 0.0, 0.02])
@@ -534,3 +535,31 @@ def test_compiled_gravity_and_damping_equal_drakes_from_python(plant, monkeypatc
         # gravity up to ~50 N·m and M_jj ~1 kg·m², summed in another order: round-off of those (measured 7e-15 N·m)
         np.testing.assert_allclose(taus[0], taus[1], rtol=0, atol=1e-11)
     assert np.abs(taus[0]).max() > 1.0  # torques that carry gravity
+
+
+@pytest.mark.parametrize("compiled_inertia", [True, False], ids=["compiled_gravity", "drakes_gravity"])
+def test_the_packed_step_equals_the_step_it_wraps(plant, monkeypatch, compiled_inertia):
+    """`_control_step_flat` (the controller's constants from packed buffers) against `_control_step` given the same
+    constants read back with numpy, over steps that move, press, hold and damp: the torque and the memory bitwise
+    equal (the 21 hand-written slot indices; with Drake's gravity the inertia slots are empty)."""
+    import flexdrake.control.hybrid_controller as module
+
+    if not compiled_inertia:
+        monkeypatch.setattr(module, "chain_inertia_from_plant", lambda *args: None)
+    controller = _controller(plant, gains=HybridControllerGains(deflection_filter_hz=5.0, joint_damping_rate=2.0))
+    assert controller._compiled_inertia is compiled_inertia
+    calls: list = []
+    flat = checked(module._control_step_flat, module._control_step, module._CONTROL_CONSTANTS, ("tau_out", "memory"),
+                   calls)  # fmt: skip
+    monkeypatch.setattr(module, "_control_step_flat", flat)
+    rng = np.random.default_rng(5)
+    context = controller.CreateDefaultContext()
+    for k in range(8):
+        q, v = Q0 + rng.uniform(-0.3, 0.3, 6), rng.uniform(-0.5, 0.5, 6)
+        X, _, _, _ = _kinematics(plant, q)
+        X_des = RigidTransform(X.rotation(), X.translation() + rng.uniform(-0.01, 0.01, 3))
+        force = SpatialForce(rng.normal(0, 0.1, 3), rng.normal(0, 3.0, 3))
+        _fix(controller, context, plant, q=q, v=v, X_des=X_des, F=force, S=np.array([0, 0, 0, 0, 0, k % 2]),
+             F_des=np.array([0, 0, 0, 0, 0, -5.0]), valid=0.0 if k == 5 else 1.0)  # fmt: skip
+        _step(controller, context)
+    assert len(calls) == 8

@@ -1,6 +1,8 @@
 """TaskSchedule / TaskScheduleSource: profiles, velocities, force ramps, validation; the source's C++ trajectory
 against `TaskSchedule.evaluate` and `orientation`."""
 
+import dataclasses as dc
+
 import numpy as np
 import pytest
 
@@ -147,14 +149,22 @@ def _schedule_with_everything() -> TaskSchedule:
     )  # fmt: skip
 
 
-def test_source_equals_the_schedule_at_every_instant():
+def _without_turns(schedule: TaskSchedule) -> TaskSchedule:
+    """The same schedule with T's orientation kept from the start (no phase's rpy_WT)."""
+    return dc.replace(schedule, phases=[dc.replace(phase, rpy_WT=None) for phase in schedule.phases])
+
+
+@pytest.mark.parametrize("turning", [True, False], ids=["turns", "no_turn"])
+def test_source_equals_the_schedule_at_every_instant(turning):
     """At the control instants k·2 ms (the controller's reads), between them (a logger's or any reader's time:
     nothing is held), at the phase starts and past the end, every port equals `TaskSchedule.evaluate` /
     `orientation` / `phase_at` to 1e-12 (the same polynomials, evaluated from coefficients in each segment's local
     time in C++: round-off). Not compared: the last phase's end instant itself, where `evaluate`'s τ = (t − t0)/d
-    rounds to 1 − 1e-15 and keeps the last phase's velocity for that one instant, while the source is at rest."""
-    schedule = _schedule_with_everything()
+    rounds to 1 − 1e-15 and keeps the last phase's velocity for that one instant, while the source is at rest.
+    Without turns the pose vector is the trajectory's rows (C++), with turns `_TaskPose`'s (Python): both paths."""
+    schedule = _schedule_with_everything() if turning else _without_turns(_schedule_with_everything())
     source = TaskScheduleSource(schedule)
+    assert source.turns is turning
     context = source.CreateDefaultContext()
     names = ("X_WT_desired", "V_WT_desired", "F_desired_T", "force_selection", "phase", "X_WT_desired_vector")
     ports = {name: source.GetOutputPort(name) for name in names}
@@ -175,7 +185,13 @@ def test_source_equals_the_schedule_at_every_instant():
         np.testing.assert_allclose(
             ports["X_WT_desired_vector"].Eval(context), np.concatenate([p, R.matrix().ravel()]), rtol=0, atol=1e-12
         )
-    # The schedule really moves, turns and ramps (not a constant that would match trivially).
+        if not turning:  # the C++ rows and the RigidTransform built by `_TaskPose` are the same numbers
+            np.testing.assert_array_equal(
+                ports["X_WT_desired_vector"].Eval(context),
+                np.concatenate([X.translation(), X.rotation().matrix().ravel()]),
+            )
+    # The schedule really moves, turns (or keeps its orientation) and ramps (not a constant that would match).
     assert np.ptp([schedule.evaluate(t)[0][1] for t in times]) > 0.3
-    assert np.ptp([schedule.orientation(t)[1][2] for t in times]) > 0.5
+    turn_rates = [schedule.orientation(t)[1][2] for t in times]
+    assert np.ptp(turn_rates) > 0.5 if turning else not np.any(turn_rates)
     assert np.ptp([schedule.evaluate(t)[2][5] for t in times]) > 10.0

@@ -10,10 +10,12 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, LinearSystem, Multiplexer
 
+from flexdrake.core import _packed_kernel
 from flexdrake.core.estimator import LinkEstimator
 from flexdrake.core.estimator_config import EstimatorConfig
 from flexdrake.core.gauge_bridges import GaugeBridges
 from flexdrake.core.imu_readout import ImuReadout
+from flexdrake.core.joint_motion import JointMotionReadout
 from flexdrake.core.paper_study import paper_load_solution
 from flexdrake.sim.imu import ImuNoise, ImuNoiseConfig, imu_readout
 from flexdrake.sim.models import UR5E_HOME_Q
@@ -22,6 +24,7 @@ from flexdrake.systems.clamp_motion import ClampMotionFromImu
 from flexdrake.systems.endpoint import FlexibleEndpoint
 from flexdrake.systems.link_estimator import FlexibleLinkEstimator
 from flexdrake.systems.link_sensor import FlexibleLinkSensor
+from tests.flat_kernels import checked
 from tests.sampling import sample_outputs
 
 X_FC0 = RigidTransform(RotationMatrix.MakeYRotation(-np.pi / 2), [0.0, 0.0, 0.02])
@@ -286,3 +289,50 @@ def test_the_sensor_refuses_an_imu_readout_it_cannot_use(ur5e, link):
     with pytest.raises(ValueError, match=r"sample_period=config.sample_period=0.001"):
         FlexibleLinkSensor(link, ur5e, flange_frame=flange, X_FC0=X_FC0, imu=readout,
                            config=EstimatorConfig(inertia="imu", selfweight="model", sample_period=0.001))  # fmt: skip
+
+
+@pytest.mark.parametrize("case", ["imu_and_noisy_gauges", "joints_gated", "drake_kinematics"])
+def test_the_packed_kernel_equals_the_kernel_it_wraps(ur5e, link, monkeypatch, case):
+    """`sensor_step_flat` (the sensor's constants from packed buffers) against `sensor_step` given the same
+    constants read back with numpy, at every sample of a short run: the state and the status bitwise equal (the
+    46 hand-written slot indices; each configuration fills other slots: the IMU's noise and filters and the gauges'
+    bridges, the joints' readout and the contact gate, Drake's kinematics)."""
+    calls: list = []
+    monkeypatch.setattr(
+        _packed_kernel,
+        "sensor_step_flat",
+        checked(_packed_kernel.sensor_step_flat, _packed_kernel.sensor_step, _packed_kernel.SENSOR_CONSTANTS,
+                ("state",), calls),
+    )  # fmt: skip
+    n3, nv = 3 * link.num_stations, ur5e.num_velocities()
+    kwargs: dict = {}
+    if case == "imu_and_noisy_gauges":
+        config = EstimatorConfig(selfweight="model", inertia="imu", sample_period=0.002)
+        kwargs = dict(
+            imu=ImuReadout(sample_period=0.002, noise_stddev=(0.02,) * 3 + (0.001,) * 3, bias=(0.01,) * 6, seed=3),
+            imu_from_kinematics=True,
+            gauge_bridges=GaugeBridges(sample_period=0.002, bridge=np.eye(n3), bias=np.full(n3, 1e-6),
+                                       sigma=np.full(n3, 1e-6), seed=5, quantum=1e-7),
+        )  # fmt: skip
+    elif case == "joints_gated":
+        config = EstimatorConfig(selfweight="model", inertia="joints", inertia_contact_force=2.0)
+        kwargs = dict(joint_motion=JointMotionReadout(sample_period=0.001))
+    else:
+        config = EstimatorConfig(selfweight="model")
+        kwargs = dict(jit_kinematics=False)
+    builder = DiagramBuilder()
+    sensor = builder.AddSystem(
+        FlexibleLinkSensor(link, ur5e, flange_frame=ur5e.GetFrameByName("flange"), X_FC0=X_FC0, config=config,
+                           **kwargs)
+    )  # fmt: skip
+    strains = paper_load_solution(link, 1.357).strains().ravel()
+    rng = np.random.default_rng(11)
+    sources = {"strains": strains, "arm_state": np.concatenate([Q, rng.normal(0, 0.5, nv)]), "arm_position": Q,
+               "arm_acceleration": rng.normal(0, 3.0, nv)}  # fmt: skip
+    for name, value in sources.items():
+        if sensor.HasInputPort(name):
+            builder.Connect(builder.AddSystem(ConstantVectorSource(value)).get_output_port(), sensor.GetInputPort(name))
+    simulator = Simulator(builder.Build())
+    simulator.AdvanceTo(0.02)
+    assert len(calls) >= 10  # every sample went through the check
+    assert all(status == _packed_kernel.OK for status, _ in calls[1:])  # estimated in the kernel, not handed back

@@ -1,0 +1,83 @@
+"""core.flat_arguments: constants packed into flat buffers and read back by a compiled kernel and by numpy
+(`unpack`); the packed kernels' parameter lists. (The packed kernels against the kernels they wrap, call by call:
+tests/systems/test_link_sensor.py and tests/control/test_hybrid_controller.py, `tests.flat_kernels.checked`.)"""
+
+import inspect
+
+import numba
+import numpy as np
+import pytest
+
+from flexdrake.core import _packed_kernel
+from flexdrake.core.flat_arguments import item, pack, unpack, view1, view2, view3
+
+SLOTS = (("flag", "b0"), ("cube", "f3"), ("index", "i1"), ("matrix", "f2"), ("mask", "b1"), ("count", "i0"),
+         ("empty", "f2"), ("scale", "f0"), ("vector", "f1"))  # fmt: skip
+
+
+@numba.njit
+def _read_back(floats, ints, flags, spec):
+    return (item(flags, spec, 0), view3(floats, spec, 1).copy(), view1(ints, spec, 2).copy(),
+            view2(floats, spec, 3).copy(), view1(flags, spec, 4).copy(), item(ints, spec, 5),
+            view2(floats, spec, 6).copy(), item(floats, spec, 7), view1(floats, spec, 8).copy())  # fmt: skip
+
+
+def _values(rng) -> dict:
+    return {
+        "flag": True,
+        "cube": rng.normal(size=(2, 3, 4)),
+        "index": np.array([3, -1, 7]),
+        "matrix": np.asfortranarray(rng.normal(size=(3, 5))),  # any memory order: read back by index
+        "mask": np.array([True, False, True]),
+        "count": 4,
+        "empty": np.zeros((6, 0)),
+        "scale": np.inf,
+        "vector": rng.normal(size=7),
+    }
+
+
+def test_every_kind_reads_back_exactly():
+    """The compiled views and numpy's `unpack` give every value back, bit for bit and in its shape."""
+    values = _values(np.random.default_rng(0))
+    packed = pack(SLOTS, values)
+    compiled = dict(zip((name for name, _ in SLOTS), _read_back(*packed.arguments()), strict=True))
+    for name, _ in SLOTS:
+        for got in (compiled[name], unpack(SLOTS, packed)[name]):
+            np.testing.assert_array_equal(got, values[name], err_msg=name)
+            assert np.shape(got) == np.shape(values[name]), name
+
+
+@pytest.mark.parametrize(
+    ("name", "value", "message"),
+    [
+        ("matrix", np.zeros(3), r"matrix has shape \(3,\); expected 2 dimensions"),
+        ("index", np.array([1.5]), r"index has dtype float64; expected integers"),
+        ("mask", np.array([1, 0]), r"mask has dtype int64; expected bool"),
+        ("vector", np.array(["a"]), r"vector has dtype <U1; expected real numbers"),
+        ("index", np.array([2**63 + 5], dtype=np.uint64), r"index has dtype uint64; expected integers \(int64\)"),
+    ],
+)
+def test_a_value_of_the_wrong_kind_is_named(name, value, message):
+    values = {**_values(np.random.default_rng(0)), name: value}
+    with pytest.raises(ValueError, match=message):
+        pack(SLOTS, values)
+
+
+def test_an_unknown_kind_or_a_missing_value_is_named():
+    values = _values(np.random.default_rng(0))
+    with pytest.raises(ValueError, match=r"slot cube has kind 'f4'; expected one of \('f0'"):
+        pack((("cube", "f4"),), values)
+    with pytest.raises(ValueError, match=r"no value for slot 'other'"):
+        pack((("other", "f1"),), values)
+
+
+def test_sensor_constants_are_sensor_step_parameters_in_order():
+    """`sensor_step_flat` passes `SENSOR_CONSTANTS` and its own per-call arguments on in `sensor_step`'s order:
+    together they are exactly `sensor_step`'s parameters."""
+    step = list(inspect.signature(_packed_kernel.sensor_step.py_func).parameters)
+    flat = list(inspect.signature(_packed_kernel.sensor_step_flat.py_func).parameters)
+    constants = [name for name, _ in _packed_kernel.SENSOR_CONSTANTS]
+    assert constants == [name for name in step if name in constants]
+    per_call = [name for name in flat if name not in ("floats", "ints", "flags", "spec")]
+    assert sorted(per_call + constants) == sorted(step)
+    assert per_call == [name for name in step if name not in constants]
