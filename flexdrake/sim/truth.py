@@ -31,16 +31,34 @@ class FramePoseTruth(LeafSystem):
         output_ports:
         - X_WF
         - X_WF_vector
+        - X_WF_sampled_vector (with sample_period)
 
     `X_WF_vector` is the same pose as [p_WF (3, m); R_WF row-major (9)], what the runs' loggers read: computed from
     the body pose with numpy (one Python call per evaluation, no RigidTransform made), or, given the world-to-frame
     `chain` (`flexdrake.systems.serial_chain.serial_chain_from_plant`), from the plant's state [q; v] by the
     compiled pose pass (`core.serial_chain.frame_pose_vector`: no list of every body's pose converted to Python,
     the cost of the first; the same pose to round-off).
+
+    With `sample_period` (and `chain`), `X_WF_sampled_vector` is that pose sampled at the instants k·sample_period
+    and at initialisation, by a periodic discrete update, and held in state (served by C++): at t_k it reads the
+    plant state of t_k before the plant's step, as a sensor updating at those instants does, so a logger sees
+    beside an estimate the truth of the same instant (docs/simulation.md, "Update order at one instant"). NaN
+    until the first sample (a context that was never initialised).
     """
 
-    def __init__(self, plant: MultibodyPlant, frame: Frame, chain: SerialChain | None = None) -> None:
+    def __init__(
+        self,
+        plant: MultibodyPlant,
+        frame: Frame,
+        chain: SerialChain | None = None,
+        *,
+        sample_period: float | None = None,
+    ) -> None:
         super().__init__()
+        if sample_period is not None and (chain is None or not sample_period > 0):
+            raise ValueError(
+                f"FramePoseTruth: sample_period={sample_period!r}; expected a period > 0 (s), with a chain"
+            )
         self._body_index = int(frame.body().index())
         self._X_BF = frame.GetFixedPoseInBodyFrame()
         self._poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
@@ -63,6 +81,15 @@ class FramePoseTruth(LeafSystem):
                 frame_pose_vector(state.Eval(context)[:nq], *arrays, pose)
 
             self.DeclareVectorOutputPort("X_WF_vector", 12, calc_compiled, prerequisites_of_calc={state.ticket()})
+            if sample_period is not None:
+                sampled = self.DeclareDiscreteState(np.full(12, np.nan))
+
+                def sample(context: Context, discrete_state) -> None:
+                    frame_pose_vector(state.Eval(context)[:nq], *arrays, discrete_state.get_mutable_value(sampled))
+
+                self.DeclarePeriodicDiscreteUpdateEvent(sample_period, 0.0, sample)
+                self.DeclareInitializationDiscreteUpdateEvent(sample)
+                self.DeclareStateOutputPort("X_WF_sampled_vector", sampled)
         self.DeclareAbstractOutputPort(
             "X_WF",
             lambda: Value(RigidTransform()),

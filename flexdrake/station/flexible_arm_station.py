@@ -19,6 +19,7 @@ controller, named `{instance}.{port}`:
 | `gauges.strains`, `gauges.strains_true` | out | gauge readings, with and without non-idealities |
 | `truth.X_WCn`, `truth.contact_force_W`, `truth.in_contact` | out | simulation truth, for evaluation only |
 | `truth.X_WCn_vector` | out | the true X_WCn as [p; R row-major] (what the runs log: no RigidTransform made) |
+| `truth.X_WCn_at_gauges_vector` | out | the same sampled at flexdrake's gauge instants (built with its sensing) |
 | `plant.state`, `plant.contact_results`, `plant.body_poses`, `plant.reaction_forces` | out | the plant's own |
 | `loads.mass` | out | the weight hanging on the extension bar now (kg), with `scenario.loads` |
 
@@ -270,7 +271,11 @@ def BuildFlexibleArmStation(
     )
 
     chain = serial_chain_from_plant(plant, link_model.endpoint_frame)  # the compiled truth pose for the logs
-    truth = builder.AddNamedSystem("truth_endpoint", FramePoseTruth(plant, link_model.endpoint_frame, chain=chain))
+    # With flexdrake's sensing, the truth at its gauge instants too (what its estimate is scored against).
+    at_gauges = scenario.estimator.sample_period if chain is not None and estimates != "baseline" else None
+    truth = builder.AddNamedSystem(
+        "truth_endpoint", FramePoseTruth(plant, link_model.endpoint_frame, chain=chain, sample_period=at_gauges)
+    )
     builder.Connect(plant.get_body_poses_output_port(), truth.GetInputPort("body_poses"))
     if chain is not None:
         builder.Connect(plant.get_state_output_port(), truth.GetInputPort("plant_state"))
@@ -394,6 +399,8 @@ def MakeFlexibleArmStation(scenario: Scenario, meshcat: Meshcat | None = None, *
     truth = builder.GetSubsystemByName("truth_endpoint")
     builder.ExportOutput(truth.GetOutputPort("X_WF"), "truth.X_WCn")
     builder.ExportOutput(truth.GetOutputPort("X_WF_vector"), "truth.X_WCn_vector")
+    if truth.HasOutputPort("X_WF_sampled_vector"):
+        builder.ExportOutput(truth.GetOutputPort("X_WF_sampled_vector"), "truth.X_WCn_at_gauges_vector")
     if parts.link_model.probe_geometry is not None:
         contact = builder.GetSubsystemByName("truth_contact")
         builder.ExportOutput(contact.GetOutputPort("f_W"), "truth.contact_force_W")

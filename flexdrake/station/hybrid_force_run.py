@@ -51,9 +51,9 @@ from flexdrake.station.run_support import (
     log_vector_ports,
     make_meshcat,
     run_record,
-    sampled_at_gauge_instants,
     scene_legend,
     simulate_with_progress,
+    truth_at_gauge_instants,
     write_recording,
     write_summary,
 )
@@ -308,10 +308,8 @@ def build_controlled_diagram(
         ports["n_W"] = controller.GetOutputPort("n_W")
     if sensing == "flexdrake":
         ports["strains"] = station.GetOutputPort("gauges.strains")
-        # The truth of the plant state flexdrake's estimate was computed from (`sampled_at_gauge_instants`).
-        ports["X_WCn_true_at_gauges"] = sampled_at_gauge_instants(
-            builder, ports["X_WCn_true"], scenario.estimator.sample_period
-        )
+        # The truth of the plant state flexdrake's estimate was computed from (`truth_at_gauge_instants`).
+        ports["X_WCn_true_at_gauges"] = truth_at_gauge_instants(builder, station, scenario)
     if scenario.link.probe_radius is not None:
         ports["contact_force_W"] = station.GetOutputPort("truth.contact_force_W")
         ports["in_contact"] = station.GetOutputPort("truth.in_contact")

@@ -39,8 +39,8 @@ from flexdrake.station.run_support import (
     RecordingOverlay,
     collect_logs,
     log_vector_ports,
-    sampled_at_gauge_instants,
     simulate_with_progress,
+    truth_at_gauge_instants,
     write_recording,
     write_summary,
 )
@@ -207,10 +207,8 @@ def build_joint_space_diagram(
     }
     if scenario.loads:
         ports["load_mass"] = station.GetOutputPort("loads.mass")
-    # The truth of the plant state flexdrake's estimate was computed from (`sampled_at_gauge_instants`).
-    ports["X_WCn_true_at_gauges"] = sampled_at_gauge_instants(
-        builder, ports["X_WCn_true"], scenario.estimator.sample_period
-    )
+    # The truth of the plant state flexdrake's estimate was computed from (`truth_at_gauge_instants`).
+    ports["X_WCn_true_at_gauges"] = truth_at_gauge_instants(builder, station, scenario)
     loggers = log_vector_ports(builder, ports, log_period)
     diagram = builder.Build()
     diagram.set_name(f"joint_space[{scenario.name}]")

@@ -40,7 +40,7 @@ import numpy as np
 from pydrake.common.yaml import yaml_dump_typed, yaml_load
 from pydrake.geometry import Meshcat, MeshcatParams, Rgba
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder, OutputPort
+from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
 from pydrake.systems.primitives import LogVectorOutput, Multiplexer, VectorLogSink
 
 from flexdrake.core.atomic_output import FOLDER_NAME_RULE, atomic_folder, folder_name_problem
@@ -231,16 +231,21 @@ def log_vector_ports(builder: DiagramBuilder, ports: dict[str, OutputPort], peri
     return PortLogs(LogVectorOutput(mux.get_output_port(), builder, publish_period=period), layout)
 
 
-def sampled_at_gauge_instants(builder: DiagramBuilder, port: OutputPort, period: float) -> OutputPort:
-    """`port` (a vector) sampled at the gauges' instants k·period, by a discrete hold of the sensor's own period.
+def truth_at_gauge_instants(builder: DiagramBuilder, station: Diagram, scenario: Scenario) -> OutputPort:
+    """The true X_WCn as [p; R row-major] at flexdrake's gauge instants k·`scenario.estimator.sample_period`: the
+    station's `truth.X_WCn_at_gauges_vector` (the compiled truth pose sampled by its own discrete update, held in
+    state) where it has one, else `truth.X_WCn_vector` through a discrete hold of that period.
 
     Why: at an instant t_k Drake runs the publish events (the loggers) before the updates of t_k, so a logger at t_k
     sees the plant state of t_k while flexdrake's estimate still holds what its update at the previous gauge
     instant computed from the plant state of that instant (docs/simulation.md, "Update order at one instant"). A
-    hold updated at the same instants as the sensor shows, at t_k, the truth of that same earlier state: the truth
-    to score the estimate by. (Its period must be the sensor's: a slower hold would show an older state still.)
-    Estimates computed on demand, the baselines', are scored against the truth read directly."""
-    hold = builder.AddSystem(InitializedZeroOrderHold(period, port.size()))
+    sample taken at the same instants as the sensor's shows, at t_k, the truth of that same earlier state: the truth
+    to score the estimate by. (A sample taken more rarely would show an older state still.) Estimates computed on
+    demand, the baselines', are scored against the truth read directly."""
+    if station.HasOutputPort("truth.X_WCn_at_gauges_vector"):
+        return station.GetOutputPort("truth.X_WCn_at_gauges_vector")
+    port = station.GetOutputPort("truth.X_WCn_vector")
+    hold = builder.AddSystem(InitializedZeroOrderHold(scenario.estimator.sample_period, port.size()))
     builder.Connect(port, hold.get_input_port())
     return hold.get_output_port()
 

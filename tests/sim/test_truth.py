@@ -63,3 +63,46 @@ def test_a_chain_of_another_plant_or_frame_is_refused() -> None:
     expected = r"^FramePoseTruth: chain of 6 positions; expected the SerialChain of plant's path to the frame \(\d+ "
     with pytest.raises(ValueError, match=expected + r"positions\)$"):
         FramePoseTruth(plant, model.endpoint_frame, chain=chain)
+
+
+def test_the_sampled_truth_is_a_hold_at_the_gauge_instants() -> None:
+    """`X_WF_sampled_vector` (sampled by the truth's own discrete update) against the compiled pose behind a hold
+    of the same period, as a 4 ms logger reads them while the arm moves (the plant steps at 1 ms, the samples
+    every 2 ms): the same values bit for bit, from t = 0 on; NaN in a context never initialised."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+
+    from flexdrake.systems.primitives import InitializedZeroOrderHold
+
+    plant, arm, model = _arm_with_link()
+    frame = model.endpoint_frame
+    builder = DiagramBuilder()
+    builder.AddSystem(plant)
+    truth = builder.AddSystem(FramePoseTruth(plant, frame, chain=serial_chain_from_plant(plant, frame),
+                                             sample_period=2e-3))  # fmt: skip
+    builder.Connect(plant.get_body_poses_output_port(), truth.GetInputPort("body_poses"))
+    builder.Connect(plant.get_state_output_port(), truth.GetInputPort("plant_state"))
+    torques = builder.AddSystem(ConstantVectorSource([8.0, -20.0, 6.0, 2.0, 1.0, 0.5]))  # the arm falls and turns
+    builder.Connect(torques.get_output_port(), plant.get_actuation_input_port(arm))
+    hold = builder.AddSystem(InitializedZeroOrderHold(2e-3, 12))
+    builder.Connect(truth.GetOutputPort("X_WF_vector"), hold.get_input_port())
+    logs = [LogVectorOutput(port, builder, 4e-3) for port in (truth.GetOutputPort("X_WF_sampled_vector"),
+                                                              hold.get_output_port())]  # fmt: skip
+    diagram = builder.Build()
+    fresh = truth.GetMyContextFromRoot(diagram.CreateDefaultContext())
+    assert np.all(np.isnan(truth.GetOutputPort("X_WF_sampled_vector").Eval(fresh)))
+    simulator = Simulator(diagram)
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), arm, UR5E_HOME_Q)
+    simulator.AdvanceTo(0.1)
+    sampled, held = (log.FindLog(simulator.get_context()).data() for log in logs)
+    assert sampled.shape == (12, 26) and np.ptp(sampled[2]) > 1e-3  # every log instant; the tip really moves
+    np.testing.assert_array_equal(sampled, held)
+
+
+def test_a_sample_period_needs_a_chain_and_a_positive_period() -> None:
+    plant, _, model = _arm_with_link()
+    with pytest.raises(ValueError, match=r"^FramePoseTruth: sample_period=0.002; expected a period > 0 \(s\), with a"):
+        FramePoseTruth(plant, model.endpoint_frame, sample_period=0.002)
+    chain = serial_chain_from_plant(plant, model.endpoint_frame)
+    with pytest.raises(ValueError, match=r"sample_period=0.0; expected a period > 0"):
+        FramePoseTruth(plant, model.endpoint_frame, chain=chain, sample_period=0.0)

@@ -45,6 +45,7 @@ EXPECTED_PORTS = {
     "gauges.strains_true",
     "truth.X_WCn",
     "truth.X_WCn_vector",
+    "truth.X_WCn_at_gauges_vector",
     "truth.contact_force_W",
     "truth.in_contact",
     "plant.state",
@@ -185,3 +186,17 @@ def test_a_conflicting_gauge_seed_is_rejected(scenario):
     conflicting = dc.replace(scenario, gauges=dc.replace(scenario.gauges, seed=scenario.random_seed + 1))
     with pytest.raises(ValueError, match=r"gauges\.seed=8 differs from random_seed=7"):
         MakeFlexibleArmStation(conflicting)
+
+
+def test_the_truth_at_the_gauge_instants_comes_with_flexdrakes_sensing(scenario):
+    """`truth.X_WCn_at_gauges_vector` (what flexdrake's estimate is scored against) is built with flexdrake's
+    sensing only, and after initialisation it is the truth of the initial state."""
+    baseline = MakeFlexibleArmStation(scenario, estimates="baseline")
+    assert not baseline.HasOutputPort("truth.X_WCn_at_gauges_vector")
+    station = MakeFlexibleArmStation(scenario, estimates="flexdrake")
+    context = station.CreateDefaultContext()
+    station.ExecuteInitializationEvents(context)
+    np.testing.assert_array_equal(
+        station.GetOutputPort("truth.X_WCn_at_gauges_vector").Eval(context),
+        station.GetOutputPort("truth.X_WCn_vector").Eval(context),
+    )
