@@ -62,7 +62,7 @@ from flexdrake.core import flat_arguments
 from flexdrake.core._packed_kernel import _rotation_from_vector
 from flexdrake.core.flat_arguments import item, view1, view2, view3
 from flexdrake.core.params import FlexibleLinkParams
-from flexdrake.core.serial_chain import gravity_and_mass_diagonal, jacobian_from_frames, joint_frames
+from flexdrake.core.serial_chain import CHAIN_SLOTS, gravity_and_mass_diagonal, jacobian_from_frames, joint_frames
 from flexdrake.systems.serial_chain import chain_inertia_from_plant, serial_chain_from_plant
 
 __all__ = ["HybridControllerGains", "HybridPositionForceController"]
@@ -384,11 +384,7 @@ def _control_step(
 
 _CONTROL_CONSTANTS = (
     ("use_chain", "b0"),
-    ("fixed", "f3"),
-    ("kinds", "i1"),
-    ("axes", "f2"),
-    ("position_index", "i1"),
-    ("velocity_index", "i1"),
+    *CHAIN_SLOTS,
     ("inertia_on", "b0"),
     ("body_joint", "i1"),
     ("body_mass", "f1"),
@@ -632,7 +628,7 @@ class HybridPositionForceController(LeafSystem):
             ),
             "effort": self._effort,
         }
-        named.update(zip(("fixed", "kinds", "axes", "position_index", "velocity_index"), chain_arrays, strict=True))
+        named.update(zip((name for name, _ in CHAIN_SLOTS), chain_arrays, strict=True))
         inertia_names = ("body_joint", "body_mass", "body_com", "body_inertia", "reflected")
         named.update(zip(inertia_names, inertia_arrays, strict=True))
         self._constants = flat_arguments.pack(_CONTROL_CONSTANTS, named).arguments()

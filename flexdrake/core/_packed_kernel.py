@@ -32,7 +32,7 @@ from flexdrake.core.flat_arguments import item, view1, view2, view3
 from flexdrake.core.gauge_bridges import bridge_reading
 from flexdrake.core.imu_readout import IMU_STATE_SIZE, imu_sample
 from flexdrake.core.joint_motion import filtered_joint_acceleration, joint_state_size
-from flexdrake.core.serial_chain import jacobian_from_frames, joint_frames, motion_from_frames
+from flexdrake.core.serial_chain import CHAIN_SLOTS, jacobian_from_frames, joint_frames, motion_from_frames
 
 __all__ = [
     "ESTIMATE",
@@ -647,11 +647,7 @@ def sensor_step(
 
 SENSOR_CONSTANTS = (
     ("use_chain", "b0"),
-    ("fixed", "f3"),
-    ("kinds", "i1"),
-    ("axes", "f2"),
-    ("position_index", "i1"),
-    ("velocity_index", "i1"),
+    *CHAIN_SLOTS,
     ("X_FC0", "f2"),
     ("gravity_W", "f1"),
     ("imu_on", "b0"),

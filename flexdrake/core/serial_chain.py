@@ -36,6 +36,7 @@ import numba
 import numpy as np
 
 __all__ = [
+    "CHAIN_SLOTS",
     "PRISMATIC",
     "REVOLUTE",
     "ChainInertia",
@@ -367,6 +368,10 @@ class ChainInertia:
         return self.body_joint, self.body_mass, self.body_com, self.body_inertia, self.reflected
 
 
+CHAIN_SLOTS = (("fixed", "f3"), ("kinds", "i1"), ("axes", "f2"), ("position_index", "i1"), ("velocity_index", "i1"))
+"""`SerialChain.arrays`' names and kinds, in order, for a kernel's packed constants (`core.flat_arguments`)."""
+
+
 @dc.dataclass(frozen=True)
 class SerialChain:
     """The path from the world to a frame F through revolute and prismatic joints (module docstring).
@@ -405,7 +410,7 @@ class SerialChain:
     @property
     def arrays(self) -> tuple[np.ndarray, ...]:
         """(fixed, kinds, axes, position_index, velocity_index): `flange_kinematics`' chain arguments."""
-        return self.fixed, self.kinds, self.axes, self.position_index, self.velocity_index
+        return tuple(getattr(self, name) for name, _ in CHAIN_SLOTS)
 
     def gravity_and_mass_diagonal(
         self, q: np.ndarray, inertia: ChainInertia, gravity_W: np.ndarray

@@ -75,6 +75,7 @@ from flexdrake.core.gauge_bridges import GaugeBridges
 from flexdrake.core.imu_readout import ImuReadout, lower_half_pwl
 from flexdrake.core.joint_motion import JointMotionReadout
 from flexdrake.core.params import FlexibleLinkParams
+from flexdrake.core.serial_chain import CHAIN_SLOTS
 from flexdrake.systems.link_estimator import shape_arc_lengths_for, shape_poses, wrench_std
 from flexdrake.systems.serial_chain import serial_chain_from_plant
 
@@ -213,7 +214,7 @@ class _SensorUpdate(LeafSystem):
             "contact_force": self._contact_force,
             "bridge_params": np.zeros(0) if bridges is None else np.array(bridges.kernel_params),
         }
-        named.update(zip(("fixed", "kinds", "axes", "position_index", "velocity_index"), chain_arrays, strict=True))
+        named.update(zip((name for name, _ in CHAIN_SLOTS), chain_arrays, strict=True))
         imu_args = (np.zeros(0), np.zeros(0), np.zeros(0)) if imu is None else (imu.kernel_params(), *lower_half_pwl())
         named.update(zip(("imu_params", "imu_knots", "imu_slopes"), imu_args, strict=True))
         tail = _STEP_PARAMETERS[_STEP_PARAMETERS.index("tare") : -1]  # estimate_one's constants, in its order
