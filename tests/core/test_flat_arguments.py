@@ -71,11 +71,15 @@ def test_an_unknown_kind_or_a_missing_value_is_named():
         pack((("other", "f1"),), values)
 
 
+def _parameters(kernel) -> list[str]:
+    return list(inspect.signature(getattr(kernel, "py_func", kernel)).parameters)
+
+
 def test_sensor_constants_are_sensor_step_parameters_in_order():
     """`sensor_step_flat` passes `SENSOR_CONSTANTS` and its own per-call arguments on in `sensor_step`'s order:
     together they are exactly `sensor_step`'s parameters."""
-    step = list(inspect.signature(_packed_kernel.sensor_step.py_func).parameters)
-    flat = list(inspect.signature(_packed_kernel.sensor_step_flat.py_func).parameters)
+    step = _parameters(_packed_kernel.sensor_step)
+    flat = _parameters(_packed_kernel.sensor_step_flat)
     constants = [name for name, _ in _packed_kernel.SENSOR_CONSTANTS]
     assert constants == [name for name in step if name in constants]
     per_call = [name for name in flat if name not in ("floats", "ints", "flags", "spec")]
