@@ -62,7 +62,13 @@ from flexdrake.core import flat_arguments
 from flexdrake.core._packed_kernel import _rotation_from_vector
 from flexdrake.core.flat_arguments import item, view1, view2, view3
 from flexdrake.core.params import FlexibleLinkParams
-from flexdrake.core.serial_chain import CHAIN_SLOTS, gravity_and_mass_diagonal, jacobian_from_frames, joint_frames
+from flexdrake.core.serial_chain import (
+    CHAIN_SLOTS,
+    INERTIA_SLOTS,
+    gravity_and_mass_diagonal,
+    jacobian_from_frames,
+    joint_frames,
+)
 from flexdrake.systems.serial_chain import chain_inertia_from_plant, serial_chain_from_plant
 
 __all__ = ["HybridControllerGains", "HybridPositionForceController"]
@@ -386,11 +392,7 @@ _CONTROL_CONSTANTS = (
     ("use_chain", "b0"),
     *CHAIN_SLOTS,
     ("inertia_on", "b0"),
-    ("body_joint", "i1"),
-    ("body_mass", "f1"),
-    ("body_com", "f2"),
-    ("body_inertia", "f3"),
-    ("reflected", "f1"),
+    *INERTIA_SLOTS,
     ("gravity_vector", "f1"),
     ("X_FC0", "f2"),
     ("X_CnT", "f2"),
@@ -588,19 +590,10 @@ class HybridPositionForceController(LeafSystem):
         self._chain = serial_chain_from_plant(control_plant, flange_frame)
         self._X_WF = np.zeros((3, 4))
         self._J_F = np.zeros((6, n))
-        if self._chain is None:
-            chain_arrays = (np.zeros((1, 3, 4)), np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros(0, np.int64),
-                            np.zeros(0, np.int64))  # fmt: skip
-        else:
-            chain_arrays = self._chain.arrays
         # Gravity and the mass matrix's diagonal compiled from the same pose pass where the bodies allow (every body
         # moving with the chain), else Drake's from Python (`_control_step`'s inertia arguments).
         inertia = None if self._chain is None else chain_inertia_from_plant(control_plant, flange_frame)
         self._compiled_inertia = inertia is not None
-        if inertia is None:
-            inertia_arrays = (np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros(0))
-        else:
-            inertia_arrays = inertia.arrays
         self._no_gravity = np.zeros(n)
         # `_control_step`'s constant arguments by name, packed once (`_CONTROL_CONSTANTS`).
         named = {
@@ -628,9 +621,9 @@ class HybridPositionForceController(LeafSystem):
             ),
             "effort": self._effort,
         }
-        named.update(zip((name for name, _ in CHAIN_SLOTS), chain_arrays, strict=True))
-        inertia_names = ("body_joint", "body_mass", "body_com", "body_inertia", "reflected")
-        named.update(zip(inertia_names, inertia_arrays, strict=True))
+        chain, empty = self._chain, flat_arguments.empty  # the slots a step without them never reads: empty
+        named.update(empty(CHAIN_SLOTS) if chain is None else flat_arguments.named(CHAIN_SLOTS, chain.arrays))
+        named.update(empty(INERTIA_SLOTS) if inertia is None else flat_arguments.named(INERTIA_SLOTS, inertia.arrays))
         self._constants = flat_arguments.pack(_CONTROL_CONSTANTS, named).arguments()
         self._no_J = np.zeros(6 * n)  # placeholders of the inputs a step does not read
         self._no_mass = np.zeros(n)

@@ -20,7 +20,7 @@ import dataclasses as dc
 import numba
 import numpy as np
 
-__all__ = ["KINDS", "FlatArguments", "item", "pack", "unpack", "view1", "view2", "view3"]
+__all__ = ["KINDS", "FlatArguments", "empty", "item", "named", "pack", "unpack", "view1", "view2", "view3"]
 
 _DTYPES = {"f": np.float64, "i": np.int64, "b": np.bool_}
 
@@ -73,6 +73,22 @@ def pack(slots: tuple[tuple[str, str], ...], values: dict[str, object]) -> FlatA
         return np.concatenate(parts) if parts else np.zeros(0, dtype=_DTYPES[buffer])
 
     return FlatArguments(joined("f"), joined("i"), joined("b"), spec)
+
+
+def named(slots: tuple[tuple[str, str], ...], values) -> dict[str, object]:
+    """{name: value} for `slots` and their `values` in the same order (as many of each)."""
+    return dict(zip((name for name, _ in slots), values, strict=True))
+
+
+def empty(slots: tuple[tuple[str, str], ...]) -> dict[str, np.ndarray]:
+    """{name: an array of the slot's kind with no elements} (shape (0, ...)), for slots a kernel never reads in
+    some configuration (e.g. a serial chain's when Drake computes the kinematics); array kinds only."""
+    out = {}
+    for name, kind in slots:
+        if kind not in KINDS or kind.endswith("0"):
+            raise ValueError(f"flat_arguments.empty: slot {name} has kind {kind!r}; expected an array kind")
+        out[name] = np.zeros((0,) * int(kind[1:]), dtype=_DTYPES[kind[0]])
+    return out
 
 
 def unpack(slots: tuple[tuple[str, str], ...], packed: FlatArguments) -> dict[str, object]:

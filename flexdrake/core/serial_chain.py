@@ -37,6 +37,7 @@ import numpy as np
 
 __all__ = [
     "CHAIN_SLOTS",
+    "INERTIA_SLOTS",
     "PRISMATIC",
     "REVOLUTE",
     "ChainInertia",
@@ -365,8 +366,12 @@ class ChainInertia:
     @property
     def arrays(self) -> tuple[np.ndarray, ...]:
         """(body_joint, body_mass, body_com, body_inertia, reflected): `gravity_and_mass_diagonal`'s arguments."""
-        return self.body_joint, self.body_mass, self.body_com, self.body_inertia, self.reflected
+        return tuple(getattr(self, name) for name, _ in INERTIA_SLOTS)
 
+
+INERTIA_SLOTS = (("body_joint", "i1"), ("body_mass", "f1"), ("body_com", "f2"), ("body_inertia", "f3"),
+                 ("reflected", "f1"))  # fmt: skip
+"""`ChainInertia.arrays`' names and kinds, in order, for a kernel's packed constants (`core.flat_arguments`)."""
 
 CHAIN_SLOTS = (("fixed", "f3"), ("kinds", "i1"), ("axes", "f2"), ("position_index", "i1"), ("velocity_index", "i1"))
 """`SerialChain.arrays`' names and kinds, in order, for a kernel's packed constants (`core.flat_arguments`)."""

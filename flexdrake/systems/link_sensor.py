@@ -178,13 +178,7 @@ class _SensorUpdate(LeafSystem):
             core,
             shape_s,
         )
-        # `sensor_step`'s arguments after (q, strains, motion) and before the state, in its order.
         chain = self._chain
-        if chain is None:
-            chain_arrays = (np.zeros((1, 3, 4)), np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros(0, np.int64),
-                            np.zeros(0, np.int64))  # fmt: skip
-        else:
-            chain_arrays = chain.arrays
         self._X_WF = np.zeros((3, 4))  # the flange's pose and Jacobian, when Drake computes them
         self._J_F = np.zeros((6, nv))
         if core.selfweight == "tare" and core._tare is None:
@@ -214,7 +208,10 @@ class _SensorUpdate(LeafSystem):
             "contact_force": self._contact_force,
             "bridge_params": np.zeros(0) if bridges is None else np.array(bridges.kernel_params),
         }
-        named.update(zip((name for name, _ in CHAIN_SLOTS), chain_arrays, strict=True))
+        if chain is None:  # Drake's kinematics: the kernel never reads the chain's slots
+            named.update(flat_arguments.empty(CHAIN_SLOTS))
+        else:
+            named.update(flat_arguments.named(CHAIN_SLOTS, chain.arrays))
         imu_args = (np.zeros(0), np.zeros(0), np.zeros(0)) if imu is None else (imu.kernel_params(), *lower_half_pwl())
         named.update(zip(("imu_params", "imu_knots", "imu_slopes"), imu_args, strict=True))
         tail = _STEP_PARAMETERS[_STEP_PARAMETERS.index("tare") : -1]  # estimate_one's constants, in its order

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from flexdrake.core import _packed_kernel
-from flexdrake.core.flat_arguments import item, pack, unpack, view1, view2, view3
+from flexdrake.core.flat_arguments import empty, item, named, pack, unpack, view1, view2, view3
 
 SLOTS = (("flag", "b0"), ("cube", "f3"), ("index", "i1"), ("matrix", "f2"), ("mask", "b1"), ("count", "i0"),
          ("empty", "f2"), ("scale", "f0"), ("vector", "f1"))  # fmt: skip
@@ -85,3 +85,19 @@ def test_sensor_constants_are_sensor_step_parameters_in_order():
     per_call = [name for name in flat if name not in ("floats", "ints", "flags", "spec")]
     assert sorted(per_call + constants) == sorted(step)
     assert per_call == [name for name in step if name not in constants]
+
+
+def test_named_and_empty_slots():
+    """`named` pairs slots with values in order (as many of each); `empty` gives each array slot no elements of
+    its kind, which packs and reads back as such; a scalar slot has no empty value."""
+    assert named(SLOTS[:2], (True, 1.0)) == {"flag": True, "cube": 1.0}
+    with pytest.raises(ValueError):
+        named(SLOTS[:2], (True,))
+    arrays = tuple(slot for slot in SLOTS if not slot[1].endswith("0"))
+    values = empty(arrays)
+    for name, kind in arrays:
+        assert values[name].shape == (0,) * int(kind[1]) and values[name].dtype.kind == kind[0], name
+    back = unpack(arrays, pack(arrays, values))
+    assert all(back[name].size == 0 for name, _ in arrays)
+    with pytest.raises(ValueError, match=r"slot flag has kind 'b0'; expected an array kind"):
+        empty(SLOTS[:1])
