@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import platform
 import time
 from collections.abc import Callable
@@ -37,7 +38,9 @@ def write_json(name: str, payload: dict) -> Path:
     """Writes benchmarks/results/<name>.json with the machine's description."""
     RESULTS.mkdir(parents=True, exist_ok=True)
     path = RESULTS / f"{name}.json"
-    payload = {"machine": {"python": platform.python_version(), "processor": platform.machine()}, **payload}
+    machine = {"python": platform.python_version(), "processor": platform.machine()}
+    machine["glibc_tunables"] = os.environ.get("GLIBC_TUNABLES")  # `./run` sets the allocator's tcache_count
+    payload = {"machine": machine, **payload}
     path.write_text(json.dumps(payload, indent=2))
     print(f"\nwrote {path}")
     return path

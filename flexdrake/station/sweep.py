@@ -417,6 +417,20 @@ class Progress:
         self.stream.flush()
 
 
+def ray_init_arguments(address: str | None, workers: int) -> dict:
+    """`ray.init`'s keyword arguments for a sweep: a new local Ray of `workers` CPUs, or the Ray at `address`. Joining
+    one by address, the workers get this process's `GLIBC_TUNABLES` (the allocator setting `./run` exports,
+    docs/simulation.md section 3) through the job's runtime environment: a cluster's workers are started by its own
+    nodes, not from this process's environment, and glibc reads the variable only when a process starts."""
+    kwargs: dict = {"include_dashboard": False, "log_to_driver": False, "configure_logging": False}
+    if not address:
+        return {"address": "local", "num_cpus": workers, **kwargs}
+    tunables = os.environ.get("GLIBC_TUNABLES")
+    if tunables:
+        kwargs["runtime_env"] = {"env_vars": {"GLIBC_TUNABLES": tunables}}
+    return {"address": address, **kwargs}
+
+
 def run_tasks_on_ray(
     function: typing.Callable[..., dict],
     jobs: list[tuple],
@@ -436,11 +450,7 @@ def run_tasks_on_ray(
 
     started_here = not ray.is_initialized()
     if started_here:
-        kwargs: dict = {"include_dashboard": False, "log_to_driver": False, "configure_logging": False}
-        if address:
-            ray.init(address=address, **kwargs)
-        else:
-            ray.init(address="local", num_cpus=workers, **kwargs)
+        ray.init(**ray_init_arguments(address, workers))
     info = {"engine": "ray", "engine_version": ray.__version__, "workers": workers, "address": address or "local"}
     task = ray.remote(num_cpus=1, max_retries=0)(function)
     results: list[dict | None] = [None] * len(jobs)

@@ -12,7 +12,16 @@ import pytest
 from flexdrake.station import cli
 from flexdrake.station.scenario import load_scenario
 from flexdrake.station.suite import load_suite_scenario
-from flexdrake.station.sweep import Sweep, SweepError, expand, flatten, local_ray_head, run_one, run_tasks_on_ray
+from flexdrake.station.sweep import (
+    Sweep,
+    SweepError,
+    expand,
+    flatten,
+    local_ray_head,
+    ray_init_arguments,
+    run_one,
+    run_tasks_on_ray,
+)
 
 SWEEP = """\
 simulation: hybrid_force
@@ -114,6 +123,19 @@ def test_a_sweep_starts_its_own_ray_beside_a_running_one_and_joins_it_by_address
             results, info = run_tasks_on_ray(run_one, jobs, workers=1, address=where, quiet=True)
             assert info["address"] == (where or "local")
             assert results[0]["status"] == "failed" and "probe_radius" in results[0]["error"], results
+
+
+def test_a_joined_ray_gets_the_allocator_setting_and_a_local_one_inherits_it(monkeypatch):
+    # glibc reads GLIBC_TUNABLES when a process starts: a local Ray's workers inherit this process's environment,
+    # a cluster's are started by its nodes, so joining by address passes it in the job's runtime environment.
+    monkeypatch.setenv("GLIBC_TUNABLES", "glibc.malloc.tcache_count=1000")
+    local = ray_init_arguments(None, 3)
+    assert local["address"] == "local" and local["num_cpus"] == 3 and "runtime_env" not in local
+    joined = ray_init_arguments("127.0.0.1:6379", 3)
+    assert joined["address"] == "127.0.0.1:6379" and "num_cpus" not in joined  # a running Ray refuses num_cpus
+    assert joined["runtime_env"] == {"env_vars": {"GLIBC_TUNABLES": "glibc.malloc.tcache_count=1000"}}
+    monkeypatch.delenv("GLIBC_TUNABLES")
+    assert "runtime_env" not in ray_init_arguments("auto", 1)  # nothing to pass: the cluster's own environment
 
 
 def test_a_failed_run_is_a_result():
