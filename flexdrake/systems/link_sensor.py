@@ -185,6 +185,7 @@ class _SensorUpdate(LeafSystem):
             raise ValueError("FlexibleLinkSensor: selfweight='tare' needs tare_strains")
         tare = core._no_tare if core._tare is None else np.ascontiguousarray(core._tare.reshape(-1))
         self._estimates = core._kernel_constants is not None  # the series orders; "exact" is the numpy path's
+        self._step = _packed_kernel.ESTIMATE if self._estimates else _packed_kernel.GRAVITY_ONLY
         constants = core._kernel_constants
         if constants is None:  # placeholders of the right types (never evaluated: `estimate` is False)
             constants = LinkEstimator.from_config(link, dc.replace(config, order="second"))._kernel_constants
@@ -235,16 +236,19 @@ class _SensorUpdate(LeafSystem):
                 self._plant_context, JacobianWrtVariable.kV, self._flange, np.zeros(3), self._world, self._world
             )
         strains = self._strains.Eval(context)
-        out = state.get_mutable_discrete_state().get_mutable_value(self._state)
+        out = state.get_mutable_discrete_state().get_mutable_value()  # the leaf's one group: `self._state`
         motion = self._core._no_motion if self._motion is None else self._motion.Eval(context)
         readings = self._no_readings if self._imu is None else self._imu.Eval(context)
         vdot = self._no_velocity if self._acceleration is None else self._acceleration.Eval(context)
         t = context.get_time()
         noise = self._no_noise if self._bridges is None else self._bridges.noise_at(t)
-        step = _packed_kernel.ESTIMATE if self._estimates else _packed_kernel.GRAVITY_ONLY
-        args = (q, strains, motion, readings, v, vdot, t, noise)
-        status, _ = self._call(*args, step, self._no_packed, False, 0.0, out)
+        # The per-sample call written out (not through `_call`: one Python frame and argument tuple fewer).
+        status, _ = _packed_kernel.sensor_step_flat(
+            q, strains, motion, self._X_WF, self._J_F, readings, v, vdot, t, noise, self._step, self._no_packed,
+            False, 0.0, *self._constants, out,
+        )  # fmt: skip
         if status == _packed_kernel.GENERAL:  # the numpy path, then the same composition
+            args = (q, strains, motion, readings, v, vdot, t, noise)
             L = self.layout
             used = out[L["clamp_motion"]].copy() if self._moves else None
             packed, ratio, held = self._core.estimate_packed_with_gate(
