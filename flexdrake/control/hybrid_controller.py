@@ -56,7 +56,7 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, JacobianWrtVariable
-from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
+from pydrake.systems.framework import Context, DiscreteValues, LeafSystem, ValueProducer
 
 from flexdrake.core import flat_arguments
 from flexdrake.core._packed_kernel import _rotation_from_vector
@@ -69,6 +69,7 @@ from flexdrake.core.serial_chain import (
     jacobian_from_frames,
     joint_frames,
 )
+from flexdrake.core.small_linalg import damped_gram_solve, matmul, matvec
 from flexdrake.systems.serial_chain import chain_inertia_from_plant, serial_chain_from_plant
 
 __all__ = ["HybridControllerGains", "HybridPositionForceController"]
@@ -252,7 +253,7 @@ def _control_step(
     hold_kp, hold_kd, damping_rate, null_damping = scalars[4], scalars[5], scalars[6], scalars[7]
     # Gravity: the arm's, and the link's weight at its undeformed centroid through the flange.
     J = np.empty((6, n))
-    r = R_WF @ p_F_centroid
+    r = matvec(R_WF, p_F_centroid)
     _point_jacobian(J_F, r, J)
     tau = np.empty(n)
     for c in range(n):
@@ -273,15 +274,15 @@ def _control_step(
             if last_selection[k] > 0.5:
                 pressing = True
         if pressing:  # keep pressing on the last valid force axes, through T's last valid place on the flange
-            _point_jacobian(J_F, R_WF @ p_FT, J)
+            _point_jacobian(J_F, matvec(R_WF, p_FT), J)
             V = np.empty(6)
-            _in_frame(R_TdW, J @ v, V, False)
+            _in_frame(R_TdW, matvec(J, v), V, False)
             W = np.empty(6)
             for k in range(6):
                 W[k] = last_selection[k] * (F_des[k] + I_f[k] - gains6[3, k] * V[k])
             W_W = np.empty(6)
             _in_frame(R_TdW, W, W_W, True)
-            tau += J.T @ W_W
+            tau += matvec(J.T, W_W)
     else:
         hold_active[0] = 0.0
         S = np.empty(6)
@@ -302,10 +303,10 @@ def _control_step(
             R_fb = R_Cn.copy()
             p_fb = p_Cn.copy()
         else:
-            R_WC0 = R_WF @ R_FC0
-            p_rigid = p_WF + R_WF @ (p_FC0 + R_FC0 @ p_C0Cn_straight)
+            R_WC0 = matmul(R_WF, R_FC0)
+            p_rigid = p_WF + matvec(R_WF, p_FC0 + matvec(R_FC0, p_C0Cn_straight))
             measured = np.empty(6)
-            _rotation_vector(R_Cn @ R_WC0.T, measured[:3])
+            _rotation_vector(matmul(R_Cn, R_WC0.T), measured[:3])
             measured[3:] = p_Cn - p_rigid
             if filter_initialised[0] > 0.5:
                 for k in range(6):
@@ -314,12 +315,12 @@ def _control_step(
                 deflection[:] = measured
             R_d = np.empty((3, 3))
             _rotation_from_vector(deflection[:3].copy(), R_d)
-            R_fb = R_d @ R_WC0
+            R_fb = matmul(R_d, R_WC0)
             p_fb = p_rigid + deflection[3:]
         filter_initialised[0] = 1.0
-        R_WT = R_fb @ R_CnT
-        p_WT = p_fb + R_fb @ p_CnT_Cn
-        p_FT[:] = R_WF.T @ (p_WT - p_WF)  # where T is on the flange body, for pressing on through a hold
+        R_WT = matmul(R_fb, R_CnT)
+        p_WT = p_fb + matvec(R_fb, p_CnT_Cn)
+        p_FT[:] = matvec(R_WF.T, p_WT - p_WF)  # where T is on the flange body, for pressing on through a hold
         J_Cn = np.empty((6, n))
         if has_J:
             for c in range(n):
@@ -337,11 +338,11 @@ def _control_step(
             J_T[5, c] -= p_CnT[0] * w1 - p_CnT[1] * w0
         # Everything below in T_desired axes.
         V_T = np.empty(6)
-        _in_frame(R_TdW, J_T @ v, V_T, False)
+        _in_frame(R_TdW, matvec(J_T, v), V_T, False)
         V_des = np.empty(6)
         _in_frame(R_TdW, V_des_W, V_des, False)
         e_W = np.empty(6)
-        _rotation_vector(R_WTd @ R_WT.T, e_W[:3])
+        _rotation_vector(matmul(R_WTd, R_WT.T), e_W[:3])
         e_W[3:] = p_WTd - p_WT
         e_X = np.empty(6)
         _in_frame(R_TdW, e_W, e_X, False)
@@ -368,11 +369,12 @@ def _control_step(
             W[k] = S[k] * W_f + (1.0 - S[k]) * W_m
         W_W = np.empty(6)
         _in_frame(R_TdW, W, W_W, True)
-        tau += J_T.T @ W_W
+        tau += matvec(J_T.T, W_W)
         if null_damping > 0.0:
             # Damping in the null space of J_WTᵀ (empty for a 6-DoF arm away from singularities).
-            N = np.eye(n) - J_T.T @ np.linalg.solve(J_T @ J_T.T + 1e-6 * np.eye(6), J_T)
-            tau -= N @ (null_damping * v)
+            # N v = v − J_Tᵀ (J_T J_Tᵀ + 10⁻⁶ I)⁻¹ J_T v, N not formed.
+            damped = null_damping * v
+            tau -= damped - matvec(J_T.T, damped_gram_solve(J_T, 1e-6, matvec(J_T, damped)))
         if damping_rate > 0.0:
             # On the deviation from v_ref = J_Tᵀ (J_T J_Tᵀ + λ² I)⁻¹ V_WT_desired, the desired motion's joint velocity.
             v_ref = np.zeros(n)
@@ -381,7 +383,7 @@ def _control_step(
                 if V_des_W[k] != 0.0:
                     moving = True
             if moving:
-                v_ref = J_T.T @ np.linalg.solve(J_T @ J_T.T + _DLS_DAMPING**2 * np.eye(6), V_des_W)
+                v_ref = matvec(J_T.T, damped_gram_solve(J_T, _DLS_DAMPING**2, V_des_W))
             for c in range(n):
                 tau[c] -= damping_rate * mass_diagonal[c] * (v[c] - v_ref[c])
     for c in range(n):
@@ -571,6 +573,20 @@ class HybridPositionForceController(LeafSystem):
         self._F_Cno_W_vector = self.DeclareVectorInputPort("F_Cno_W_vector", 6)
         self._J_WCn_vector = self.DeclareVectorInputPort("J_WCn_vector", 6 * n)
         self._X_WT_desired_vector = self.DeclareVectorInputPort("X_WT_desired_vector", 12)
+        # Which optional inputs have a value, as first seen in a context: one cache entry computed once per context
+        # (it depends on nothing), so that a connected input is read without a `HasValue` at every update (0.6 µs
+        # each). Having a value never ends (a connection is fixed, a fixed value cannot be removed); an input
+        # without one is asked again at every update, so a value fixed later is seen.
+        self._optional = (self._X_WCn_vector, self._F_Cno_W_vector, self._J_WCn_vector, self._J_WCn,
+                          self._V_WT_desired, self._selection, self._X_WT_desired_vector)  # fmt: skip
+        self._present = self.DeclareCacheEntry(
+            "optional_inputs_present",
+            ValueProducer(
+                allocate=lambda: AbstractValue.Make(()),
+                calc=lambda c, value: value.set_value(tuple(port.HasValue(c) for port in self._optional)),
+            ),
+            prerequisites_of_calc={self.nothing_ticket()},
+        )
         fc = self._gains.deflection_filter_hz
         self._filter_alpha = 1.0 if (fc == 0 or link is None) else 1.0 - np.exp(-2.0 * np.pi * fc * control_period)
         self._p_C0Cn_straight = np.array([0.0 if link is None else link.length, 0.0, 0.0])
@@ -660,10 +676,11 @@ class HybridPositionForceController(LeafSystem):
         return values.value(self._memory)[self._slices[name]].copy()
 
     @staticmethod
-    def _eval_or(port, context: Context, default):
-        """`port`'s value, or `default` if it has none (unconnected and not fixed). (HasValue evaluates the port;
-        Eval then reads the cached value: an exception instead, for the unconnected case, costs ~50 µs.)"""
-        return port.Eval(context) if port.HasValue(context) else default
+    def _eval_or(port, context: Context, default, present: bool = False):
+        """`port`'s value, or `default` if it has none (unconnected and not fixed); `present`: it is known to have
+        one (`optional_inputs_present`). (HasValue evaluates the port; Eval then reads the cached value: an
+        exception instead, for the unconnected case, costs ~50 µs.)"""
+        return port.Eval(context) if present or port.HasValue(context) else default
 
     def _initialize(self, context: Context, discrete_state: DiscreteValues) -> None:
         """`_update` at initialisation, with the deflection filter left uninitialised: every initialisation
@@ -696,21 +713,22 @@ class HybridPositionForceController(LeafSystem):
         X_WCn, F_W, J, has_J = self._X_rest_vector, _ZERO6, self._no_J, False
         V_des, S, mass = _ZERO6, _ZERO6, self._no_mass
         memory = xd.get_mutable_value(self._memory)
+        present = self._present.Eval(context)
         if valid:  # the vector inputs where connected (no Python upstream), else the Drake-typed ones
-            X_WCn = self._eval_or(self._X_WCn_vector, context, None)
+            X_WCn = self._eval_or(self._X_WCn_vector, context, None, present[0])
             if X_WCn is None:
                 X = self._X_WCn.Eval(context)
                 X_WCn = np.concatenate([X.translation(), X.rotation().matrix().ravel()])
-            F_W = self._eval_or(self._F_Cno_W_vector, context, None)
+            F_W = self._eval_or(self._F_Cno_W_vector, context, None, present[1])
             if F_W is None:
                 F_W = self._F_Cno_W.Eval(context).get_coeffs()
-            J = self._eval_or(self._J_WCn_vector, context, None)
+            J = self._eval_or(self._J_WCn_vector, context, None, present[2])
             if J is None:
-                J = self._eval_or(self._J_WCn, context, None)
+                J = self._eval_or(self._J_WCn, context, None, present[3])
                 J = self._no_J if J is None else np.ravel(np.asarray(J, dtype=float), order="F")
             has_J = J is not self._no_J
-            V_des = self._eval_or(self._V_WT_desired, context, _ZERO6)
-            S = self._eval_or(self._selection, context, self._default_selection)
+            V_des = self._eval_or(self._V_WT_desired, context, _ZERO6, present[4])
+            S = self._eval_or(self._selection, context, self._default_selection, present[5])
             if self._gains.joint_damping_rate and not compiled:
                 mass = plant.CalcMassMatrix(pc).diagonal().copy()
             uses_targets = True
@@ -718,7 +736,7 @@ class HybridPositionForceController(LeafSystem):
             uses_targets = bool(np.any(memory[self._slices["last_selection"]] > 0.5))  # the hold presses on
         X_WTd, F_des = self._X_rest, _ZERO6
         if uses_targets:
-            X = self._eval_or(self._X_WT_desired_vector, context, None)
+            X = self._eval_or(self._X_WT_desired_vector, context, None, present[6])
             if X is None:
                 X_WTd = self._X_WT_desired.Eval(context).GetAsMatrix34()
             else:  # [R | p], as GetAsMatrix34 (column-major, as pydrake returns it: one compiled specialisation)

@@ -29,6 +29,7 @@ KERNEL_MODULES = (
     "core/imu_readout.py",
     "core/joint_motion.py",
     "core/serial_chain.py",
+    "core/small_linalg.py",
     "control/hybrid_controller.py",
 )
 """The modules that define numba kernels, relative to the package (tests/core/test_kernel_cache.py finds them all)."""

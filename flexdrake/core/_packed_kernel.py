@@ -33,6 +33,7 @@ from flexdrake.core.gauge_bridges import bridge_reading
 from flexdrake.core.imu_readout import IMU_STATE_SIZE, imu_sample
 from flexdrake.core.joint_motion import filtered_joint_acceleration, joint_state_size
 from flexdrake.core.serial_chain import CHAIN_SLOTS, jacobian_from_frames, joint_frames, motion_from_frames
+from flexdrake.core.small_linalg import cholesky_factor, cholesky_solve
 
 __all__ = [
     "ESTIMATE",
@@ -379,11 +380,22 @@ def estimate_one(
         for k in range(3):
             for m in range(3):
                 A[3 + k, 3 + m] += axial_weight * tt[k] * tt[m]
-    x = np.linalg.solve(A, b)
+    # A = CsᵀCs + ridge (+ the prior's rank one): symmetric positive definite, so a Cholesky factor, shared by the
+    # gate's second right-hand side (LU, numpy's solve, only if the factor fails).
+    L = np.empty((6, 6))
+    spd = cholesky_factor(A, L)
+    x = np.empty(6)
+    if spd:
+        cholesky_solve(L, b, x)
+    else:
+        x = np.linalg.solve(A, b)
     held = False
     if gate and math.hypot(x[4] * scale[4], x[5] * scale[5]) > contact_force:  # held by a contact: at rest
         held = True
-        x = np.linalg.solve(A, b_g)
+        if spd:
+            cholesky_solve(L, b_g, x)
+        else:
+            x = np.linalg.solve(A, b_g)
     for k in range(6):
         out[18 + k] = x[k] * scale[k]
     # Endpoint pose and the wrench in {Cn}: each 3-vector of F_C0 times R_n (row vector).

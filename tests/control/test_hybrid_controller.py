@@ -199,6 +199,26 @@ def test_the_vector_inputs_equal_the_drake_typed_ones(plant):
     np.testing.assert_array_equal(torques[1], torques[0])
 
 
+def test_an_optional_input_given_a_value_after_an_update_is_read(plant):
+    """The controller remembers per context which optional inputs have a value (`optional_inputs_present`, computed
+    once); one that had none is asked again at every update, so a value fixed later is read, not ignored: the
+    torque is then the one of a context that had it from the start, bit for bit, and differs from the first."""
+    X, _, _, _ = _kinematics(plant, Q0)
+    X_vector = RigidTransform(RollPitchYaw(0.02, 0.0, -0.01), [0.003, 0.0, -0.002]) @ X  # not the typed input's
+    vector = np.concatenate([X_vector.translation(), X_vector.rotation().matrix().ravel()])
+    c = _controller(plant)
+    late = c.CreateDefaultContext()
+    _fix(c, late, plant, X_WCn=X)
+    before = c.EvalUniquePeriodicDiscreteUpdate(late).get_value(0).copy()  # the typed X_WCn: no vector yet
+    c.GetInputPort("X_WCn_vector").FixValue(late, vector)
+    after = c.EvalUniquePeriodicDiscreteUpdate(late).get_value(0)
+    early = c.CreateDefaultContext()
+    _fix(c, early, plant, X_WCn=X)
+    c.GetInputPort("X_WCn_vector").FixValue(early, vector)
+    np.testing.assert_array_equal(after, c.EvalUniquePeriodicDiscreteUpdate(early).get_value(0))
+    assert np.max(np.abs(after - before)) > 1e-3  # N·m: the 3 mm / 1° offset is felt
+
+
 def test_saturation_and_anti_windup(plant):
     c = _controller(plant)
     context = c.CreateDefaultContext()
