@@ -43,9 +43,9 @@ def tunables_seen(launcher: Path, given: str | None) -> str:
 @pytest.mark.parametrize(
     ("given", "expected"),
     [
-        (None, "glibc.malloc.tcache_count=1000"),  # unset: the launcher's value
-        ("", "glibc.malloc.tcache_count=1000"),  # empty: the same
-        ("glibc.malloc.mxfast=64", "glibc.malloc.mxfast=64:glibc.malloc.tcache_count=1000"),  # the caller's kept
+        (None, "glibc.malloc.tcache_count=127"),  # unset: the launcher's value
+        ("", "glibc.malloc.tcache_count=127"),  # empty: the same
+        ("glibc.malloc.mxfast=64", "glibc.malloc.mxfast=64:glibc.malloc.tcache_count=127"),  # the caller's kept
         ("glibc.malloc.tcache_count=7", "glibc.malloc.tcache_count=7"),  # the caller's count wins (glibc's default)
     ],
 )

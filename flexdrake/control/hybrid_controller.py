@@ -694,8 +694,9 @@ class HybridPositionForceController(LeafSystem):
         """One control step. `discrete_state` holds the current state on entry (LeafSystem initialises it from the
         context; Drake's in/out argument): `_control_step` updates the groups the step changes in place, and a group
         it does not touch keeps its value (while invalid: the integrators, `last_selection`, `p_FT` and the filter
-        are frozen). Inputs that the step does not use are not evaluated (the estimates while invalid, the
-        schedule's targets during a hold without force axes)."""
+        are frozen). Inputs that the step does not use are not read (the estimates while invalid, the schedule's
+        targets during a hold without force axes); the first update in a context asks every optional input once
+        whether it has a value (`optional_inputs_present`), which evaluates what is connected to it."""
         n = self._n
         state = self._arm_state.Eval(context)
         plant, pc = self._plant, self._plant_context

@@ -55,8 +55,9 @@ def cholesky_solve(L: np.ndarray, b: np.ndarray, x: np.ndarray) -> None:
 
 @numba.njit(cache=True)
 def spd_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """A⁻¹ b (n,) for a symmetric positive definite A (n, n) by `cholesky_factor` and `cholesky_solve`; for any
-    other A, `np.linalg.solve` (LU with pivoting: the same answer, or its error, as numpy's)."""
+    """A⁻¹ b (n,) for a symmetric A (n, n) (only its lower triangle is read for the factor): by `cholesky_factor`
+    and `cholesky_solve` when A is positive definite, else `np.linalg.solve` (LU with pivoting: the same answer,
+    or its error, as numpy's)."""
     L = np.empty(A.shape)
     x = np.empty(b.shape[0])
     if cholesky_factor(A, L):

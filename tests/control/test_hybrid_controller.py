@@ -167,6 +167,25 @@ def test_joint_damping_acts_on_the_deviation_from_the_desired_motion(plant):
     )
 
 
+def test_null_space_damping_is_the_projected_joint_damping(plant):
+    """τ(d) − τ(0) = −N (d v) with N = I − Jᵀ (J Jᵀ + 10⁻⁶ I)⁻¹ J formed explicitly by numpy from Drake's Jacobian
+    (T = Cn here): the compiled step applies N without forming it."""
+    v = np.array([0.1, -0.2, 0.05, 0.3, -0.1, 0.2])
+
+    def torque(d):
+        c = _controller(plant, gains=HybridControllerGains(deflection_filter_hz=0.0, null_space_damping=d))
+        context = c.CreateDefaultContext()
+        _fix(c, context, plant, v=v)
+        return _step(c, context)
+
+    _, J, _, _ = _kinematics(plant, Q0)
+    N = np.eye(6) - J.T @ np.linalg.solve(J @ J.T + 1e-6 * np.eye(6), J)
+    expected = -N @ (20.0 * v)
+    assert np.linalg.norm(expected) > 1e-6  # a 6-DoF arm's null space is the damping's 10⁻⁶: small, not zero
+    # The difference of two torques of ~10–50 N·m: round-off ~1e-13 N·m; the solve's conditioning adds 1e-6 relative.
+    np.testing.assert_allclose(torque(20.0) - torque(0.0), expected, rtol=1e-6, atol=1e-11)
+
+
 def test_the_vector_inputs_equal_the_drake_typed_ones(plant):
     """X_WCn_vector ([p; R row-major]), F_Cno_W_vector ([torque; force]), J_WCn_vector (column-major) and
     X_WT_desired_vector, when connected, stand for the Drake-typed inputs: the same torque, bit for bit."""

@@ -31,6 +31,9 @@ def test_the_cholesky_solve_is_numpys_solve(seed, n, log_condition):
     tolerance = 1e-14 * 10.0**log_condition * np.linalg.norm(expected) + 1e-15
     assert np.linalg.norm(x - expected) <= 50 * tolerance
     np.testing.assert_array_equal(spd_solve(A, b), x)  # the same path
+    in_place = b.copy()
+    cholesky_solve(L, in_place, in_place)  # x may be b (documented)
+    np.testing.assert_array_equal(in_place, x)
 
 
 def test_a_matrix_that_is_not_positive_definite_goes_to_numpys_solve():

@@ -125,15 +125,17 @@ def test_a_sweep_starts_its_own_ray_beside_a_running_one_and_joins_it_by_address
             assert results[0]["status"] == "failed" and "probe_radius" in results[0]["error"], results
 
 
-def test_a_joined_ray_gets_the_allocator_setting_and_a_local_one_inherits_it(monkeypatch):
-    # glibc reads GLIBC_TUNABLES when a process starts: a local Ray's workers inherit this process's environment,
-    # a cluster's are started by its nodes, so joining by address passes it in the job's runtime environment.
-    monkeypatch.setenv("GLIBC_TUNABLES", "glibc.malloc.tcache_count=1000")
+def test_a_joined_ray_is_passed_the_allocator_setting_a_local_one_is_not(monkeypatch):
+    # glibc reads GLIBC_TUNABLES when a process starts: a local Ray's workers are started from this process's
+    # environment (nothing to pass), a cluster's by its nodes, so joining by address passes it in the job's runtime
+    # environment. (That a worker then sees it was checked by hand with `local_ray_head`; a Ray start per test is
+    # not worth it.)
+    monkeypatch.setenv("GLIBC_TUNABLES", "glibc.malloc.tcache_count=127")
     local = ray_init_arguments(None, 3)
     assert local["address"] == "local" and local["num_cpus"] == 3 and "runtime_env" not in local
     joined = ray_init_arguments("127.0.0.1:6379", 3)
     assert joined["address"] == "127.0.0.1:6379" and "num_cpus" not in joined  # a running Ray refuses num_cpus
-    assert joined["runtime_env"] == {"env_vars": {"GLIBC_TUNABLES": "glibc.malloc.tcache_count=1000"}}
+    assert joined["runtime_env"] == {"env_vars": {"GLIBC_TUNABLES": "glibc.malloc.tcache_count=127"}}
     monkeypatch.delenv("GLIBC_TUNABLES")
     assert "runtime_env" not in ray_init_arguments("auto", 1)  # nothing to pass: the cluster's own environment
 
