@@ -15,7 +15,9 @@ bench calls it once per run, inside the process that simulates, and wires the re
   optional (`OPTIONAL_INPUTS`): a controller declaring them must work without them, and the bench leaves them
   unconnected where its sensing does not offer them (the baseline's, the modal estimator's);
 - `X_WT_desired`, `V_WT_desired`, `F_desired_T`, `force_selection`, `phase`, from the scenario's schedule
-  (`TaskScheduleSource`): the task; `X_WT_desired_vector` the same pose as [p; R row-major] (C++, optional).
+  (`TaskScheduleSource`): the task; `X_WT_desired_vector` the same pose as [p; R row-major] (C++, optional);
+  `task_vector`, offered by a schedule that never turns T, the vector ports and `phase` in one vector
+  (`flexdrake.control.task_schedule.TASK_VECTOR_LAYOUT`; C++, optional: one read for the four).
 
 Its output port `actuation` (nv joint torques, N·m) drives the arm. The controller may declare any subset of these
 inputs and no others (an unknown input name is an error naming it); the simulation's truth (`truth.*`) is never
@@ -69,9 +71,18 @@ FLEXDRAKE_ONLY_INPUTS = (
     "J_WCn_vector",
 )
 """Sensing inputs only flexdrake's sensing offers (the `*_vector` ones with the fused, static estimator only)."""
-OPTIONAL_INPUTS = ("X_WCn_vector", "F_Cno_W_vector", "J_WCn_vector", "X_WT_desired_vector")
+OPTIONAL_INPUTS = ("X_WCn_vector", "F_Cno_W_vector", "J_WCn_vector", "X_WT_desired_vector", "task_vector")
 """Inputs left unconnected, not refused, where the sensing does not offer them (their Drake-typed twins are)."""
-SCHEDULE_INPUTS = ("X_WT_desired", "V_WT_desired", "F_desired_T", "force_selection", "phase", "X_WT_desired_vector")
+SCHEDULE_INPUTS = (
+    "X_WT_desired",
+    "V_WT_desired",
+    "F_desired_T",
+    "force_selection",
+    "phase",
+    "X_WT_desired_vector",
+    "task_vector",
+)
+"""The schedule's outputs offered to controllers (`task_vector` only by a schedule that never turns T)."""
 
 
 @dc.dataclass(frozen=True)

@@ -58,6 +58,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, JacobianWrtVariable
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem, ValueProducer
 
+from flexdrake.control.task_schedule import TASK_VECTOR_LAYOUT, TASK_VECTOR_SIZE
 from flexdrake.core import flat_arguments
 from flexdrake.core._packed_kernel import _rotation_from_vector
 from flexdrake.core.flat_arguments import item, view1, view2, view3
@@ -133,6 +134,7 @@ class HybridControllerGains:
 
 
 _ZERO3 = np.zeros(3)
+_TASK = TASK_VECTOR_LAYOUT
 _ZERO6 = np.zeros(6)
 _DLS_DAMPING = 1e-2  # λ of v_ref's damped least squares (m or rad per unit of V_WT_desired's entries)
 
@@ -447,6 +449,7 @@ class HybridPositionForceController(LeafSystem):
         - F_Cno_W_vector (optional)
         - J_WCn_vector (optional)
         - X_WT_desired_vector (optional)
+        - task_vector (optional)
         output_ports:
         - actuation
 
@@ -470,7 +473,10 @@ class HybridPositionForceController(LeafSystem):
     optional). `X_WCn_vector` ([p (3); R row-major (9)]), `F_Cno_W_vector` ([torque; force]) and `J_WCn_vector`
     (6·n, column-major): the same estimates as vectors (`FlexibleLinkSensor`'s C++ outputs); each, when connected,
     is read instead of its Drake-typed twin, which may then be left unconnected; likewise `X_WT_desired_vector`
-    ([p (3); R row-major (9)], `TaskScheduleSource`'s C++ output) for `X_WT_desired`.
+    ([p (3); R row-major (9)], `TaskScheduleSource`'s C++ output) for `X_WT_desired`. `task_vector`
+    (`TASK_VECTOR_SIZE`, the rows of `control.task_schedule.TASK_VECTOR_LAYOUT`: `TaskScheduleSource`'s, offered by
+    a schedule that never turns T), when connected, is read instead of `V_WT_desired`, `F_desired_T`,
+    `force_selection` and `X_WT_desired_vector` (one read for the four).
     Output: `actuation` (n, N·m), saturated at the control plant's effort limits: the `tau` state group.
 
     Discrete state, one named group per quantity (read them with `state_group`; in the context `tau` is Drake's
@@ -573,12 +579,14 @@ class HybridPositionForceController(LeafSystem):
         self._F_Cno_W_vector = self.DeclareVectorInputPort("F_Cno_W_vector", 6)
         self._J_WCn_vector = self.DeclareVectorInputPort("J_WCn_vector", 6 * n)
         self._X_WT_desired_vector = self.DeclareVectorInputPort("X_WT_desired_vector", 12)
+        self._task_vector = self.DeclareVectorInputPort("task_vector", TASK_VECTOR_SIZE)
         # Which optional inputs have a value, as first seen in a context: one cache entry computed once per context
         # (it depends on nothing), so that a connected input is read without a `HasValue` at every update (0.6 µs
         # each). Having a value never ends (a connection is fixed, a fixed value cannot be removed); an input
         # without one is asked again at every update, so a value fixed later is seen.
         self._optional = (self._X_WCn_vector, self._F_Cno_W_vector, self._J_WCn_vector, self._J_WCn,
-                          self._V_WT_desired, self._selection, self._X_WT_desired_vector)  # fmt: skip
+                          self._V_WT_desired, self._selection, self._X_WT_desired_vector,
+                          self._task_vector)  # fmt: skip
         self._present = self.DeclareCacheEntry(
             "optional_inputs_present",
             ValueProducer(
@@ -715,6 +723,9 @@ class HybridPositionForceController(LeafSystem):
         V_des, S, mass = _ZERO6, _ZERO6, self._no_mass
         memory = xd.get_mutable_value(self._memory)
         present = self._present.Eval(context)
+        # The targets are read while valid and while a hold presses on its last force axes.
+        uses_targets = valid or bool(np.any(memory[self._slices["last_selection"]] > 0.5))
+        task = self._eval_or(self._task_vector, context, None, present[7]) if uses_targets else None
         if valid:  # the vector inputs where connected (no Python upstream), else the Drake-typed ones
             X_WCn = self._eval_or(self._X_WCn_vector, context, None, present[0])
             if X_WCn is None:
@@ -728,23 +739,26 @@ class HybridPositionForceController(LeafSystem):
                 J = self._eval_or(self._J_WCn, context, None, present[3])
                 J = self._no_J if J is None else np.ravel(np.asarray(J, dtype=float), order="F")
             has_J = J is not self._no_J
-            V_des = self._eval_or(self._V_WT_desired, context, _ZERO6, present[4])
-            S = self._eval_or(self._selection, context, self._default_selection, present[5])
+            if task is None:
+                V_des = self._eval_or(self._V_WT_desired, context, _ZERO6, present[4])
+                S = self._eval_or(self._selection, context, self._default_selection, present[5])
+            else:
+                V_des, S = task[_TASK["V_WT_desired"]], task[_TASK["force_selection"]]
             if self._gains.joint_damping_rate and not compiled:
                 mass = plant.CalcMassMatrix(pc).diagonal().copy()
-            uses_targets = True
-        else:
-            uses_targets = bool(np.any(memory[self._slices["last_selection"]] > 0.5))  # the hold presses on
         X_WTd, F_des = self._X_rest, _ZERO6
         if uses_targets:
-            X = self._eval_or(self._X_WT_desired_vector, context, None, present[6])
+            if task is None:
+                X = self._eval_or(self._X_WT_desired_vector, context, None, present[6])
+                F_des = self._F_desired_T.Eval(context)
+            else:
+                X, F_des = task[_TASK["X_WT_desired_vector"]], task[_TASK["F_desired_T"]]
             if X is None:
                 X_WTd = self._X_WT_desired.Eval(context).GetAsMatrix34()
             else:  # [R | p], as GetAsMatrix34 (column-major, as pydrake returns it: one compiled specialisation)
                 X_WTd = self._X_WTd
                 X_WTd[:, :3] = X[3:12].reshape(3, 3)
                 X_WTd[:, 3] = X[:3]
-            F_des = self._F_desired_T.Eval(context)
         _control_step_flat(
             state[:n], state[n:], valid, X_WCn, F_W, J, has_J, X_WTd, V_des, F_des, S, self._X_WF, self._J_F,
             gravity, mass, xd.get_mutable_value(self._tau), memory, *self._constants,

@@ -22,7 +22,14 @@ from pydrake.systems.framework import Context, Diagram, DiagramBuilder, LeafSyst
 from pydrake.systems.primitives import Demultiplexer, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-__all__ = ["TaskPhase", "TaskSchedule", "TaskScheduleSource", "schedule_trajectory"]
+__all__ = [
+    "TASK_VECTOR_LAYOUT",
+    "TASK_VECTOR_SIZE",
+    "TaskPhase",
+    "TaskSchedule",
+    "TaskScheduleSource",
+    "schedule_trajectory",
+]
 
 
 @dc.dataclass
@@ -156,6 +163,17 @@ class TaskSchedule:
 _ROWS = 32
 _THETA = 31
 _SPLIT = [6, 6, 6, 1, 12, 1]  # V_WT_desired, F_desired_T, force_selection, phase, [p_WT; R_k], ϑ
+TASK_VECTOR_SIZE = _ROWS
+TASK_VECTOR_LAYOUT = {
+    "V_WT_desired": slice(0, 6),
+    "F_desired_T": slice(6, 12),
+    "force_selection": slice(12, 18),
+    "phase": slice(18, 19),
+    "X_WT_desired_vector": slice(19, 31),
+}
+"""The rows of `TaskScheduleSource`'s `task_vector` (offered by a schedule that never turns T): the four vector
+ports and `phase` in one vector, for a reader that reads them all at each update (one port read instead of five);
+row 31 is the turned angle, 0."""
 _HOLD = 1.0  # s: the constant segment after the schedule's end (a PiecewisePolynomial holds its end value beyond)
 
 
@@ -312,6 +330,7 @@ class TaskScheduleSource(Diagram):
         - force_selection
         - phase
         - X_WT_desired_vector
+        - task_vector (without a turn)
 
     `X_WT_desired` (RigidTransform), `V_WT_desired` ([ω; v] of T in world, 6), `F_desired_T` ([m; f] in T, 6),
     `force_selection` (6, 1 for a force-controlled axis), `phase` (the running phase's index) and
@@ -327,7 +346,10 @@ class TaskScheduleSource(Diagram):
     (a Python LeafSystem: R_WT = R_k · exp(ϑ u_k), which is not polynomial, and the abstract RigidTransform), one
     cache entry per time read. A schedule that never turns T (no phase's `rpy_WT` differs from the orientation
     before it) has R_WT = R_k: its `X_WT_desired_vector` is the trajectory's [p_WT; R_k] rows, served in C++ (no
-    Python per read, the same numbers), and `pose` serves only the RigidTransform.
+    Python per read, the same numbers), and `pose` serves only the RigidTransform. Such a schedule also offers
+    `task_vector` (`TASK_VECTOR_SIZE`): the trajectory's rows themselves, `V_WT_desired`, `F_desired_T`,
+    `force_selection`, `phase` and `X_WT_desired_vector` at the rows of `TASK_VECTOR_LAYOUT`, so that a controller
+    reads its targets in one port read.
     """
 
     def __init__(self, schedule: TaskSchedule) -> None:
@@ -350,6 +372,8 @@ class TaskScheduleSource(Diagram):
         # Without a turn the trajectory's [p_WT; R_k] rows are the pose vector itself, served in C++.
         vector = pose.GetOutputPort("X_WT_desired_vector") if self._turns else outputs.get_output_port(4)
         builder.ExportOutput(vector, "X_WT_desired_vector")
+        if not self._turns:
+            builder.ExportOutput(source.get_output_port(), "task_vector")
         builder.BuildInto(self)
 
     @property

@@ -241,11 +241,11 @@ def connect_controller(builder: DiagramBuilder, station, schedule, controller, *
     offered |= {
         name: station.GetOutputPort(f"{sensing}.{name}") for name in names if station.HasOutputPort(f"{sensing}.{name}")
     }
-    offered |= {name: schedule.GetOutputPort(name) for name in SCHEDULE_INPUTS}
+    offered |= {name: schedule.GetOutputPort(name) for name in SCHEDULE_INPUTS if schedule.HasOutputPort(name)}
     for k in range(controller.num_input_ports()):
         port = controller.get_input_port(k)
         if port.get_name() in OPTIONAL_INPUTS and port.get_name() not in offered:
-            continue  # e.g. the vector forms, which only the fused sensor offers
+            continue  # e.g. the vector forms, which only the fused sensor (and a schedule without turns) offers
         if port.get_name() not in offered:
             raise ValueError(
                 f"controller {controller.get_name()!r}: input port {port.get_name()!r} is not offered to controllers "

@@ -15,6 +15,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from flexdrake.control.hybrid_controller import HybridControllerGains, HybridPositionForceController
+from flexdrake.control.task_schedule import TASK_VECTOR_LAYOUT, TASK_VECTOR_SIZE
 from flexdrake.core.params import FlexibleLinkParams
 from flexdrake.sim.models import AddUr5e
 from tests.flat_kernels import checked
@@ -35,6 +36,7 @@ PORTS_IN = [
     "F_Cno_W_vector",
     "J_WCn_vector",
     "X_WT_desired_vector",
+    "task_vector",
 ]
 
 
@@ -188,7 +190,8 @@ def test_null_space_damping_is_the_projected_joint_damping(plant):
 
 def test_the_vector_inputs_equal_the_drake_typed_ones(plant):
     """X_WCn_vector ([p; R row-major]), F_Cno_W_vector ([torque; force]), J_WCn_vector (column-major) and
-    X_WT_desired_vector, when connected, stand for the Drake-typed inputs: the same torque, bit for bit."""
+    X_WT_desired_vector, when connected, stand for the Drake-typed inputs, and task_vector for the schedule's four
+    vector inputs: the same torque, bit for bit."""
     rng = np.random.default_rng(3)
     X, J, _, _ = _kinematics(plant, Q0)
     X = RigidTransform(RollPitchYaw(0.01, -0.02, 0.03), [0.002, -0.001, 0.003]) @ X  # a deflected estimate
@@ -196,7 +199,7 @@ def test_the_vector_inputs_equal_the_drake_typed_ones(plant):
     X_des = RigidTransform(X.rotation(), X.translation() + [0.004, -0.01, 0.006])
     v = 0.05 * rng.standard_normal(6)
     torques = []
-    for vectors in (False, True):
+    for vectors in (False, True, "task"):
         c = _controller(plant)
         context = c.CreateDefaultContext()
         _fix(c, context, plant, v=v, X_WCn=X, F=F, X_des=X_des, S=[0, 0, 0, 0, 0, 1])
@@ -214,8 +217,22 @@ def test_the_vector_inputs_equal_the_drake_typed_ones(plant):
             c.GetInputPort("X_WT_desired_vector").FixValue(
                 context, np.concatenate([X_des.translation(), X_des.rotation().matrix().ravel()])
             )
+        if vectors == "task":  # the schedule's four vector ports as one: their own inputs hold other values
+            task = np.zeros(TASK_VECTOR_SIZE)
+            task[TASK_VECTOR_LAYOUT["V_WT_desired"]] = [0.0, 0.0, 0.01, 0.02, 0.0, 0.0]
+            task[TASK_VECTOR_LAYOUT["F_desired_T"]] = 0.0
+            task[TASK_VECTOR_LAYOUT["force_selection"]] = [0, 0, 0, 0, 0, 1]
+            task[TASK_VECTOR_LAYOUT["X_WT_desired_vector"]] = np.concatenate(
+                [X_des.translation(), X_des.rotation().matrix().ravel()]
+            )
+            c.GetInputPort("task_vector").FixValue(context, task)
+            c.GetInputPort("V_WT_desired").FixValue(context, np.ones(6))
+            c.GetInputPort("F_desired_T").FixValue(context, np.ones(6))
+            c.GetInputPort("force_selection").FixValue(context, np.ones(6))
+            c.GetInputPort("X_WT_desired_vector").FixValue(context, np.ones(12))
         torques.append(_step(c, context))
     np.testing.assert_array_equal(torques[1], torques[0])
+    np.testing.assert_array_equal(torques[2], torques[0])
 
 
 def test_an_optional_input_given_a_value_after_an_update_is_read(plant):

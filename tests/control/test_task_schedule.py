@@ -6,7 +6,7 @@ import dataclasses as dc
 import numpy as np
 import pytest
 
-from flexdrake.control.task_schedule import TaskPhase, TaskSchedule, TaskScheduleSource
+from flexdrake.control.task_schedule import TASK_VECTOR_LAYOUT, TaskPhase, TaskSchedule, TaskScheduleSource
 
 
 def _schedule() -> TaskSchedule:
@@ -61,7 +61,15 @@ def test_source_ports():
     context = src.CreateDefaultContext()
     context.SetTime(4.0)
     names = [src.get_output_port(i).get_name() for i in range(src.num_output_ports())]
-    assert names == ["X_WT_desired", "V_WT_desired", "F_desired_T", "force_selection", "phase", "X_WT_desired_vector"]
+    assert names == [
+        "X_WT_desired",
+        "V_WT_desired",
+        "F_desired_T",
+        "force_selection",
+        "phase",
+        "X_WT_desired_vector",
+        "task_vector",
+    ]  # fmt: skip (task_vector: this schedule never turns T)
     np.testing.assert_allclose(src.GetOutputPort("X_WT_desired").Eval(context).translation(), [0.2, 0.1, 1.0])
     np.testing.assert_allclose(src.GetOutputPort("V_WT_desired").Eval(context), [0, 0, 0, 0, 0.1, 0])
     assert src.GetOutputPort("phase").Eval(context)[0] == 2
@@ -165,6 +173,7 @@ def test_source_equals_the_schedule_at_every_instant(turning):
     schedule = _schedule_with_everything() if turning else _without_turns(_schedule_with_everything())
     source = TaskScheduleSource(schedule)
     assert source.turns is turning
+    assert source.HasOutputPort("task_vector") is not turning  # its pose rows are the pose only without a turn
     context = source.CreateDefaultContext()
     names = ("X_WT_desired", "V_WT_desired", "F_desired_T", "force_selection", "phase", "X_WT_desired_vector")
     ports = {name: source.GetOutputPort(name) for name in names}
@@ -190,6 +199,9 @@ def test_source_equals_the_schedule_at_every_instant(turning):
                 ports["X_WT_desired_vector"].Eval(context),
                 np.concatenate([X.translation(), X.rotation().matrix().ravel()]),
             )
+            task = source.GetOutputPort("task_vector").Eval(context)  # the same rows, the ports' numbers bit for bit
+            for name, rows in TASK_VECTOR_LAYOUT.items():
+                np.testing.assert_array_equal(task[rows], ports[name].Eval(context), err_msg=name)
     # The schedule really moves, turns (or keeps its orientation) and ramps (not a constant that would match).
     assert np.ptp([schedule.evaluate(t)[0][1] for t in times]) > 0.3
     turn_rates = [schedule.orientation(t)[1][2] for t in times]
