@@ -56,20 +56,16 @@ def test_positions_velocities_and_ramps():
     assert s.phase_index("slide") == 2
 
 
+PORTS = ("X_WT_desired", "V_WT_desired", "F_desired_T", "force_selection", "phase", "X_WT_desired_vector")
+"""Every schedule's output ports, in order (a schedule that never turns T adds `task_vector`)."""
+
+
 def test_source_ports():
     src = TaskScheduleSource(_schedule())
     context = src.CreateDefaultContext()
     context.SetTime(4.0)
     names = [src.get_output_port(i).get_name() for i in range(src.num_output_ports())]
-    assert names == [
-        "X_WT_desired",
-        "V_WT_desired",
-        "F_desired_T",
-        "force_selection",
-        "phase",
-        "X_WT_desired_vector",
-        "task_vector",
-    ]  # fmt: skip (task_vector: this schedule never turns T)
+    assert names == [*PORTS, "task_vector"]  # task_vector: this schedule never turns T
     np.testing.assert_allclose(src.GetOutputPort("X_WT_desired").Eval(context).translation(), [0.2, 0.1, 1.0])
     np.testing.assert_allclose(src.GetOutputPort("V_WT_desired").Eval(context), [0, 0, 0, 0, 0.1, 0])
     assert src.GetOutputPort("phase").Eval(context)[0] == 2
@@ -175,8 +171,7 @@ def test_source_equals_the_schedule_at_every_instant(turning):
     assert source.turns is turning
     assert source.HasOutputPort("task_vector") is not turning  # its pose rows are the pose only without a turn
     context = source.CreateDefaultContext()
-    names = ("X_WT_desired", "V_WT_desired", "F_desired_T", "force_selection", "phase", "X_WT_desired_vector")
-    ports = {name: source.GetOutputPort(name) for name in names}
+    ports = {name: source.GetOutputPort(name) for name in PORTS}
     rng = np.random.default_rng(3)
     times = np.concatenate([np.arange(0, round(schedule.duration / 2e-3) + 250) * 2e-3, rng.uniform(0, 4.5, 300)])
     times = np.concatenate([times, [schedule.phase_start(k) for k in range(5)], [schedule.duration + 1e-12]])
