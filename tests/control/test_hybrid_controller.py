@@ -183,9 +183,10 @@ def test_null_space_damping_is_the_projected_joint_damping(plant):
     _, J, _, _ = _kinematics(plant, Q0)
     N = np.eye(6) - J.T @ np.linalg.solve(J @ J.T + 1e-6 * np.eye(6), J)
     expected = -N @ (20.0 * v)
-    assert np.linalg.norm(expected) > 1e-6  # a 6-DoF arm's null space is the damping's 10⁻⁶: small, not zero
-    # The difference of two torques of ~10–50 N·m: round-off ~1e-13 N·m; the solve's conditioning adds 1e-6 relative.
-    np.testing.assert_allclose(torque(20.0) - torque(0.0), expected, rtol=1e-6, atol=1e-11)
+    assert np.linalg.norm(expected) > 1e-4  # N·m: a 6-DoF arm's null space is the damping's 10⁻⁶, small, not zero
+    # The difference of two torques of ~32 N·m: round-off ~100 operations × ε × 32 N·m ≈ 7e-13 N·m (2e-13 measured),
+    # 10⁸ below the null-space term; numpy's N itself is accurate to ε·cond(J Jᵀ) ≈ 2e-13 relative.
+    np.testing.assert_allclose(torque(20.0) - torque(0.0), expected, rtol=0, atol=1e-12)
 
 
 def test_the_vector_inputs_equal_the_drake_typed_ones(plant):

@@ -27,9 +27,11 @@ def test_the_cholesky_solve_is_numpys_solve(seed, n, log_condition):
     x = np.empty(n)
     cholesky_solve(L, b, x)
     expected = np.linalg.solve(A, b)
-    # Both are backward stable: the difference is round-off times the condition number (up to 1e8 here).
-    tolerance = 1e-14 * 10.0**log_condition * np.linalg.norm(expected) + 1e-15
-    assert np.linalg.norm(x - expected) <= 50 * tolerance
+    # Both solves are backward stable, so each is within ~n ε κ ‖x‖ of the exact solution (κ up to 1e8 here) and
+    # they differ by at most twice that; 4 n ε κ ‖x‖ leaves a factor 13 over the largest seen in 3000 random cases
+    # (0.30 n ε κ ‖x‖).
+    tolerance = 4 * n * np.finfo(float).eps * 10.0**log_condition * np.linalg.norm(expected)
+    assert np.linalg.norm(x - expected) <= tolerance
     np.testing.assert_array_equal(spd_solve(A, b), x)  # the same path
     in_place = b.copy()
     cholesky_solve(L, in_place, in_place)  # x may be b (documented)
@@ -47,6 +49,7 @@ def test_a_matrix_that_is_not_positive_definite_goes_to_numpys_solve():
 
 
 def test_the_loop_products_are_numpys():
+    # Sums of 3–5 products of O(1) numbers in another order than BLAS's: ~4 ε ≈ 1e-15 apart; 1e-14 is 10 × that.
     rng = np.random.default_rng(4)
     A, B, x = rng.standard_normal((3, 4)), rng.standard_normal((4, 5)), rng.standard_normal(4)
     np.testing.assert_allclose(matmul(A, B), A @ B, rtol=1e-14, atol=1e-14)
@@ -59,5 +62,8 @@ def test_the_damped_least_squares_system():
     rng = np.random.default_rng(5)
     J, b = rng.standard_normal((6, 7)), rng.standard_normal(6)
     for damping in (1e-6, 1e-4, 1.0):
-        expected = np.linalg.solve(J @ J.T + damping * np.eye(6), b)
-        np.testing.assert_allclose(damped_gram_solve(J, damping, b), expected, rtol=1e-10, atol=1e-12)
+        G = J @ J.T + damping * np.eye(6)
+        expected = np.linalg.solve(G, b)
+        # As above: within 4 n ε κ ‖x‖ (κ(G) 5–8 here; 0.05 n ε κ ‖x‖ measured).
+        tolerance = 4 * 6 * np.finfo(float).eps * np.linalg.cond(G) * np.linalg.norm(expected)
+        assert np.linalg.norm(damped_gram_solve(J, damping, b) - expected) <= tolerance
