@@ -162,8 +162,8 @@ def bending_modes(link: FlexibleLinkParams, placement: str, num_segments: int, *
     displacement (the modes in the null space of its Jacobian row)."""
     plant, model = make_link(link, placement, num_segments)
     context = plant.CreateDefaultContext()
-    v = np.array([joint.velocity_start() for joint in model.joints])
-    M = plant.CalcMassMatrix(context)[np.ix_(v, v)]
+    v, sign = model.channel_velocities.ravel(), model.channel_signs.ravel()
+    M = sign[:, None] * plant.CalcMassMatrix(context)[np.ix_(v, v)] * sign[None, :]  # in the channels' rates
     bend_z = np.arange(2, 3 * num_segments, 3)
     others = np.setdiff1d(np.arange(3 * num_segments), bend_z)
     assert np.abs(M[np.ix_(bend_z, others)]).max() <= 1e-12 * np.abs(M).max()  # decoupled, as the docstring says
@@ -174,7 +174,7 @@ def bending_modes(link: FlexibleLinkParams, placement: str, num_segments: int, *
         J = plant.CalcJacobianTranslationalVelocity(
             context, JacobianWrtVariable.kV, model.endpoint_frame, np.zeros(3), plant.world_frame(), plant.world_frame()
         )
-        Z = scipy.linalg.null_space(J[1:2, v[bend_z]])
+        Z = scipy.linalg.null_space(J[1:2, v[bend_z]] * sign[bend_z])
     omega_squared, modes = scipy.linalg.eigh(Z.T @ K @ Z, Z.T @ M @ Z)
     count = min(3, omega_squared.size)
     f = np.full(3, np.nan)

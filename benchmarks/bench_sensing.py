@@ -1,7 +1,7 @@
 """Per-step cost of the sensing chain (gauges + estimator + endpoint) inside a running simulation (issues 4, 11).
 
-The diagram: UR5e + flexible link (N = 20 midpoint segments, the issue's basis,
-and the default Gauss N = 5) (the sims' plant: 1 ms SAP "lagged" steps, unsampled output ports),
+The diagram: UR5e + flexible link (N = 20 midpoint segments with revolute nodes, the issue's basis,
+and the default Gauss N = 5 with ball nodes) (the sims' plant: 1 ms SAP "lagged" steps, unsampled output ports),
 the arm driven by Drake's InverseDynamicsController through a joint-space move (home → link horizontal). The same
 diagram is timed in this process with the sensing systems added one by one. What a controller would read is
 sampled at every step by C++ ZeroOrderHolds (`strains`; then the estimator's `X_C0Cn`, `F_Cno_C0`, `valid`; then
@@ -65,7 +65,7 @@ from flexdrake.core.estimator_config import EstimatorConfig
 from flexdrake.core.params import FlexibleLinkParams
 from flexdrake.sim.imu import ImuNoiseConfig
 from flexdrake.sim.models import UR5E_HOME_Q, AddUr5e
-from flexdrake.sim.simulated_link import AddFlexibleLink
+from flexdrake.sim.simulated_link import DEFAULT_NODE_JOINT, AddFlexibleLink
 from flexdrake.sim.strain_gauges import GaugeNoiseConfig, StrainGaugeArray
 from flexdrake.station.scenario import Scenario
 from flexdrake.station.simulated_sensing import AddSimulatedFlexibleLinkSensing
@@ -74,6 +74,10 @@ from flexdrake.systems.link_estimator import FlexibleLinkEstimator
 TIME_STEP = 1e-3  # s
 NUM_SEGMENTS = (20, 5)  # (N, placement): the issue's basis (midpoint N = 20) and the default (Gauss N = 5)
 PLACEMENT = {20: "midpoint", 5: "gauss"}
+# The issue's basis is the plant its figures were measured on: midpoint N = 20 with three revolute joints per node
+# (a fixed yardstick: the default ball nodes make that plant's step ~15 % cheaper, which would raise every ratio
+# without the sensing costing more). The N = 5 rows use the default link, ball nodes.
+NODE_JOINT = {20: "revolute", 5: DEFAULT_NODE_JOINT}
 X_FC0 = RigidTransform(RotationMatrix.MakeYRotation(-math.pi / 2))  # link x along the flange's z axis
 Q_END = np.array([0.5, -math.pi / 2, math.pi / 2, 0.0, math.pi / 2, 0.0])  # rad: flange (and link) horizontal
 BANDWIDTH = 12.0  # rad/s: PID triple pole of the arm controller, well below the link's first mode
@@ -157,6 +161,7 @@ def build(case: Case, link: FlexibleLinkParams, duration: float, num_segments: i
         X_FC0=X_FC0,
         num_segments=num_segments,
         joint_placement=PLACEMENT[num_segments],
+        node_joint=NODE_JOINT[num_segments],
     )
     plant.Finalize()
     control_plant = MultibodyPlant(0.0)
@@ -310,6 +315,7 @@ def measure(num_segments: int, link: FlexibleLinkParams, args: argparse.Namespac
                 "label": case.label,
                 "num_segments": num_segments,
                 "joint_placement": PLACEMENT[num_segments],
+                "node_joint": NODE_JOINT[num_segments],
                 "stage": case.stage,
                 "fused": case.stage == 4,
                 "selfweight": case.selfweight,

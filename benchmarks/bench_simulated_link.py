@@ -12,8 +12,10 @@ by other load on a shared machine).
    and the default link without sampled output ports (the sims' configuration).
 2. Hold (issue 11, "a link that needs fewer segments"): the arm held at home for `--hold-duration` s by Drake's C++
    `PidController` on the arm's state (gains: a triple pole at 12 rad/s, scaled by each joint's inertia in the
-   plant), for Gauss N = 3 … 20 and midpoint N = 20, with unsampled output ports (the station's plant
-   configuration, `Scenario.plant_config`) and, reported, with sampled ones (`MultibodyPlantConfig`'s default).
+   plant), for Gauss N = 3 … 20 and midpoint N = 20 with the default node joint (a `BallRpyJoint` per node), and
+   the default link with three `RevoluteJoint`s per node (`node_joint="revolute"`, the layout before), with
+   unsampled output ports (the station's plant configuration, `Scenario.plant_config`) and, reported, with sampled
+   ones (`MultibodyPlantConfig`'s default).
    Both rigid and flexible plants register the same contact geometry (the arm's); the flexible link's visual
    geometry costs nothing measurable.
 
@@ -47,7 +49,12 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from flexdrake.core.params import FlexibleLinkParams
 from flexdrake.sim.models import UR5E_HOME_Q, AddUr5e, inertia_scaled_pid_gains
-from flexdrake.sim.simulated_link import DEFAULT_JOINT_PLACEMENT, DEFAULT_NUM_SEGMENTS, AddFlexibleLink
+from flexdrake.sim.simulated_link import (
+    DEFAULT_JOINT_PLACEMENT,
+    DEFAULT_NODE_JOINT,
+    DEFAULT_NUM_SEGMENTS,
+    AddFlexibleLink,
+)
 from flexdrake.sim.strain_gauges import StrainGaugeArray
 
 MOVE_DURATION = 5.0  # s
@@ -67,6 +74,7 @@ class Case:
     gauges: bool = False
     sampled_output_ports: bool = True
     hold: bool = False  # PidController hold at home instead of the InverseDynamicsController move
+    node_joint: str = DEFAULT_NODE_JOINT  # AddFlexibleLink's node_joint: "ball" or "revolute"
 
 
 DEFAULT_LABEL = f"default ({DEFAULT_JOINT_PLACEMENT} N={DEFAULT_NUM_SEGMENTS})"
@@ -84,13 +92,21 @@ HOLD_SEGMENTS = (3, 4, 5, 6, 8, 10, 20)
 
 
 def hold_cases(sampled_output_ports: bool) -> tuple[Case, ...]:
-    """The hold measurement: the rigid arm, Gauss N = 3 … 20 and midpoint N = 20."""
+    """The hold measurement: the rigid arm, Gauss N = 3 … 20 and midpoint N = 20 (the default node joint), and the
+    default link with revolute nodes (the node joint's gain, interleaved)."""
     ports = "sampled" if sampled_output_ports else "unsampled"
     kw = {"sampled_output_ports": sampled_output_ports, "hold": True}
     return (
         Case(f"hold, rigid link, {ports} ports", None, **kw),
         *(Case(f"hold, gauss N={n}, {ports} ports", n, "gauss", **kw) for n in HOLD_SEGMENTS),
         Case(f"hold, midpoint N=20, {ports} ports", 20, "midpoint", **kw),
+        Case(
+            f"hold, gauss N={DEFAULT_NUM_SEGMENTS} revolute nodes, {ports} ports",
+            DEFAULT_NUM_SEGMENTS,
+            "gauss",
+            node_joint="revolute",
+            **kw,
+        ),
     )
 
 
@@ -126,6 +142,7 @@ def build(case: Case, link: FlexibleLinkParams) -> tuple[Diagram, MultibodyPlant
             X_FC0=X_FLANGE_C0,
             num_segments=case.num_segments,
             joint_placement=case.joint_placement,
+            node_joint=case.node_joint,
         )
     plant.Finalize()
     if case.gauges:
@@ -194,6 +211,7 @@ def time_cases(
             "label": case.label,
             "num_segments": case.num_segments,
             "joint_placement": None if case.num_segments is None else case.joint_placement,
+            "node_joint": None if case.num_segments is None else case.node_joint,
             "gauges": case.gauges,
             "sampled_output_ports": case.sampled_output_ports,
             "controller": "PidController hold" if case.hold else "InverseDynamicsController move",
@@ -210,12 +228,12 @@ def _print_rows(title: str, rows: list[dict]) -> None:
     """Table with the fraction of the first (rigid) row."""
     rigid, rigid_cpu = rows[0]["realtime_rate"], rows[0]["cpu_rate"]
     print(f"\n{title}")
-    print(f"{'case':44s} {'DoF':>4s} {'sim s / wall s':>15s} {'vs rigid':>9s} {'CPU: vs rigid':>14s}")
+    print(f"{'case':52s} {'DoF':>4s} {'sim s / wall s':>15s} {'vs rigid':>9s} {'CPU: vs rigid':>14s}")
     for row in rows:
         row["fraction_of_rigid"] = row["realtime_rate"] / rigid
         row["cpu_fraction_of_rigid"] = row["cpu_rate"] / rigid_cpu
         print(
-            f"{row['label']:44s} {row['num_velocities']:4d} {row['realtime_rate']:15.2f} "
+            f"{row['label']:52s} {row['num_velocities']:4d} {row['realtime_rate']:15.2f} "
             f"{row['fraction_of_rigid']:9.1%} {row['cpu_fraction_of_rigid']:14.1%}"
         )
 

@@ -393,6 +393,11 @@ class SerialChain:
     velocity_index: np.ndarray
     num_positions: int
     num_velocities: int
+    pose_only: bool = False
+    """True for a chain whose joints stand for rotations of joints that are not revolute in the plant (a
+    `BallRpyJoint` unrolled into three: `flexdrake.systems.serial_chain.pose_chain_from_plant`): its positions
+    give the pose, but its velocities are not the plant's (a ball's are its angular velocity, not the angles'
+    rates), so it has no Jacobian, motion or dynamics; `velocity_index` is −1 throughout."""
 
     def __post_init__(self) -> None:
         n = len(self.kinds)
@@ -408,6 +413,11 @@ class SerialChain:
             np.max(self.position_index) >= self.num_positions or np.max(self.velocity_index) >= self.num_velocities
         ):
             raise ValueError("SerialChain: a position or velocity index is out of range")
+        if n and self.pose_only != bool(np.all(np.asarray(self.velocity_index) == -1)):
+            raise ValueError(
+                f"SerialChain: pose_only={self.pose_only!r} with velocity_index={self.velocity_index!r}; expected "
+                "−1 throughout exactly for a pose-only chain"
+            )
         for name, dtype in (("fixed", np.float64), ("kinds", np.int64), ("axes", np.float64),
                             ("position_index", np.int64), ("velocity_index", np.int64)):  # fmt: skip
             object.__setattr__(self, name, np.ascontiguousarray(getattr(self, name), dtype=dtype))
@@ -415,7 +425,14 @@ class SerialChain:
     @property
     def arrays(self) -> tuple[np.ndarray, ...]:
         """(fixed, kinds, axes, position_index, velocity_index): `flange_kinematics`' chain arguments."""
+        if self.pose_only:
+            raise ValueError("SerialChain: a pose-only chain has no velocity map; use pose_arrays (the pose pass)")
         return tuple(getattr(self, name) for name, _ in CHAIN_SLOTS)
+
+    @property
+    def pose_arrays(self) -> tuple[np.ndarray, ...]:
+        """(fixed, kinds, axes, position_index): `frame_pose_vector`'s chain arguments (any chain)."""
+        return self.fixed, self.kinds, self.axes, self.position_index
 
     def gravity_and_mass_diagonal(
         self, q: np.ndarray, inertia: ChainInertia, gravity_W: np.ndarray

@@ -1,12 +1,20 @@
 """The simulated flexible link: a lumped (pseudo-rigid-body) beam inside a MultibodyPlant.
 
 `AddFlexibleLink` adds a `FlexibleLinkParams` link to an unfinalised, discrete MultibodyPlant as a chain of N + 1
-rigid tube segments joined at N joint nodes. Each node carries three revolute joints in series — twist about the
-local x axis and bending about y and z, in the order x-y-z at even nodes and z-y-x at odd ones (see below) — each
-with a `RevoluteSpring` and a viscous joint damping d = β k proportional to its stiffness k, β chosen so that the
-first bending mode of the clamped link has `damping_ratio`. Every segment has the true distributed mass and
-inertia of its length. Two joint placements (`joint_layout`; docs/simulation.md, section 1, has the measured
-accuracy table, `benchmarks/bench_link_accuracy.py` reproduces it):
+rigid tube segments joined at N joint nodes. Each node has three rotations in series — twist about the local x
+axis and bending about y and z, in the order x-y-z at even nodes and z-y-x at odd ones (see below) — each with a
+spring and a viscous damping d = β k proportional to its stiffness k, β chosen so that the first bending mode of
+the clamped link has `damping_ratio`. `node_joint` says how: "ball" (the default), one `BallRpyJoint` whose
+roll-pitch-yaw angles are the three rotations (its frames turned for the x-y-z order) and a
+`LinearBushingRollPitchYaw` whose gimbal torques are the three springs; "revolute", three `RevoluteJoint`s with a
+`RevoluteSpring` each. Both have the same kinematics and spring energy as functions of the three angles, so the
+same statics (to the solver's tolerance, a test) and the same vibration about the straight link; the ball costs
+the plant one body and one mobilizer per node instead of three (measured: the arm held at home 9 % faster at
+N = 5, docs/simulation.md section 3). A ball node has one damping coefficient for its three axes (Drake's
+`BallRpyJoint`): its bending's, so its twist is damped more than β GJ (its ~560 Hz mode is overdamped either
+way). Every segment has the true distributed mass and inertia of its length. Two joint placements
+(`joint_layout`; docs/simulation.md, section 1, has the measured accuracy table,
+`benchmarks/bench_link_accuracy.py` reproduces it):
 
 - "gauss" (the default, N = `DEFAULT_NUM_SEGMENTS` = 5): the nodes are the N-point Gauss–Legendre nodes s_k of
   [0, L] and node k's springs are GJ/w_k and EI/w_k, w_k the Gauss weights (Σ w_k = L). The small-deflection tip
@@ -65,8 +73,12 @@ from pydrake.multibody.plant import (
     MultibodyPlant,
 )
 from pydrake.multibody.tree import (
+    BallRpyJoint,
     FixedOffsetFrame,
+    ForceElement,
     Frame,
+    Joint,
+    LinearBushingRollPitchYaw,
     ModelInstanceIndex,
     MultibodyForces,
     RevoluteJoint,
@@ -84,9 +96,11 @@ from flexdrake.core.params import FlexibleLinkParams
 
 __all__ = [
     "DEFAULT_JOINT_PLACEMENT",
+    "DEFAULT_NODE_JOINT",
     "DEFAULT_NUM_SEGMENTS",
     "FIRST_MODE_BETA_L",
     "JOINT_PLACEMENTS",
+    "NODE_JOINTS",
     "AddFlexibleLink",
     "AddPaperLoadFixture",
     "FlexibleLinkModel",
@@ -107,9 +121,25 @@ DEFAULT_JOINT_PLACEMENT: str = "gauss"
 DEFAULT_NUM_SEGMENTS: int = 5
 """`AddFlexibleLink`'s default node count N: the smallest that meets every accuracy target of
 `benchmarks/bench_link_accuracy.py` with Gauss–Legendre joints (docs/simulation.md, section 1)."""
+NODE_JOINTS: tuple[str, ...] = ("ball", "revolute")
+"""How `AddFlexibleLink` builds a node's three rotations: "ball", one `BallRpyJoint` with a
+`LinearBushingRollPitchYaw` (gimbal springs); "revolute", three `RevoluteJoint`s with a `RevoluteSpring` each, the
+first two on massless carrier bodies. The same kinematics and spring energy as functions of the three angles, so
+the same statics; the ball costs the plant one body and one mobilizer per node instead of three."""
+DEFAULT_NODE_JOINT: str = "ball"
+"""`AddFlexibleLink`'s default node joint (docs/simulation.md, section 1.3: ~10 % faster plant steps)."""
 
 _AXES = np.eye(3)
 _CHANNEL_NAMES = ("twist", "bend_y", "bend_z")
+# A BallRpyJoint's angles [roll, pitch, yaw] give R_FM = Rz(yaw) Ry(pitch) Rx(roll): the z-y-x node with
+# [θx, θy, θz] = [roll, pitch, yaw]. Its frames turned by Q = Ry(90°) on both sides give Q R_FM Qᵀ =
+# Rx(yaw) Ry(pitch) Rz(−roll): the x-y-z node with [θx, θy, θz] = [yaw, pitch, −roll]. Per node order: the ball's
+# coordinate of each channel [x, y, z] and its sign.
+_X_NODE_BALL_XYZ = RigidTransform(RotationMatrix.MakeYRotation(math.pi / 2.0))
+_BALL_CHANNEL_COORDINATE = {
+    (0, 1, 2): (np.array([2, 1, 0]), np.array([1.0, 1.0, -1.0])),
+    (2, 1, 0): (np.array([0, 1, 2]), np.array([1.0, 1.0, 1.0])),
+}
 _TUBE_COLOR = Rgba(0.75, 0.77, 0.80, 1.0)
 _GAUGE_COLOR = Rgba(0.95, 0.55, 0.10, 1.0)
 _PROBE_COLOR = Rgba(0.20, 0.35, 0.80, 1.0)
@@ -230,9 +260,12 @@ def joint_layout(length: float, num_segments: int, joint_placement: str = "gauss
 class FlexibleLinkModel:
     """Handle to a flexible link added to a MultibodyPlant by `AddFlexibleLink`.
 
-    Node k (k = 0 … N−1) at arc length `node_arc_lengths[k]`, with quadrature weight `node_weights[k]`, owns the
-    joints `joints[3k : 3k+3]` (twist about x, bending about y, bending about z, in that channel order whatever
-    their order in the chain) and `springs[3k : 3k+3]`, of stiffness [GJ, EI_y, EI_z] / node_weights[k].
+    Node k (k = 0 … N−1) at arc length `node_arc_lengths[k]`, with quadrature weight `node_weights[k]`, has three
+    rotation angles, its channels c = 0, 1, 2 (twist about x, bending about y, bending about z, in that order
+    whatever their order in the chain), of spring stiffness [GJ, EI_y, EI_z] / node_weights[k]. Channel (k, c) is
+    the plant's position `channel_positions[k, c]` times `channel_signs[k, c]` (its rate, to first order in the
+    angles, the velocity `channel_velocities[k, c]` times the same sign); `channel_angles` and
+    `set_channel_angles` read and write them whatever `node_joint` is.
     `bodies[j]` is segment j (j = 0 … N: from the clamp to node 0, between nodes j − 1 and j, from node N − 1 to
     the tip); each segment's body frame sits at its proximal end with x along the undeformed axis. The readout
     methods that need state indices require a finalised plant.
@@ -254,10 +287,21 @@ class FlexibleLinkModel:
     `int(base_weld.index())`; with sampled output ports it holds the value of the last step."""
     bodies: tuple[RigidBody, ...]
     """The N + 1 rigid segments, root to tip."""
-    joints: tuple[RevoluteJoint, ...]
-    """The 3N node joints, node-major: [twist_0, bend_y_0, bend_z_0, twist_1, …]."""
-    springs: tuple[RevoluteSpring, ...]
-    """The 3N joint springs, in the order of `joints`."""
+    joints: tuple[Joint, ...]
+    """The node joints: "ball", the N `BallRpyJoint`s, node k's `joints[k]`; "revolute", the 3N `RevoluteJoint`s,
+    channel-major per node: [twist_0, bend_y_0, bend_z_0, twist_1, …]."""
+    springs: tuple[ForceElement, ...]
+    """The joints' springs, in the order of `joints`: a `LinearBushingRollPitchYaw` per ball joint (gimbal torque
+    stiffnesses on [roll, pitch, yaw]) or a `RevoluteSpring` per revolute joint."""
+    node_joint: str
+    """"ball" or "revolute" (`NODE_JOINTS`)."""
+    channel_joints: np.ndarray
+    """Shape (N, 3), int: the index in `joints` of the joint that carries channel c of node k."""
+    channel_coordinates: np.ndarray
+    """Shape (N, 3), int: which of that joint's coordinates it is (0 for a revolute joint; a ball's 0 roll, 1
+    pitch, 2 yaw)."""
+    channel_signs: np.ndarray
+    """Shape (N, 3), ±1: channel angle = sign × the plant position (−1 for a ball's roll at an x-y-z node)."""
     num_segments: int
     """N, the number of joint nodes (N + 1 rigid segments)."""
     joint_placement: str
@@ -287,13 +331,64 @@ class FlexibleLinkModel:
 
     @property
     def joint_stiffness(self) -> np.ndarray:
-        """Spring stiffness of every joint, shape (3N,), in N·m/rad (order of `joints`)."""
-        return np.array([spring.default_stiffness() for spring in self.springs])
+        """Spring stiffness of every channel, shape (3N,), node-major [twist_0, bend_y_0, bend_z_0, …], in
+        N·m/rad (read from the springs)."""
+        if self.node_joint == "revolute":
+            return np.array([spring.default_stiffness() for spring in self.springs])
+        return self._per_channel([spring.torque_stiffness_constants() for spring in self.springs])
 
     @property
     def joint_damping(self) -> np.ndarray:
-        """Viscous damping of every joint, shape (3N,), in N·m·s/rad (order of `joints`)."""
-        return np.array([joint.default_damping() for joint in self.joints])
+        """Viscous damping of every channel, shape (3N,), in the order of `joint_stiffness`, in N·m·s/rad (read
+        from the joints): β × stiffness for revolute nodes; a ball node's one coefficient, β × its bending
+        stiffness, on all three."""
+        return np.repeat([joint.default_damping() for joint in self.joints], 3 if self.node_joint == "ball" else 1)
+
+    def set_joint_damping(self, damping: np.ndarray) -> None:
+        """Sets every channel's viscous damping (N·m·s/rad, shape (3N,), the order of `joint_stiffness`) as the
+        joints' default damping: call before the plant is finalised. `AddFlexibleLink`'s stability guard is not
+        re-run (for tests of the guard itself)."""
+        damping = np.asarray(damping, dtype=float).reshape(self.num_segments, 3)
+        if self.node_joint == "revolute":
+            for joint, d in zip(self.joints, damping.ravel(), strict=True):
+                joint.set_default_damping(float(d))
+            return
+        for k, joint in enumerate(self.joints):
+            if np.ptp(damping[k]) != 0.0:
+                raise ValueError(
+                    f"FlexibleLinkModel.set_joint_damping: damping[{3 * k}:{3 * k + 3}]={damping[k].tolist()!r} "
+                    "must be equal: a ball node's joint has one damping coefficient for its three axes"
+                )
+            joint.set_default_damping_vector(np.full(3, damping[k, 0]))
+
+    @property
+    def channel_positions(self) -> np.ndarray:
+        """Shape (N, 3), int: the plant position index of channel c of node k (finalised plant)."""
+        starts = np.array([joint.position_start() for joint in self.joints])
+        return starts[self.channel_joints] + self.channel_coordinates
+
+    @property
+    def channel_velocities(self) -> np.ndarray:
+        """Shape (N, 3), int: the plant velocity index of channel c of node k (finalised plant)."""
+        starts = np.array([joint.velocity_start() for joint in self.joints])
+        return starts[self.channel_joints] + self.channel_coordinates
+
+    def _per_channel(self, per_joint: list) -> np.ndarray:
+        """Per-coordinate [roll, pitch, yaw] values of the ball joints → shape (3N,) in channel order."""
+        values = np.array([np.asarray(v, dtype=float) for v in per_joint])
+        return np.take_along_axis(values, self.channel_coordinates, axis=1).ravel()
+
+    def channel_angles(self, plant_context: Context) -> np.ndarray:
+        """The nodes' rotation angles [θx, θy, θz] per node, shape (N, 3), in rad."""
+        plant = self.base_body.GetParentPlant()
+        return self.channel_signs * plant.GetPositions(plant_context)[self.channel_positions]
+
+    def set_channel_angles(self, plant_context: Context, angles: np.ndarray) -> None:
+        """Sets the nodes' rotation angles (shape (N, 3), rad) in `plant_context`; other positions unchanged."""
+        plant = self.base_body.GetParentPlant()
+        q = plant.GetPositions(plant_context).copy()
+        q[self.channel_positions] = self.channel_signs * np.asarray(angles, dtype=float).reshape(-1, 3)
+        plant.SetPositions(plant_context, q)
 
     @property
     def first_bending_frequency(self) -> float:
@@ -311,8 +406,8 @@ class FlexibleLinkModel:
         K = np.zeros((3 * self.num_stations, plant.num_multibody_states()))
         for k in range(self.num_segments):
             for c in range(3):
-                column = self.joints[3 * k + c].position_start()
-                K[c::3, column] += self.station_weights[:, k] / self.node_weights[k]
+                column = self.channel_positions[k, c]
+                K[c::3, column] += self.channel_signs[k, c] * self.station_weights[:, k] / self.node_weights[k]
         return K
 
     def strain_readout(self, plant: MultibodyPlant) -> np.ndarray:
@@ -321,8 +416,7 @@ class FlexibleLinkModel:
 
     def node_curvatures(self, plant_context: Context) -> np.ndarray:
         """κ at the nodes from the joint angles, κ_k = θ_k / w_k, shape (N, 3), columns [κx, κy, κz], in rad/m."""
-        angles = np.array([joint.get_angle(plant_context) for joint in self.joints])
-        return angles.reshape(self.num_segments, 3) / self.node_weights[:, None]
+        return self.channel_angles(plant_context) / self.node_weights[:, None]
 
     def station_curvatures(self, plant_context: Context) -> np.ndarray:
         """κ at the gauge stations (node values interpolated with `station_weights`), shape (N_e, 3), in rad/m."""
@@ -419,6 +513,81 @@ def _register_visual(
 _X_CYLINDER_ALONG_X = RotationMatrix.MakeYRotation(math.pi / 2.0)  # Cylinder's axis is its z; turn it to x
 
 
+def _frozen(array: np.ndarray) -> np.ndarray:
+    array.flags.writeable = False
+    return array
+
+
+_NodeJoints = tuple[list[Joint], list[ForceElement], np.ndarray, np.ndarray, np.ndarray]
+"""A node's joints and springs, and per channel [x, y, z]: the joint's index among them, its coordinate, the sign."""
+
+
+def _add_revolute_node(
+    plant: MultibodyPlant,
+    instance: ModelInstanceIndex,
+    k: int,
+    order: tuple[int, int, int],
+    frame: Frame,
+    child: RigidBody,
+    stiffness: np.ndarray,
+    beta: float,
+) -> _NodeJoints:
+    """Node k as three `RevoluteJoint`s about the axes in `order`, from `frame` to `child`, each with a
+    `RevoluteSpring` of its channel's `stiffness` and damping β × stiffness. Two massless bodies carry the first
+    two joints; the mass matrix stays regular because `child` has inertia about all three axes."""
+    carriers = [plant.AddRigidBody(f"node_{k}_carrier_{i}", instance, SpatialInertia.Zero()) for i in (0, 1)]
+    child_frames = [carriers[0].body_frame(), carriers[1].body_frame(), child.body_frame()]
+    joints: list[Joint] = [None] * 3
+    springs: list[ForceElement] = [None] * 3
+    for c, child_frame in zip(order, child_frames, strict=True):
+        joint = plant.AddJoint(
+            RevoluteJoint(f"node_{k}_{_CHANNEL_NAMES[c]}", frame, child_frame, _AXES[c], damping=beta * stiffness[c])
+        )
+        joints[c] = joint
+        springs[c] = plant.AddForceElement(RevoluteSpring(joint, 0.0, stiffness[c]))
+        frame = child_frame
+    return joints, springs, np.arange(3), np.zeros(3, dtype=int), np.ones(3)
+
+
+def _add_ball_node(
+    plant: MultibodyPlant,
+    instance: ModelInstanceIndex,
+    k: int,
+    order: tuple[int, int, int],
+    frame: Frame,
+    child: RigidBody,
+    stiffness: np.ndarray,
+    beta: float,
+) -> _NodeJoints:
+    """Node k as one `BallRpyJoint` from `frame` to `child` whose angles compose the three rotations in `order`
+    (its frames turned by `_X_NODE_BALL_XYZ` for x-y-z), with a `LinearBushingRollPitchYaw` on the same frames:
+    its gimbal torques −k θ on [roll, pitch, yaw] are the three revolute springs' (the same potential energy of
+    the same angles). The joint's one damping coefficient, β × the node's bending stiffness, acts on its angular
+    velocity (the three angles' rates to first order)."""
+    coordinates, signs = _BALL_CHANNEL_COORDINATE[order]
+    X_FJ = RigidTransform() if order == (2, 1, 0) else _X_NODE_BALL_XYZ
+    # Both frames fixed directly in their bodies (a frame offset from another offset frame costs the bushing a
+    # chain of pose products at every evaluation: measured 4 % of the held arm's step), and the child's body frame
+    # itself where no turn is needed.
+    X_PF = frame.GetFixedPoseInBodyFrame() @ X_FJ
+    frame_on_parent = plant.AddFrame(FixedOffsetFrame(f"node_{k}_ball_parent", frame.body().body_frame(), X_PF))
+    frame_on_child = child.body_frame()
+    if order != (2, 1, 0):
+        frame_on_child = plant.AddFrame(FixedOffsetFrame(f"node_{k}_ball_child", child.body_frame(), X_FJ))
+    per_coordinate = np.empty(3)
+    per_coordinate[coordinates] = stiffness
+    # One damping coefficient for the three axes (measured: Drake's BallRpyJoint damps as if its damping vector
+    # were uniform; a per-axis vector gave the first mode ζ = 2.66 % where 3 % was asked): β × the largest
+    # stiffness, the bending's (EI ≥ GJ). The twist is then damped more than β GJ, which keeps every channel's
+    # d ≥ k h / 2 and changes nothing measurable: the twist's first mode (~560 Hz) is overdamped either way.
+    joint = plant.AddJoint(BallRpyJoint(f"node_{k}", frame_on_parent, frame_on_child, beta * float(stiffness.max())))
+    zero = np.zeros(3)
+    spring = plant.AddForceElement(
+        LinearBushingRollPitchYaw(frame_on_parent, frame_on_child, per_coordinate, zero, zero, zero)
+    )
+    return [joint], [spring], np.zeros(3, dtype=int), coordinates, signs
+
+
 def AddFlexibleLink(
     plant: MultibodyPlant,
     link: FlexibleLinkParams,
@@ -427,6 +596,7 @@ def AddFlexibleLink(
     X_FC0: RigidTransform | None = None,
     num_segments: int = DEFAULT_NUM_SEGMENTS,
     joint_placement: str = DEFAULT_JOINT_PLACEMENT,
+    node_joint: str = DEFAULT_NODE_JOINT,
     damping_ratio: float | None = None,
     name: str = "flexible_link",
     probe_radius: float | None = None,
@@ -444,6 +614,8 @@ def AddFlexibleLink(
         joint_placement: "gauss" (the N-point Gauss–Legendre nodes of [0, L], joint stiffnesses EI/w_k and GJ/w_k,
             Lagrange read-out) or "midpoint" (equal segments, EI/ds and GJ/ds, linear read-out); see the module
             docstring and `joint_layout`.
+        node_joint: "ball" (one `BallRpyJoint` and gimbal springs per node) or "revolute" (three `RevoluteJoint`s
+            and `RevoluteSpring`s); the same statics, the ball faster (`NODE_JOINTS`).
         damping_ratio: damping ratio ζ₁ of the first bending mode of the clamped link alone; every joint gets
             damping β·stiffness with β = 2ζ₁/ω₁. Must satisfy β ≥ time_step/2, i.e. ζ₁ ≥ ω₁·time_step/4
             (`minimum_stable_damping_ratio`: 0.0194 at 1 ms for the paper's link). None: `default_damping_ratio`
@@ -464,6 +636,8 @@ def AddFlexibleLink(
         raise ValueError(f"AddFlexibleLink: num_segments={num_segments!r} must be an integer >= 2")
     if joint_placement not in JOINT_PLACEMENTS:
         raise ValueError(f"AddFlexibleLink: joint_placement={joint_placement!r} must be one of {JOINT_PLACEMENTS}")
+    if node_joint not in NODE_JOINTS:
+        raise ValueError(f"AddFlexibleLink: node_joint={node_joint!r} must be one of {NODE_JOINTS}")
     if damping_ratio is None:
         damping_ratio = default_damping_ratio(link, plant.time_step())
     if not (is_finite_real(damping_ratio) and damping_ratio > 0.0):
@@ -497,32 +671,19 @@ def AddFlexibleLink(
     parent = plant.world_frame() if flange_frame is None else flange_frame
     base_weld = plant.WeldFrames(parent, base_frame, RigidTransform() if X_FC0 is None else X_FC0)
 
-    joints: list[RevoluteJoint | None] = [None] * (3 * N)
-    springs: list[RevoluteSpring | None] = [None] * (3 * N)
+    add_node = _add_ball_node if node_joint == "ball" else _add_revolute_node
+    nodes = []
     for k in range(N):
         frame = plant.AddFrame(
             FixedOffsetFrame(f"node_{k}", bodies[k].body_frame(), RigidTransform([lengths[k], 0.0, 0.0]))
         )
-        # Two massless bodies carry the first two joints of the node; the mass matrix stays regular because the
-        # outboard segment has inertia about all three axes. The order of the three rotations alternates from
-        # node to node (x-y-z, then z-y-x): a fixed order adds a spurious rotation ½ θ_i θ_j (e_i × e_j) per
-        # node, which accumulates to a 1/N error in the twist-bending coupling; alternating cancels it pairwise.
+        # The order of the three rotations alternates from node to node (x-y-z, then z-y-x): a fixed order adds a
+        # spurious rotation ½ θ_i θ_j (e_i × e_j) per node, which accumulates to a 1/N error in the twist-bending
+        # coupling; alternating cancels it pairwise.
         order = (0, 1, 2) if k % 2 == 0 else (2, 1, 0)
-        carriers = [plant.AddRigidBody(f"node_{k}_carrier_{i}", instance, SpatialInertia.Zero()) for i in (0, 1)]
-        child_frames = [carriers[0].body_frame(), carriers[1].body_frame(), bodies[k + 1].body_frame()]
-        for c, child_frame in zip(order, child_frames, strict=True):
-            joint = plant.AddJoint(
-                RevoluteJoint(
-                    f"node_{k}_{_CHANNEL_NAMES[c]}",
-                    frame,
-                    child_frame,
-                    _AXES[c],
-                    damping=beta * node_stiffness[k, c],
-                )
-            )
-            springs[3 * k + c] = plant.AddForceElement(RevoluteSpring(joint, 0.0, node_stiffness[k, c]))
-            joints[3 * k + c] = joint
-            frame = child_frame
+        nodes.append(add_node(plant, instance, k, order, frame, bodies[k + 1], node_stiffness[k], beta))
+    joints = tuple(joint for node in nodes for joint in node[0])
+    springs = tuple(spring for node in nodes for spring in node[1])
     tip = bodies[-1]
     endpoint_frame = plant.AddFrame(FixedOffsetFrame("Cn", tip.body_frame(), RigidTransform([lengths[-1], 0, 0])))
 
@@ -559,8 +720,12 @@ def AddFlexibleLink(
         base_body=base_body,
         base_weld=base_weld,
         bodies=tuple(bodies),
-        joints=tuple(joints),
-        springs=tuple(springs),
+        joints=joints,
+        springs=springs,
+        node_joint=node_joint,
+        channel_joints=_frozen(np.array([len(node[0]) * k + node[2] for k, node in enumerate(nodes)])),
+        channel_coordinates=_frozen(np.array([node[3] for node in nodes])),
+        channel_signs=_frozen(np.array([node[4] for node in nodes], dtype=float)),
         num_segments=N,
         joint_placement=joint_placement,
         node_arc_lengths=node_arc_lengths,
@@ -593,8 +758,10 @@ def SolveLinkStaticEquilibrium(
     Raises:
         RuntimeError: if the iteration does not converge to `tolerance` (rad) in `max_iterations`.
     """
-    positions = np.array([joint.position_start() for joint in link_model.joints])
-    velocities = np.array([joint.velocity_start() for joint in link_model.joints])
+    # Per channel: its position, its velocity (a ball's angular velocity component, the angle's rate to first
+    # order: the iteration's fixed point is the equilibrium either way) and its stiffness.
+    positions = link_model.channel_positions.ravel()
+    velocities = link_model.channel_velocities.ravel()
     stiffness = link_model.joint_stiffness
     v = plant.GetVelocities(plant_context)
     v[velocities] = 0.0

@@ -1,7 +1,9 @@
 """Simulation truth: the true pose of a plant frame and the true contact force on a geometry.
 
 Truth systems read the simulation plant (body poses, contact results); they exist to evaluate estimators and are
-never wired into an estimator or a controller by the library.
+never wired into an estimator or a controller by the library. `ProbeContactTruth` computes the same contact force
+after a run, from logged C++ ports (the plant's positions and the link's generalized contact forces), for runs that
+log it often: reading the contact results in Python at every log instant cost the main job ~8 % of its time.
 """
 
 from __future__ import annotations
@@ -11,12 +13,12 @@ from pydrake.common.value import AbstractValue, Value
 from pydrake.geometry import GeometryId
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import ContactResults, MultibodyPlant
-from pydrake.multibody.tree import Frame
+from pydrake.multibody.tree import Frame, JacobianWrtVariable, ModelInstanceIndex, RigidBody
 from pydrake.systems.framework import Context, LeafSystem, ValueProducer
 
 from flexdrake.core.serial_chain import SerialChain, frame_pose_vector
 
-__all__ = ["ContactForceSensor", "FramePoseTruth"]
+__all__ = ["ContactForceSensor", "FramePoseTruth", "ProbeContactTruth"]
 
 
 class FramePoseTruth(LeafSystem):
@@ -35,7 +37,7 @@ class FramePoseTruth(LeafSystem):
 
     `X_WF_vector` is the same pose as [p_WF (3, m); R_WF row-major (9)], what the runs' loggers read: computed from
     the body pose with numpy (one Python call per evaluation, no RigidTransform made), or, given the world-to-frame
-    `chain` (`flexdrake.systems.serial_chain.serial_chain_from_plant`), from the plant's state [q; v] by the
+    `chain` (`flexdrake.systems.serial_chain.pose_chain_from_plant`), from the plant's state [q; v] by the
     compiled pose pass (`core.serial_chain.frame_pose_vector`: no list of every body's pose converted to Python,
     the cost of the first; the same pose to round-off).
 
@@ -63,7 +65,7 @@ class FramePoseTruth(LeafSystem):
         self._X_BF = frame.GetFixedPoseInBodyFrame()
         self._poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
         if chain is not None:
-            nq, arrays = plant.num_positions(), getattr(chain, "arrays", ())[:4]
+            nq, arrays = plant.num_positions(), getattr(chain, "pose_arrays", ())
             if (
                 not isinstance(chain, SerialChain)
                 or chain.num_positions != nq
@@ -174,3 +176,54 @@ class ContactForceSensor(LeafSystem):
                 total[:3] -= info.contact_force()
                 total[3] = 1.0
         value.set_value(total)
+
+
+class ProbeContactTruth:
+    """The contact force on a link's probe, recovered from the link's generalized contact forces.
+
+    Where one body B of those the link's joints move (its segments and whatever is welded to them) carries
+    collision geometry, and one geometry (the probe), every contact force on the link acts on B, so the link's
+    generalized contact forces are τ = J_Bᵀ F, J_B (6 × n_link) the columns of B's spatial Jacobian at its origin
+    (world, [ω; v]) for the link's velocities and F = [m; f] the contact wrench on B about that point (the force f
+    is the same about any point). With the link's joints giving B all six directions of motion (J_B of rank 6: the
+    lumped link's nodes do), F is τ's exact least-squares solution, and f the force that `ContactForceSensor` sums
+    (to round-off: a test). Runs log the plant's positions and τ, both C++ ports, and call `forces` after the run.
+
+    `for_link(plant, model_instance)` returns None where that premise does not hold (no collision geometry on the
+    link, or more than one), so that the caller keeps `ContactForceSensor`.
+    """
+
+    def __init__(self, plant: MultibodyPlant, model_instance: ModelInstanceIndex, body: RigidBody) -> None:
+        self._plant = plant
+        self._body = body
+        self._context = plant.CreateDefaultContext()
+        every = np.arange(plant.num_velocities(), dtype=float)
+        self._columns = plant.GetVelocitiesFromArray(model_instance, every).astype(int)  # the link's, in v
+
+    @classmethod
+    def for_link(cls, plant: MultibodyPlant, model_instance: ModelInstanceIndex) -> ProbeContactTruth | None:
+        """For the finalised `plant`'s link `model_instance` (`AddFlexibleLink`'s), or None (class docstring)."""
+        joints = [j for j in plant.GetJointIndices(model_instance) if plant.get_joint(j).num_velocities() > 0]
+        if not joints:
+            return None
+        bodies = [plant.get_body(b) for b in plant.GetBodiesKinematicallyAffectedBy(joints)]
+        carriers = [body for body in bodies if plant.GetCollisionGeometriesForBody(body)]
+        if len(carriers) != 1 or len(plant.GetCollisionGeometriesForBody(carriers[0])) != 1:
+            return None
+        return cls(plant, model_instance, carriers[0])
+
+    def forces(self, positions: np.ndarray, generalized: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(f_W (n, 3), N: the force on the probe, world; in_contact (n, 1): 1 where a contact force acts) from the
+        plant's positions (n, n_q) and the link's generalized contact forces (n, n_link) at the same instants."""
+        positions, generalized = np.atleast_2d(positions), np.atleast_2d(generalized)
+        f_W = np.zeros((len(generalized), 3))
+        in_contact = np.zeros((len(generalized), 1))
+        world = self._plant.world_frame()
+        for k in np.flatnonzero(np.any(generalized != 0.0, axis=1)):
+            self._plant.SetPositions(self._context, positions[k])
+            J = self._plant.CalcJacobianSpatialVelocity(
+                self._context, JacobianWrtVariable.kV, self._body.body_frame(), np.zeros(3), world, world
+            )[:, self._columns]
+            f_W[k] = np.linalg.lstsq(J.T, generalized[k], rcond=None)[0][3:]
+            in_contact[k] = 1.0
+        return f_W, in_contact

@@ -21,6 +21,7 @@ controller, named `{instance}.{port}`:
 | `truth.X_WCn_vector` | out | the true X_WCn as [p; R row-major] (what the runs log: no RigidTransform made) |
 | `truth.X_WCn_at_gauges_vector` | out | the same sampled at flexdrake's gauge instants (built with its sensing) |
 | `plant.state`, `plant.contact_results`, `plant.body_poses`, `plant.reaction_forces` | out | the plant's own |
+| `plant.link_generalized_contact_forces` | out | with a probe: the link's generalized contact forces |
 | `loads.mass` | out | the weight hanging on the extension bar now (kg), with `scenario.loads` |
 
 The `*_vector` ports are the fused sensor's state, sliced in C++ (present when `estimator.dynamics` is "static"):
@@ -64,10 +65,10 @@ from flexdrake.sim.simulated_link import (
     default_damping_ratio,
     minimum_stable_damping_ratio,
 )
-from flexdrake.sim.truth import ContactForceSensor, FramePoseTruth
+from flexdrake.sim.truth import ContactForceSensor, FramePoseTruth, ProbeContactTruth
 from flexdrake.station.scenario import Scenario
 from flexdrake.station.simulated_sensing import AddSimulatedFlexibleLinkSensing, SimulatedFlexibleLinkSensing
-from flexdrake.systems.serial_chain import serial_chain_from_plant
+from flexdrake.systems.serial_chain import pose_chain_from_plant
 from flexdrake.systems.visualizer import (
     ContactPointVisualizer,
     EstimateVisualizer,
@@ -75,9 +76,17 @@ from flexdrake.systems.visualizer import (
     WellObservedForce,
 )
 
-__all__ = ["MakeControlPlant", "MakeFlexibleArmStation", "StationParts", "initial_arm_positions", "solve_flange_ik"]
+__all__ = [
+    "MakeControlPlant",
+    "MakeFlexibleArmStation",
+    "StationParts",
+    "initial_arm_positions",
+    "probe_contact_truth",
+    "solve_flange_ik",
+]
 
 _TABLE_HALF_THICKNESS = 0.025  # m, table.sdf: the surface frame is this far above the table body
+_LINK_INSTANCE = "flexible_link"  # the link's model instance (`AddFlexibleLink`'s name)
 
 
 @functools.cache
@@ -214,6 +223,7 @@ def BuildFlexibleArmStation(
             damping_ratio=damping_ratio,
             probe_radius=scenario.link.probe_radius,
             probe_contact=probe_contact,
+            name=_LINK_INSTANCE,
         )
     except ValueError as e:  # name the scenario's keys: the guard speaks of AddFlexibleLink's arguments
         raise ValueError(
@@ -270,7 +280,7 @@ def BuildFlexibleArmStation(
         imu=dc.replace(scenario.imu, seed=scenario.random_seed),
     )
 
-    chain = serial_chain_from_plant(plant, link_model.endpoint_frame)  # the compiled truth pose for the logs
+    chain = pose_chain_from_plant(plant, link_model.endpoint_frame)  # the compiled truth pose for the logs
     # With flexdrake's sensing, the truth at its gauge instants too (what its estimate is scored against).
     at_gauges = scenario.estimator.sample_period if chain is not None and estimates != "baseline" else None
     truth = builder.AddNamedSystem(
@@ -372,6 +382,16 @@ def BuildFlexibleArmStation(
     )
 
 
+def probe_contact_truth(station: Diagram) -> ProbeContactTruth | None:
+    """The probe's contact force from logged C++ ports (`flexdrake.sim.truth.ProbeContactTruth`: the station's
+    `plant.state` and `plant.link_generalized_contact_forces`), for a station with a probe whose link carries no
+    other collision geometry; else None (log `truth.contact_force_W`)."""
+    if not station.HasOutputPort("plant.link_generalized_contact_forces"):
+        return None
+    plant = station.GetSubsystemByName("plant")
+    return ProbeContactTruth.for_link(plant, plant.GetModelInstanceByName(_LINK_INSTANCE))
+
+
 def MakeFlexibleArmStation(scenario: Scenario, meshcat: Meshcat | None = None, *, estimates: str = "both") -> Diagram:
     """The station Diagram for `scenario`, with the exported ports of the module docstring."""
     builder = DiagramBuilder()
@@ -405,6 +425,8 @@ def MakeFlexibleArmStation(scenario: Scenario, meshcat: Meshcat | None = None, *
         contact = builder.GetSubsystemByName("truth_contact")
         builder.ExportOutput(contact.GetOutputPort("f_W"), "truth.contact_force_W")
         builder.ExportOutput(contact.GetOutputPort("in_contact"), "truth.in_contact")
+        generalized = plant.get_generalized_contact_forces_output_port(parts.link_model.model_instance)
+        builder.ExportOutput(generalized, "plant.link_generalized_contact_forces")
     if scenario.loads:
         builder.ExportOutput(builder.GetSubsystemByName("loads").GetOutputPort("mass"), "loads.mass")
     builder.ExportOutput(plant.get_state_output_port(), "plant.state")

@@ -6,6 +6,10 @@ folded into the fixed poses. It returns None when that path is not a serial chai
 joints (a floating base, a ball or universal joint, a planar joint, a body reached only through a reversed joint, a
 plant that is not finalised): the callers then use Drake's own kinematics.
 
+`pose_chain_from_plant(plant, frame)` also accepts `BallRpyJoint`s, each unrolled into three revolute rotations
+(R_FM = Rz(yaw) Ry(pitch) Rx(roll), Drake's roll-pitch-yaw): a `SerialChain` with `pose_only` set, for the pose
+pass alone (the simulated link's ball nodes; `flexdrake.sim.truth.FramePoseTruth`).
+
 `chain_inertia_from_plant(plant, frame)` reads, for every body that moves, its mass, centre of mass and rotational
 inertia (its default spatial inertia) in the child frame of the last moving joint it follows, and each moving
 joint's reflected actuator inertia (`flexdrake.core.serial_chain.ChainInertia`, for the compiled gravity and
@@ -22,7 +26,14 @@ from pydrake.multibody.tree import BodyIndex, Frame
 
 from flexdrake.core.serial_chain import PRISMATIC, REVOLUTE, ChainInertia, SerialChain
 
-__all__ = ["chain_inertia_from_plant", "serial_chain_from_plant"]
+__all__ = ["chain_inertia_from_plant", "pose_chain_from_plant", "serial_chain_from_plant"]
+
+_RPY_UNROLLED = ((2, (0.0, 0.0, 1.0)), (1, (0.0, 1.0, 0.0)), (0, (1.0, 0.0, 0.0)))
+"""A BallRpyJoint's rotation as three revolute ones, parent to child: (its coordinate, the axis): yaw about z,
+pitch about y, roll about x."""
+
+
+_CHAIN_KINDS = ("revolute", "prismatic", "weld")
 
 
 def _joints_by_child(plant: MultibodyPlant) -> dict:
@@ -33,9 +44,11 @@ def _joints_by_child(plant: MultibodyPlant) -> dict:
     return by_child
 
 
-def _path_to_world(plant: MultibodyPlant, body, by_child: dict, stop_at_moving: bool = False) -> list | None:
+def _path_to_world(
+    plant: MultibodyPlant, body, by_child: dict, stop_at_moving: bool = False, kinds: tuple = _CHAIN_KINDS
+) -> list | None:
     """The joints from `body` down to the world (or to the first moving one, with `stop_at_moving`), or None if
-    that is not a path of revolute, prismatic and weld joints."""
+    that is not a path of joints of `kinds` (type names)."""
     world = plant.world_body().index()
     path = []
     while body != world:
@@ -43,7 +56,7 @@ def _path_to_world(plant: MultibodyPlant, body, by_child: dict, stop_at_moving: 
         if len(joints) != 1:
             return None
         joint = joints[0]
-        if joint.type_name() not in ("revolute", "prismatic", "weld"):
+        if joint.type_name() not in kinds:
             return None
         path.append(joint)
         if stop_at_moving and joint.type_name() != "weld":
@@ -57,18 +70,41 @@ def _path_to_world(plant: MultibodyPlant, body, by_child: dict, stop_at_moving: 
 def serial_chain_from_plant(plant: MultibodyPlant, frame: Frame) -> SerialChain | None:
     """The chain from the world to `frame` of the finalised `plant` (module docstring), or None if it is not a
     serial chain of revolute, prismatic and weld joints."""
+    return _chain(plant, frame, pose_only=False)
+
+
+def pose_chain_from_plant(plant: MultibodyPlant, frame: Frame) -> SerialChain | None:
+    """The chain from the world to `frame` for the pose pass alone, `BallRpyJoint`s unrolled (module docstring):
+    `serial_chain_from_plant`'s chain where the path has no ball joint, else a `pose_only` one; None if the path
+    is not a serial chain of revolute, prismatic, ball (roll-pitch-yaw) and weld joints."""
+    return _chain(plant, frame, pose_only=True)
+
+
+def _chain(plant: MultibodyPlant, frame: Frame, pose_only: bool) -> SerialChain | None:
     if not plant.is_finalized() or frame.GetParentPlant() is not plant:
         return None
-    path = _path_to_world(plant, frame.body().index(), _joints_by_child(plant))  # from the frame's body down
+    kinds_allowed = (*_CHAIN_KINDS, "ball_rpy") if pose_only else _CHAIN_KINDS
+    path = _path_to_world(plant, frame.body().index(), _joints_by_child(plant), kinds=kinds_allowed)
     if path is None:
         return None
     fixed, kinds, axes, positions, velocities = [], [], [], [], []
     T = RigidTransform()  # the pose accumulated since the last moving joint's child frame
+    unrolled = False
     for joint in reversed(path):
         X_PJp = joint.frame_on_parent().GetFixedPoseInBodyFrame()
         X_JcC = joint.frame_on_child().GetFixedPoseInBodyFrame().inverse()
         if joint.type_name() == "weld":
             T = T @ X_PJp @ joint.X_FM() @ X_JcC
+            continue
+        if joint.type_name() == "ball_rpy":
+            unrolled = True
+            for i, (coordinate, axis) in enumerate(_RPY_UNROLLED):
+                fixed.append((T @ X_PJp).GetAsMatrix34() if i == 0 else RigidTransform().GetAsMatrix34())
+                kinds.append(REVOLUTE)
+                axes.append(np.array(axis))
+                positions.append(joint.position_start() + coordinate)
+                velocities.append(joint.velocity_start() + coordinate)
+            T = X_JcC
             continue
         fixed.append((T @ X_PJp).GetAsMatrix34())
         if joint.type_name() == "revolute":
@@ -88,9 +124,10 @@ def serial_chain_from_plant(plant: MultibodyPlant, frame: Frame) -> SerialChain 
         kinds=np.array(kinds, dtype=np.int64),
         axes=np.array(axes, dtype=float).reshape(n, 3),
         position_index=np.array(positions, dtype=np.int64),
-        velocity_index=np.array(velocities, dtype=np.int64),
+        velocity_index=np.full(n, -1, dtype=np.int64) if unrolled else np.array(velocities, dtype=np.int64),
         num_positions=plant.num_positions(),
         num_velocities=plant.num_velocities(),
+        pose_only=unrolled,
     )
 
 

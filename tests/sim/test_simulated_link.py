@@ -36,7 +36,9 @@ from flexdrake.core.rod import RodLoad, solve_rod
 from flexdrake.sim.models import UR5E_HOME_Q, AddUr5e, inertia_scaled_pid_gains
 from flexdrake.sim.simulated_link import (
     DEFAULT_JOINT_PLACEMENT,
+    DEFAULT_NODE_JOINT,
     DEFAULT_NUM_SEGMENTS,
+    NODE_JOINTS,
     AddFlexibleLink,
     AddPaperLoadFixture,
     FlexibleLinkModel,
@@ -67,6 +69,7 @@ def _make_link(
     X_WC0: RigidTransform | None = None,
     damping_ratio: float = 0.03,
     fixture_mass: float | None = None,
+    node_joint: str = DEFAULT_NODE_JOINT,
 ) -> tuple[MultibodyPlant, FlexibleLinkModel]:
     """A finalised discrete plant holding one link clamped to the world (and the paper's fixture)."""
     plant = MultibodyPlant(TIME_STEP)
@@ -78,6 +81,7 @@ def _make_link(
         num_segments=num_segments,
         joint_placement=joint_placement,
         damping_ratio=damping_ratio,
+        node_joint=node_joint,
     )
     if fixture_mass is not None:
         AddPaperLoadFixture(plant, model, fixture_mass)
@@ -406,8 +410,8 @@ def _bending_frequencies(model: FlexibleLinkModel, plant: MultibodyPlant) -> np.
     generalized eigenvalues of the joint stiffness and the mass matrix over the bend-z joints (the straight,
     axisymmetric chain decouples them from the others; no gravity, so no geometric stiffness)."""
     context = plant.CreateDefaultContext()
-    v = np.array([joint.velocity_start() for joint in model.joints])
-    M = plant.CalcMassMatrix(context)[np.ix_(v, v)]
+    v, sign = model.channel_velocities.ravel(), model.channel_signs.ravel()
+    M = sign[:, None] * plant.CalcMassMatrix(context)[np.ix_(v, v)] * sign[None, :]  # in the channels' rates
     bend_z = np.arange(2, 3 * model.num_segments, 3)
     others = np.setdiff1d(np.arange(3 * model.num_segments), bend_z)
     assert np.abs(M[np.ix_(bend_z, others)]).max() <= 1e-12 * np.abs(M).max()
@@ -472,7 +476,7 @@ def test_guard_rejects_tamsi_which_really_blows_up() -> None:
     plant.set_discrete_contact_approximation(DiscreteContactApproximation.kTamsi)
     plant.Finalize()
     simulator = Simulator(plant)
-    model.joints[2].set_angle(simulator.get_mutable_context(), 1e-4)
+    model.set_channel_angles(simulator.get_mutable_context(), _kick(model))
     simulator.AdvanceTo(0.01)
     q = plant.GetPositions(simulator.get_context())
     assert not np.all(np.isfinite(q)) or np.abs(q).max() > 1e6
@@ -493,8 +497,10 @@ def test_guard_rejects_underdamped_joints_and_names_the_fix(joint_placement: str
     with pytest.raises(ValueError, match="damping_ratio"):
         AddFlexibleLink(MultibodyPlant(TIME_STEP), LINK, damping_ratio=0.999 * zeta_min, **kw)
     model = AddFlexibleLink(MultibodyPlant(TIME_STEP), LINK, damping_ratio=1.001 * zeta_min, **kw)
-    ratio = model.joint_damping / (model.joint_stiffness * TIME_STEP / 2)
-    np.testing.assert_allclose(ratio, 1.001, rtol=1e-12)  # every joint has the same margin
+    ratio = (model.joint_damping / (model.joint_stiffness * TIME_STEP / 2)).reshape(-1, 3)
+    np.testing.assert_allclose(ratio[:, 1:], 1.001, rtol=1e-12)  # every bending joint has the same margin
+    # The twist: the same (revolute nodes) or more (a ball node's one coefficient is its bending damping).
+    assert np.all(ratio[:, 0] >= 1.001 * (1 - 1e-12))
     assert minimum_stable_damping_ratio(LINK, TIME_STEP) == pytest.approx(zeta_min, rel=1e-12)
     if joint_placement == "gauss":
         stiffness = model.joint_stiffness.reshape(-1, 3)
@@ -513,41 +519,67 @@ def test_guard_accepts_sap_family_and_the_default(approximation: str) -> None:
     plant.Finalize()
     diagram = builder.Build()
     simulator = Simulator(diagram)
-    model.joints[2].set_angle(plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), 1e-4)
+    model.set_channel_angles(plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), _kick(model))
     simulator.AdvanceTo(0.1)
     q = plant.GetPositions(plant.GetMyContextFromRoot(simulator.get_context()))
     assert np.all(np.isfinite(q)) and np.abs(q).max() < 1e-3
 
 
-def _ring_down(damping_scale: float, joint_placement: str, num_segments: int) -> np.ndarray:
+def _kick(model: FlexibleLinkModel) -> np.ndarray:
+    """Node angles, shape (N, 3): 0.1 mrad on the first node's bend_z channel."""
+    angles = np.zeros((model.num_segments, 3))
+    angles[0, 2] = 1e-4
+    return angles
+
+
+def _ring_down(damping_scale: float, joint_placement: str, num_segments: int, node_joint: str) -> np.ndarray:
     """The link at 1 ms, its joint damping scaled from the guard's threshold stiffness × h / 2 (set after the guard,
     before Finalize), kicked from its static sag and simulated for 3 s: the final positions minus the sag's."""
     plant = MultibodyPlant(TIME_STEP)
-    model = AddFlexibleLink(plant, LINK, joint_placement=joint_placement, num_segments=num_segments)
-    for joint, k in zip(model.joints, model.joint_stiffness, strict=True):
-        joint.set_default_damping(damping_scale * k * TIME_STEP / 2)
+    model = AddFlexibleLink(
+        plant, LINK, joint_placement=joint_placement, num_segments=num_segments, node_joint=node_joint
+    )
+    stiffness = model.joint_stiffness.reshape(-1, 3)
+    if node_joint == "ball":  # one coefficient per node: the bending's threshold (the twist's is lower)
+        stiffness = np.repeat(stiffness.max(axis=1, keepdims=True), 3, axis=1)
+    model.set_joint_damping(damping_scale * stiffness.ravel() * TIME_STEP / 2)
     plant.Finalize()
     simulator = Simulator(plant)
     context = simulator.get_mutable_context()
     SolveLinkStaticEquilibrium(plant, context, model)
     q_sag = plant.GetPositions(context).copy()
-    model.joints[2].set_angle(context, model.joints[2].get_angle(context) + 1e-4)
+    model.set_channel_angles(context, model.channel_angles(context) + _kick(model))
     simulator.AdvanceTo(3.0)
     return plant.GetPositions(simulator.get_context()) - q_sag
 
 
+@pytest.mark.parametrize("node_joint", NODE_JOINTS)
 @pytest.mark.parametrize(("joint_placement", "num_segments"), LAYOUTS)
 def test_the_guards_damping_threshold_is_where_the_simulation_becomes_unstable(
-    joint_placement: str, num_segments: int
+    joint_placement: str, num_segments: int, node_joint: str
 ) -> None:
     """The rule d ≥ k h / 2 is not only a formula: just above it the kicked link rings down, just below it the
     simulation diverges (measured: NaN within 3 s at 0.99× for midpoint N = 20), for both placements. Derived
     (docs/simulation.md, section 2): with d = βk every mode of M q̈ + βK q̇ + K q = 0 is stable under explicit
     springs and implicit damping iff ω²(h² − 2hβ) < 4, for all ω iff β ≥ h/2, whatever the joint stiffnesses."""
-    above = _ring_down(1.02, joint_placement, num_segments)
+    above = _ring_down(1.02, joint_placement, num_segments, node_joint)
     # The first mode decays at ζ₁ω₁ ≥ 1.5 /s: the 0.1 mrad kick is under 1e-5 rad after 3 s.
     assert np.all(np.isfinite(above)) and np.abs(above).max() < 1e-5
-    assert not np.all(np.isfinite(_ring_down(0.98, joint_placement, num_segments)))
+    below = 0.98
+    if node_joint == "ball":
+        # A ball node's twist gets its bending's damping (more than β GJ), so the twist modes, the highest and the
+        # first to diverge in the revolute chain, keep a margin; the bending modes' own bound is s > 1 − 4/(ωh)²
+        # (the derivation above, per mode), for the highest lumped bending mode 0.980 at Gauss N = 5 and 0.9991
+        # at midpoint N = 20: 3 % under it diverges within 3 s.
+        omega_max = (
+            2 * math.pi * _bending_frequencies(*_make_link(num_segments, joint_placement=joint_placement)[::-1]).max()
+        )
+        below = 0.97 * (1 - 4 / (omega_max * TIME_STEP) ** 2)
+    try:
+        diverged = not np.all(np.isfinite(_ring_down(below, joint_placement, num_segments, node_joint)))
+    except RuntimeError as error:  # a ball node's bushing refuses the gimbal lock a blow-up runs into
+        diverged = "gimbal-lock" in str(error)
+    assert diverged
 
 
 def test_low_damping_accepted_and_stable_with_a_short_time_step() -> None:
@@ -579,8 +611,9 @@ def test_invalid_arguments_are_rejected() -> None:
 
 
 # ------------------------------------------------------------------------------------- model structure
+@pytest.mark.parametrize("node_joint", NODE_JOINTS)
 @pytest.mark.parametrize("joint_placement", ["midpoint", "gauss"])
-def test_model_structure_frames_and_readout_shape(joint_placement: str) -> None:
+def test_model_structure_frames_and_readout_shape(joint_placement: str, node_joint: str) -> None:
     N = 8
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(), builder)
@@ -593,10 +626,18 @@ def test_model_structure_frames_and_readout_shape(joint_placement: str) -> None:
         joint_placement=joint_placement,
         probe_radius=0.01,
         name="probe_link",
+        node_joint=node_joint,
     )
     plant.Finalize()
-    assert (len(model.bodies), len(model.joints), len(model.springs)) == (N + 1, 3 * N, 3 * N)
-    assert model.joint_placement == joint_placement
+    joints_per_node = 1 if node_joint == "ball" else 3
+    assert (len(model.bodies), len(model.joints), len(model.springs)) == (
+        N + 1,
+        joints_per_node * N,
+        joints_per_node * N,
+    )
+    assert model.joint_placement == joint_placement and model.node_joint == node_joint
+    # The channels are 3N distinct plant coordinates, whatever the joints.
+    assert np.unique(model.channel_positions).size == np.unique(model.channel_velocities).size == 3 * N
     if joint_placement == "midpoint":
         ds = L / N
         np.testing.assert_allclose(model.node_arc_lengths, (np.arange(N) + 0.5) * ds)
@@ -606,12 +647,20 @@ def test_model_structure_frames_and_readout_shape(joint_placement: str) -> None:
         np.testing.assert_allclose(model.node_arc_lengths, L * (xi + 1) / 2)
         np.testing.assert_allclose(model.node_weights, L * omega / 2)
     assert model.node_weights.sum() == pytest.approx(L, rel=1e-14)
-    assert [j.name() for j in model.joints[3:6]] == ["node_1_twist", "node_1_bend_y", "node_1_bend_z"]
-    # Node k's springs are [GJ, EI, EI] / w_k; the damping is β × stiffness.
+    if node_joint == "revolute":
+        assert [j.name() for j in model.joints[3:6]] == ["node_1_twist", "node_1_bend_y", "node_1_bend_z"]
+    else:
+        assert [j.name() for j in model.joints[:2]] == ["node_0", "node_1"]
+    # Node k's springs are [GJ, EI, EI] / w_k; the damping is β × stiffness (a ball node: its bending's on all three).
     np.testing.assert_allclose(
         model.joint_stiffness.reshape(N, 3), LINK.section_stiffness / model.node_weights[:, None], rtol=1e-14
     )
-    np.testing.assert_allclose(model.joint_damping, model.damping_per_stiffness * model.joint_stiffness)
+    bending_damping = model.damping_per_stiffness * model.joint_stiffness.reshape(N, 3)[:, 1:]
+    np.testing.assert_allclose(model.joint_damping.reshape(N, 3)[:, 1:], bending_damping, rtol=1e-14)
+    expected_twist = model.damping_per_stiffness * model.joint_stiffness[0::3]
+    if node_joint == "ball":
+        expected_twist = bending_damping[:, 0]
+    np.testing.assert_allclose(model.joint_damping[0::3], expected_twist, rtol=1e-14)
     # Segments: clamp → node 0, between nodes, node N−1 → tip; each with the mass of its length.
     lengths = np.diff(np.concatenate([[0.0], model.node_arc_lengths, [L]]))
     masses = np.array([body.default_mass() for body in model.bodies])
@@ -619,7 +668,7 @@ def test_model_structure_frames_and_readout_shape(joint_placement: str) -> None:
     assert masses.sum() == pytest.approx(LINK.mass, rel=1e-12)
     context = plant.CreateDefaultContext()
     for k in range(N):  # node k's first joint sits at arc length s_k
-        frame = model.joints[3 * k + (0 if k % 2 == 0 else 2)].frame_on_parent()
+        frame = model.joints[model.channel_joints[k, 0 if k % 2 == 0 else 2]].frame_on_parent()
         assert frame.CalcPose(context, model.base_frame).translation() == pytest.approx(
             [model.node_arc_lengths[k], 0, 0]
         )
@@ -738,3 +787,63 @@ def test_probe_contact_properties_are_the_callers() -> None:
     plant.Finalize()
     default = scene_graph.model_inspector().GetProximityProperties(model.probe_geometry)
     assert default.GetProperty("material", "coulomb_friction").static_friction() == 0.5
+
+
+# ------------------------------------------------------------------------------- ball vs revolute nodes
+def _both_node_joints(**kw) -> list[tuple[MultibodyPlant, FlexibleLinkModel]]:
+    return [_make_link(5, joint_placement="gauss", node_joint=node_joint, **kw) for node_joint in NODE_JOINTS]
+
+
+def test_ball_nodes_have_the_revolute_chains_statics() -> None:
+    """A ball node composes the same three rotations as the revolute chain (x-y-z or z-y-x) and its bushing's
+    gimbal springs have the same energy ½ Σ k θ², so the lumped plant's equilibrium is the same function of the
+    load. The combined 3-D load with torsion and gravity in a skew direction (large rotations, every channel
+    loaded); the only difference left is the fixed-point iteration's tolerance (1e-13 rad per step)."""
+    gravity = 9.81 * np.array([0.2, -0.6, -0.77]) / np.linalg.norm([0.2, -0.6, -0.77])
+    poses, strains = [], []
+    for plant, model in _both_node_joints(gravity_W=gravity):
+        context = plant.CreateDefaultContext()
+        load = _endpoint_load(model, force=(3.0, 12.0, -9.0), torque=(1.5, 0.5, -0.8))
+        SolveLinkStaticEquilibrium(plant, context, model, external_forces=[load])
+        poses.append(model.calc_X_C0Cn(context))
+        strains.append(model.station_strains(context))
+        np.testing.assert_allclose(  # the read-out matrix gives the same strains as the angles
+            model.strain_readout(plant) @ plant.GetPositionsAndVelocities(context), strains[-1], rtol=0, atol=1e-15
+        )
+    deflection = np.linalg.norm(poses[0].translation() - [L, 0, 0])
+    assert deflection > 0.02  # 25 mm: a large enough bend for the second-order terms to matter
+    assert np.linalg.norm(poses[1].translation() - poses[0].translation()) < 1e-10 * deflection
+    assert np.abs(poses[1].rotation().matrix() - poses[0].rotation().matrix()).max() < 1e-11
+    np.testing.assert_allclose(strains[1], strains[0], rtol=0, atol=1e-10 * np.abs(strains[0]).max())
+
+
+def test_ball_nodes_have_the_revolute_chains_vibration() -> None:
+    """The same mass and stiffness about the straight link, so the same bending frequencies (to round-off); and,
+    released from a tip-load shape, the same free vibration: the gauges' strains over 0.5 s agree to 2e-4 of
+    their peak (measured 4.8e-5, ~4x margin). What differs is second order in the node angles (~1 mrad here: the
+    ball damps its angular velocity, the chain the angles' rates) and the twist's damping (a ball node's is its
+    bending's), which this bending-only release barely excites."""
+    frequencies = [_bending_frequencies(model, plant) for plant, model in _both_node_joints()]
+    np.testing.assert_allclose(frequencies[1], frequencies[0], rtol=1e-10)
+    histories = []
+    for plant, model in _both_node_joints():
+        builder = DiagramBuilder()
+        builder.AddSystem(plant)
+        logger = LogVectorOutput(plant.get_state_output_port(), builder, TIME_STEP)
+        simulator = Simulator(builder.Build())
+        context = plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
+        load = _endpoint_load(model, force=(0.0, 5.0, -3.0))
+        SolveLinkStaticEquilibrium(plant, context, model, external_forces=[load])
+        simulator.AdvanceTo(0.5)
+        histories.append(model.strain_readout(plant) @ logger.FindLog(simulator.get_context()).data())
+    peak = np.abs(histories[0]).max()
+    assert np.abs(histories[1] - histories[0]).max() < 2e-4 * peak
+
+
+def test_ball_node_damping_must_be_one_coefficient() -> None:
+    plant = MultibodyPlant(TIME_STEP)
+    model = AddFlexibleLink(plant, LINK, node_joint="ball")
+    with pytest.raises(ValueError, match=r"damping\[0:3\]=\[1\.0, 2\.0, 2\.0\] must be equal"):
+        model.set_joint_damping(np.tile([1.0, 2.0, 2.0], model.num_segments))
+    with pytest.raises(ValueError, match="node_joint='universal' must be one of"):
+        AddFlexibleLink(MultibodyPlant(TIME_STEP), LINK, node_joint="universal")

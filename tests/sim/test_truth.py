@@ -10,7 +10,7 @@ from flexdrake.sim.models import UR5E_HOME_Q, AddUr5e
 from flexdrake.sim.simulated_link import AddFlexibleLink
 from flexdrake.sim.truth import FramePoseTruth
 from flexdrake.station.scenario import Scenario
-from flexdrake.systems.serial_chain import serial_chain_from_plant
+from flexdrake.systems.serial_chain import pose_chain_from_plant, serial_chain_from_plant
 
 
 def _arm_with_link():
@@ -27,8 +27,11 @@ def _arm_with_link():
 def test_the_compiled_truth_pose_is_drakes() -> None:
     plant, arm, model = _arm_with_link()
     frame = model.endpoint_frame
-    chain = serial_chain_from_plant(plant, frame)
-    assert chain is not None  # the arm's and the link's revolute joints: one serial chain to the tip
+    assert serial_chain_from_plant(plant, frame) is None  # the link's ball nodes: no velocity map of revolutes
+    chain = pose_chain_from_plant(plant, frame)
+    assert chain is not None and chain.pose_only  # the arm's revolute joints and the link's balls, unrolled
+    with pytest.raises(ValueError, match="pose-only chain has no velocity map"):  # no Jacobian from it
+        chain.arrays
     builder = DiagramBuilder()
     builder.AddSystem(plant)
     compiled = builder.AddSystem(FramePoseTruth(plant, frame, chain=chain))
@@ -39,7 +42,7 @@ def test_the_compiled_truth_pose_is_drakes() -> None:
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     rng = np.random.default_rng(4)
-    for _ in range(5):  # the arm anywhere, the link bent by up to 0.05 rad per joint in every direction
+    for _ in range(5):  # the arm anywhere, the link bent by up to 0.05 rad per coordinate in every direction
         q = rng.uniform(-0.05, 0.05, plant.num_positions())
         plant.SetPositions(plant.GetMyMutableContextFromRoot(context), q)
         plant.SetPositions(plant.GetMyMutableContextFromRoot(context), arm, UR5E_HOME_Q + rng.uniform(-1, 1, 6))
@@ -78,7 +81,7 @@ def test_the_sampled_truth_is_a_hold_at_the_gauge_instants() -> None:
     frame = model.endpoint_frame
     builder = DiagramBuilder()
     builder.AddSystem(plant)
-    truth = builder.AddSystem(FramePoseTruth(plant, frame, chain=serial_chain_from_plant(plant, frame),
+    truth = builder.AddSystem(FramePoseTruth(plant, frame, chain=pose_chain_from_plant(plant, frame),
                                              sample_period=2e-3))  # fmt: skip
     builder.Connect(plant.get_body_poses_output_port(), truth.GetInputPort("body_poses"))
     builder.Connect(plant.get_state_output_port(), truth.GetInputPort("plant_state"))
@@ -103,6 +106,6 @@ def test_a_sample_period_needs_a_chain_and_a_positive_period() -> None:
     plant, _, model = _arm_with_link()
     with pytest.raises(ValueError, match=r"^FramePoseTruth: sample_period=0.002; expected a period > 0 \(s\), with a"):
         FramePoseTruth(plant, model.endpoint_frame, sample_period=0.002)
-    chain = serial_chain_from_plant(plant, model.endpoint_frame)
+    chain = pose_chain_from_plant(plant, model.endpoint_frame)
     with pytest.raises(ValueError, match=r"sample_period=0.0; expected a period > 0"):
         FramePoseTruth(plant, model.endpoint_frame, chain=chain, sample_period=0.0)

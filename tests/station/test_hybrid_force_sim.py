@@ -8,6 +8,8 @@ import numpy as np
 import pytest
 
 import flexdrake.station.hybrid_force_run as sim_common
+from flexdrake.station import hybrid_force_run
+from flexdrake.station.flexible_arm_station import probe_contact_truth
 from flexdrake.station.run_support import SimulationDiverged
 from flexdrake.station.scenario import load_scenario
 from tests.station.meshcat_recording import (
@@ -260,3 +262,35 @@ def test_the_run_starts_at_rest_and_lets_go_without_a_spike(tmp_path):
     let_go = t >= phases["release"]["start_s"]
     assert true[let_go].max() < 10.3  # no spike above the 10 N setpoint when letting go
     assert summary["runs"]["flexdrake"]["contact_losses"] == 0
+
+
+def test_the_logged_contact_truth_is_the_contact_force_sensors():
+    """The runs log the plant's state and the link's generalized contact forces (C++ ports) and recover the probe's
+    contact force after the run (`ProbeContactTruth`): at every instant of the main job's approach, impact and press
+    it equals the station's `truth.contact_force_W` (the contact results summed in Python) to round-off, and the
+    contact flag agrees. Tolerance: round-off of a least-squares solve for a ~10 N force (measured 8e-12 N over
+    130 instants); 1e-9 N is ~100x that and ~1e-10 of the force."""
+    from pydrake.systems.analysis import Simulator
+
+    scenario = hybrid_force_run.with_contact_schedule(load_scenario(data=hybrid_force_run.DEFAULT_SCENARIO))
+    diagram, _, _control_plant, station = hybrid_force_run.build_controlled_diagram(scenario, "flexdrake")
+    truth = probe_contact_truth(station)
+    assert truth is not None
+    simulator = Simulator(diagram)
+    plant = station.GetSubsystemByName("plant")
+    q_rest, _ = hybrid_force_run.rest_state(scenario)
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), q_rest)
+    simulator.Initialize()
+    in_contact = 0
+    for t in np.arange(1.9, 3.2, 0.01):  # the press starts at ~2 s: approach, impact, pressing
+        simulator.AdvanceTo(t)
+        context = station.GetMyContextFromRoot(simulator.get_context())
+        expected = station.GetOutputPort("truth.contact_force_W").Eval(context)
+        flag = station.GetOutputPort("truth.in_contact").Eval(context)[0]
+        state = station.GetOutputPort("plant.state").Eval(context)
+        generalized = station.GetOutputPort("plant.link_generalized_contact_forces").Eval(context)
+        f_W, contact = truth.forces(state[None, : plant.num_positions()], generalized[None, :])
+        np.testing.assert_allclose(f_W[0], expected, rtol=0, atol=1e-9)
+        assert contact[0, 0] == flag
+        in_contact += int(flag)
+    assert in_contact > 50  # most of the window pressed on the table

@@ -48,6 +48,7 @@ EXPECTED_PORTS = {
     "truth.X_WCn_at_gauges_vector",
     "truth.contact_force_W",
     "truth.in_contact",
+    "plant.link_generalized_contact_forces",
     "plant.state",
     "plant.contact_results",
     "plant.body_poses",
