@@ -68,6 +68,7 @@ def bare_plant(scenario, q_rest: np.ndarray, *, scene: bool = False, replay: dic
         X_FC0=scenario.link.X_FC0.GetDeterministicValue(),
         num_segments=scenario.link.num_segments,
         joint_placement=scenario.link.joint_placement,
+        node_joint=scenario.link.node_joint,
         damping_ratio=scenario.link.damping_ratio or 0.03,
         probe_radius=scenario.link.probe_radius if scene else None,
     )

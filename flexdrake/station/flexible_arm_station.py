@@ -220,6 +220,7 @@ def BuildFlexibleArmStation(
             X_FC0=X_FC0,
             num_segments=scenario.link.num_segments,
             joint_placement=scenario.link.joint_placement,
+            node_joint=scenario.link.node_joint,
             damping_ratio=damping_ratio,
             probe_radius=scenario.link.probe_radius,
             probe_contact=probe_contact,

@@ -29,6 +29,7 @@ from flexdrake.core.params import FlexibleLinkParams
 from flexdrake.core.resources import resolve_path
 from flexdrake.sim.imu import ImuNoiseConfig, imu_noise_problem
 from flexdrake.sim.loads import LoadStep
+from flexdrake.sim.simulated_link import NODE_JOINTS
 from flexdrake.sim.strain_gauges import GaugeNoiseConfig
 from flexdrake.station.schema_check import check_against_schema
 
@@ -113,6 +114,10 @@ class LinkConfig:
     joint_placement: str = "gauss"
     """Where the lumped link's joints sit: "gauss" (Gauss–Legendre nodes, the default) or "midpoint" (segment
     midpoints; needs ~20 segments for the same accuracy, docs/simulation.md section 1)."""
+    node_joint: str = "ball"
+    """How each node's three rotations are built (`AddFlexibleLink`'s `node_joint`): "ball" (one `BallRpyJoint` with
+    gimbal springs, the default: the held arm ~9 % faster) or "revolute" (three `RevoluteJoint`s with springs); the
+    same statics and vibration (docs/simulation.md section 1)."""
     damping_ratio: float | None = None
     """First-mode damping ratio of the simulated link; None: 3 %, raised to 1.25 × the smallest stable value where
     3 % would be unstable (a shorter or stiffer link, a longer time step), with a warning that says so."""
@@ -265,6 +270,9 @@ class Scenario:
             raise ValueError(
                 f"Scenario: link.joint_placement={self.link.joint_placement!r}; expected 'gauss' or 'midpoint'"
             )
+        if self.link.node_joint not in NODE_JOINTS:
+            expected = ", ".join(map(repr, NODE_JOINTS))
+            raise ValueError(f"Scenario: link.node_joint={self.link.node_joint!r}; expected one of {expected}")
         if not (isinstance(self.link.num_segments, int) and 2 <= self.link.num_segments <= MAX_NUM_SEGMENTS):
             raise ValueError(
                 f"Scenario: link.num_segments={self.link.num_segments!r}; expected a whole number in "

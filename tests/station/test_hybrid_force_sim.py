@@ -187,6 +187,7 @@ def test_a_named_entry_without_a_name_is_called_by_its_key(tmp_path):
         ("plant_config: {time_step: 0.0}", r"plant_config.time_step=0.0; expected a discrete step"),
         ("random_seed: abc", r"random_seed='abc'; expected a whole number"),
         ("link: {num_segments: 2.5}", r"link.num_segments=2.5; expected a whole number"),
+        ("link: {node_joint: gimbal}", r"link.node_joint='gimbal'; expected one of 'ball', 'revolute'"),
         ("link: {bogus: 1}", r"unknown key 'link.bogus'; expected one of \['X_FC0'"),
         ("arm: {q0: [0, a]}", r"arm.q0=\[0, 'a'\]; expected a list of numbers"),
         ("name: '.'", r"name='.'"),

@@ -11,7 +11,7 @@ from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput, ZeroOrderHold
 
 from flexdrake.station import hybrid_force_run
-from flexdrake.station.flexible_arm_station import MakeControlPlant, MakeFlexibleArmStation
+from flexdrake.station.flexible_arm_station import MakeControlPlant, MakeFlexibleArmStation, probe_contact_truth
 from flexdrake.station.scenario import load_scenario
 
 EXPECTED_PORTS = {
@@ -201,3 +201,23 @@ def test_the_truth_at_the_gauge_instants_comes_with_flexdrakes_sensing(scenario)
         station.GetOutputPort("truth.X_WCn_at_gauges_vector").Eval(context),
         station.GetOutputPort("truth.X_WCn_vector").Eval(context),
     )
+
+
+def test_the_node_joint_is_a_scenario_key_with_the_same_rest(scenario):
+    """`link.node_joint` reaches the station's link; ball and revolute nodes give the same sag of the link at rest
+    under its own weight (the same statics: the equilibrium's tolerance, 1e-13 rad per node, ~1e-12 m at the tip;
+    1e-10 m asserted),
+    and the contact truth from logged ports works with either (the link's joints move the probe in six directions)."""
+    import dataclasses as dc
+
+    tips = []
+    for node_joint in ("ball", "revolute"):
+        variant = dc.replace(scenario, link=dc.replace(scenario.link, node_joint=node_joint))
+        station = MakeFlexibleArmStation(variant)
+        plant = station.GetSubsystemByName("plant")
+        link_joints = plant.GetJointIndices(plant.GetModelInstanceByName("flexible_link"))
+        joint_types = {plant.get_joint(j).type_name() for j in link_joints}
+        assert ("ball_rpy" in joint_types) == (node_joint == "ball")
+        assert probe_contact_truth(station) is not None
+        tips.append(hybrid_force_run.rest_state(variant)[1])
+    np.testing.assert_allclose(tips[0], tips[1], rtol=0, atol=1e-10)
