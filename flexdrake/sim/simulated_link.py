@@ -518,28 +518,36 @@ def _frozen(array: np.ndarray) -> np.ndarray:
     return array
 
 
+@dc.dataclass(frozen=True)
+class _NodeSite:
+    """Where node k goes: its `plant` and model `instance`, the rotations' `order` (axes, parent to child), the
+    node's `frame` on the inboard segment, the outboard segment `child`, the channels' `stiffness` [GJ, EI, EI] / w_k
+    (N·m/rad) and β (s)."""
+
+    plant: MultibodyPlant
+    instance: ModelInstanceIndex
+    k: int
+    order: tuple[int, int, int]
+    frame: Frame
+    child: RigidBody
+    stiffness: np.ndarray
+    beta: float
+
+
 _NodeJoints = tuple[list[Joint], list[ForceElement], np.ndarray, np.ndarray, np.ndarray]
 """A node's joints and springs, and per channel [x, y, z]: the joint's index among them, its coordinate, the sign."""
 
 
-def _add_revolute_node(
-    plant: MultibodyPlant,
-    instance: ModelInstanceIndex,
-    k: int,
-    order: tuple[int, int, int],
-    frame: Frame,
-    child: RigidBody,
-    stiffness: np.ndarray,
-    beta: float,
-) -> _NodeJoints:
+def _add_revolute_node(site: _NodeSite) -> _NodeJoints:
     """Node k as three `RevoluteJoint`s about the axes in `order`, from `frame` to `child`, each with a
     `RevoluteSpring` of its channel's `stiffness` and damping β × stiffness. Two massless bodies carry the first
     two joints; the mass matrix stays regular because `child` has inertia about all three axes."""
-    carriers = [plant.AddRigidBody(f"node_{k}_carrier_{i}", instance, SpatialInertia.Zero()) for i in (0, 1)]
-    child_frames = [carriers[0].body_frame(), carriers[1].body_frame(), child.body_frame()]
+    plant, k, frame, stiffness, beta = site.plant, site.k, site.frame, site.stiffness, site.beta
+    carriers = [plant.AddRigidBody(f"node_{k}_carrier_{i}", site.instance, SpatialInertia.Zero()) for i in (0, 1)]
+    child_frames = [carriers[0].body_frame(), carriers[1].body_frame(), site.child.body_frame()]
     joints: list[Joint] = [None] * 3
     springs: list[ForceElement] = [None] * 3
-    for c, child_frame in zip(order, child_frames, strict=True):
+    for c, child_frame in zip(site.order, child_frames, strict=True):
         joint = plant.AddJoint(
             RevoluteJoint(f"node_{k}_{_CHANNEL_NAMES[c]}", frame, child_frame, _AXES[c], damping=beta * stiffness[c])
         )
@@ -549,21 +557,13 @@ def _add_revolute_node(
     return joints, springs, np.arange(3), np.zeros(3, dtype=int), np.ones(3)
 
 
-def _add_ball_node(
-    plant: MultibodyPlant,
-    instance: ModelInstanceIndex,
-    k: int,
-    order: tuple[int, int, int],
-    frame: Frame,
-    child: RigidBody,
-    stiffness: np.ndarray,
-    beta: float,
-) -> _NodeJoints:
+def _add_ball_node(site: _NodeSite) -> _NodeJoints:
     """Node k as one `BallRpyJoint` from `frame` to `child` whose angles compose the three rotations in `order`
     (its frames turned by `_X_NODE_BALL_XYZ` for x-y-z), with a `LinearBushingRollPitchYaw` on the same frames:
     its gimbal torques −k θ on [roll, pitch, yaw] are the three revolute springs' (the same potential energy of
     the same angles). The joint's one damping coefficient, β × the node's bending stiffness, acts on its angular
     velocity (the three angles' rates to first order)."""
+    plant, k, order, frame, child = site.plant, site.k, site.order, site.frame, site.child
     coordinates, signs = _BALL_CHANNEL_COORDINATE[order]
     X_FJ = RigidTransform() if order == (2, 1, 0) else _X_NODE_BALL_XYZ
     # Both frames fixed directly in their bodies (a frame offset from another offset frame costs the bushing a
@@ -575,12 +575,13 @@ def _add_ball_node(
     if order != (2, 1, 0):
         frame_on_child = plant.AddFrame(FixedOffsetFrame(f"node_{k}_ball_child", child.body_frame(), X_FJ))
     per_coordinate = np.empty(3)
-    per_coordinate[coordinates] = stiffness
+    per_coordinate[coordinates] = site.stiffness
     # One damping coefficient for the three axes (measured: Drake's BallRpyJoint damps as if its damping vector
     # were uniform; a per-axis vector gave the first mode ζ = 2.66 % where 3 % was asked): β × the largest
     # stiffness, the bending's (EI ≥ GJ). The twist is then damped more than β GJ, which keeps every channel's
     # d ≥ k h / 2 and changes nothing measurable: the twist's first mode (~560 Hz) is overdamped either way.
-    joint = plant.AddJoint(BallRpyJoint(f"node_{k}", frame_on_parent, frame_on_child, beta * float(stiffness.max())))
+    damping = site.beta * float(site.stiffness.max())
+    joint = plant.AddJoint(BallRpyJoint(f"node_{k}", frame_on_parent, frame_on_child, damping))
     zero = np.zeros(3)
     spring = plant.AddForceElement(
         LinearBushingRollPitchYaw(frame_on_parent, frame_on_child, per_coordinate, zero, zero, zero)
@@ -681,7 +682,7 @@ def AddFlexibleLink(
         # spurious rotation ½ θ_i θ_j (e_i × e_j) per node, which accumulates to a 1/N error in the twist-bending
         # coupling; alternating cancels it pairwise.
         order = (0, 1, 2) if k % 2 == 0 else (2, 1, 0)
-        nodes.append(add_node(plant, instance, k, order, frame, bodies[k + 1], node_stiffness[k], beta))
+        nodes.append(add_node(_NodeSite(plant, instance, k, order, frame, bodies[k + 1], node_stiffness[k], beta)))
     joints = tuple(joint for node in nodes for joint in node[0])
     springs = tuple(spring for node in nodes for spring in node[1])
     tip = bodies[-1]
