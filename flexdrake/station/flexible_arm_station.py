@@ -17,7 +17,7 @@ controller, named `{instance}.{port}`:
 | `flexdrake.clamp_motion_used`, `.held_by_contact` | out | the [a_C0, ω, α] used; 1 if the contact gate held it |
 | `baseline.X_WCn`, `.F_Cno_W`, `.J_WCn`, `.valid` | out | rigid-link kinematics + wrist force/torque sensor |
 | `gauges.strains`, `gauges.strains_true` | out | gauge readings, with and without non-idealities |
-| `truth.X_WCn`, `truth.contact_force_W`, `truth.in_contact` | out | simulation truth, for evaluation only |
+| `truth.X_WCn`, `truth.contact_force_W`, `truth.in_contact` | out | simulation truth, for evaluation only (note 1) |
 | `truth.X_WCn_vector` | out | the true X_WCn as [p; R row-major] (what the runs log: no RigidTransform made) |
 | `truth.X_WCn_at_gauges_vector` | out | the same sampled at flexdrake's gauge instants (built with its sensing) |
 | `plant.state`, `plant.contact_results`, `plant.body_poses`, `plant.reaction_forces` | out | the plant's own |
@@ -26,7 +26,9 @@ controller, named `{instance}.{port}`:
 
 The `*_vector` ports are the fused sensor's state, sliced in C++ (present when `estimator.dynamics` is "static"):
 poses as [p (3, m); R row-major (9)], wrenches as [torque; force], J_WCn as the 6 × nv matrix column-major.
-`truth.contact_force_W` is the force the table applies on the probe (world, N). `baseline.valid` is constant 1.
+`truth.contact_force_W` is the force the table applies on the probe (world, N); (1) a station built with
+`contact_truth="ports"` (the runs') has no `truth.contact_force_W` and `truth.in_contact` where `probe_contact_truth`
+recovers them from logged ports. `baseline.valid` is constant 1.
 `estimates` ("both", the default; "flexdrake"; "baseline") chooses which sensing is built: a run that reads one
 does not pay for the other (the `flexdrake.*` and `gauges.*` ports, or the `baseline.*` ports, are then absent).
 flexdrake's sensing is the fused `FlexibleLinkSensor` (one Python update per gauge sample; the estimate of the
@@ -87,6 +89,7 @@ __all__ = [
 
 _TABLE_HALF_THICKNESS = 0.025  # m, table.sdf: the surface frame is this far above the table body
 _LINK_INSTANCE = "flexible_link"  # the link's model instance (`AddFlexibleLink`'s name)
+_CONTACT_TRUTHS = ("sensor", "ports")
 
 
 @functools.cache
@@ -185,11 +188,18 @@ _ESTIMATES = ("both", "flexdrake", "baseline")
 
 
 def BuildFlexibleArmStation(
-    builder: DiagramBuilder, scenario: Scenario, meshcat: Meshcat | None = None, *, estimates: str = "both"
+    builder: DiagramBuilder,
+    scenario: Scenario,
+    meshcat: Meshcat | None = None,
+    *,
+    estimates: str = "both",
+    contact_truth: str = "sensor",
 ) -> StationParts:
     """Adds the station's systems to `builder` (see `MakeFlexibleArmStation`), without exporting ports."""
     if estimates not in _ESTIMATES:
         raise ValueError(f"BuildFlexibleArmStation: estimates={estimates!r}; expected one of {_ESTIMATES}")
+    if contact_truth not in _CONTACT_TRUTHS:
+        raise ValueError(f"BuildFlexibleArmStation: contact_truth={contact_truth!r}; expected one of {_CONTACT_TRUTHS}")
     plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
     plant.set_name("plant")
     arm = _add_arm(plant, scenario)
@@ -290,7 +300,10 @@ def BuildFlexibleArmStation(
     builder.Connect(plant.get_body_poses_output_port(), truth.GetInputPort("body_poses"))
     if chain is not None:
         builder.Connect(plant.get_state_output_port(), truth.GetInputPort("plant_state"))
-    if link_model.probe_geometry is not None:
+    # The probe's contact force as a system, unless the caller recovers it from logged ports and can
+    # (`probe_contact_truth`): a Python leaf costs the simulator work at every step even when nothing reads it.
+    logged = contact_truth == "ports" and ProbeContactTruth.for_link(plant, link_model.model_instance) is not None
+    if link_model.probe_geometry is not None and not logged:
         contact = builder.AddNamedSystem("truth_contact", ContactForceSensor(plant, link_model.probe_geometry))
         builder.Connect(plant.get_contact_results_output_port(), contact.get_input_port())
     if scenario.loads:
@@ -393,10 +406,16 @@ def probe_contact_truth(station: Diagram) -> ProbeContactTruth | None:
     return ProbeContactTruth.for_link(plant, plant.GetModelInstanceByName(_LINK_INSTANCE))
 
 
-def MakeFlexibleArmStation(scenario: Scenario, meshcat: Meshcat | None = None, *, estimates: str = "both") -> Diagram:
-    """The station Diagram for `scenario`, with the exported ports of the module docstring."""
+def MakeFlexibleArmStation(
+    scenario: Scenario, meshcat: Meshcat | None = None, *, estimates: str = "both", contact_truth: str = "sensor"
+) -> Diagram:
+    """The station Diagram for `scenario`, with the exported ports of the module docstring. `contact_truth`:
+    "sensor" builds `truth.contact_force_W` and `truth.in_contact` (`sim.truth.ContactForceSensor`, evaluated in
+    Python when read); "ports" leaves them out where `probe_contact_truth` can recover the same force after a
+    run from the logged `plant.state` and `plant.link_generalized_contact_forces` (what the runs do), and builds
+    them otherwise."""
     builder = DiagramBuilder()
-    parts = BuildFlexibleArmStation(builder, scenario, meshcat, estimates=estimates)
+    parts = BuildFlexibleArmStation(builder, scenario, meshcat, estimates=estimates, contact_truth=contact_truth)
     plant, arm, sensing = parts.plant, parts.arm, parts.sensing
     name = plant.GetModelInstanceName(arm)
     builder.ExportInput(plant.get_actuation_input_port(arm), f"{name}.actuation")
@@ -423,9 +442,10 @@ def MakeFlexibleArmStation(scenario: Scenario, meshcat: Meshcat | None = None, *
     if truth.HasOutputPort("X_WF_sampled_vector"):
         builder.ExportOutput(truth.GetOutputPort("X_WF_sampled_vector"), "truth.X_WCn_at_gauges_vector")
     if parts.link_model.probe_geometry is not None:
-        contact = builder.GetSubsystemByName("truth_contact")
-        builder.ExportOutput(contact.GetOutputPort("f_W"), "truth.contact_force_W")
-        builder.ExportOutput(contact.GetOutputPort("in_contact"), "truth.in_contact")
+        if builder.HasSubsystemNamed("truth_contact"):
+            contact = builder.GetSubsystemByName("truth_contact")
+            builder.ExportOutput(contact.GetOutputPort("f_W"), "truth.contact_force_W")
+            builder.ExportOutput(contact.GetOutputPort("in_contact"), "truth.in_contact")
         generalized = plant.get_generalized_contact_forces_output_port(parts.link_model.model_instance)
         builder.ExportOutput(generalized, "plant.link_generalized_contact_forces")
     if scenario.loads:

@@ -259,15 +259,24 @@ def connect_controller(builder: DiagramBuilder, station, schedule, controller, *
 
 
 def build_controlled_diagram(
-    scenario: Scenario, sensing: str, meshcat=None, *, controller_factory: ControllerFactory | None = None
+    scenario: Scenario,
+    sensing: str,
+    meshcat=None,
+    *,
+    controller_factory: ControllerFactory | None = None,
+    contact_truth: str = "ports",
 ):
     """Station + a controller (from `controller_factory`, default the reference hybrid controller) fed by `sensing`
-    ("flexdrake" or "baseline") + schedule + loggers."""
+    ("flexdrake" or "baseline") + schedule + loggers. `contact_truth`: the station's (`MakeFlexibleArmStation`);
+    with "ports" the logs carry the plant state and the link's generalized contact forces where the station has
+    no `truth.contact_force_W`, which `simulate` turns into `contact_force_W` and `in_contact`."""
     builder = DiagramBuilder()
     # The station builds only the sensing this run reads (the baseline run does not pay for flexdrake's chain).
     # (A recording draws flexdrake's estimate, ghost and arrow, so a recorded baseline run builds both sensings.)
     estimates = sensing if meshcat is None else "both"
-    station = builder.AddNamedSystem("station", MakeFlexibleArmStation(scenario, meshcat, estimates=estimates))
+    station = builder.AddNamedSystem(
+        "station", MakeFlexibleArmStation(scenario, meshcat, estimates=estimates, contact_truth=contact_truth)
+    )
     control_plant = MakeControlPlant(scenario)
     factory = make_reference_controller if controller_factory is None else controller_factory
     controller = factory(controller_setup(scenario, control_plant))
@@ -311,7 +320,7 @@ def build_controlled_diagram(
         ports["strains"] = station.GetOutputPort("gauges.strains")
         # The truth of the plant state flexdrake's estimate was computed from (`truth_at_gauge_instants`).
         ports["X_WCn_true_at_gauges"] = truth_at_gauge_instants(builder, station, scenario)
-    if scenario.link.probe_radius is not None and probe_contact_truth(station) is not None:
+    if scenario.link.probe_radius is not None and not station.HasOutputPort("truth.contact_force_W"):
         # The contact truth from C++ ports, computed after the run (`contact_truth_from_logs`).
         ports[_PLANT_STATE] = station.GetOutputPort("plant.state")
         ports[_LINK_CONTACT] = station.GetOutputPort("plant.link_generalized_contact_forces")

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses as dc
 import math
+from collections.abc import Callable
 
 import numpy as np
 from pydrake.math import RigidTransform
@@ -63,8 +64,10 @@ class SimulatedFlexibleLinkSensing:
     gauges: StrainGaugeArray | None
     """The virtual gauges: plant state → `strains` (with non-idealities), `strains_true` (None with
     add_flexdrake=False)."""
-    arm_position: Demultiplexer
-    """Splits the arm instance's state [q; v]; output 0 is q (the estimator's and baselines' `arm_position`)."""
+    arm_position: Demultiplexer | None
+    """Splits the arm instance's state [q; v]; output 0 is q (the estimator's and baselines' `arm_position`). None
+    where nothing reads q alone (the fused sensor reading [q; v] for its clamp motion, no baselines): every system
+    costs the simulator work at every step."""
     sensing: FlexibleLinkSensing | None
     """flexdrake's estimator, endpoint and gravity hold, or its fused sensor (`FlexibleLinkSensing`; None with
     add_flexdrake=False)."""
@@ -199,7 +202,7 @@ def _add_flexdrake(
     control_flange: Frame,
     X_FC0: RigidTransform,
     arm: ModelInstanceIndex,
-    split: Demultiplexer,
+    arm_q: Callable[[], OutputPort],
     gauges: GaugeNoiseConfig | None,
     estimator: EstimatorConfig,
     shape_arc_lengths: np.ndarray | None,
@@ -240,7 +243,7 @@ def _add_flexdrake(
         X_FC0=X_FC0,
         # The fused sensor reads the gauges at its own (the gauges') instants: strains and q of one plant state.
         strains_port=gauge_array.GetOutputPort("strains_true_now" if fused else "strains"),
-        arm_position_port=None if readout is not None or joint_motion is not None else split.get_output_port(0),
+        arm_position_port=None if readout is not None or joint_motion is not None else arm_q(),
         config=estimator,
         saturation_limit=None if gauges is None else gauges.saturation_limit,
         shape_arc_lengths=shape_arc_lengths,
@@ -325,15 +328,23 @@ def AddSimulatedFlexibleLinkSensing(
         X_FC0 = plant.CalcRelativeTransform(plant.CreateDefaultContext(), flange_frame, link_model.base_frame)
     prefix = plant.GetModelInstanceName(link_model.model_instance)
 
-    split = builder.AddNamedSystem(
-        f"{arm_name}_position", Demultiplexer([plant.num_positions(arm), plant.num_velocities(arm)])
-    )
-    builder.Connect(plant.get_state_output_port(arm), split.get_input_port())
+    split_holder: list[Demultiplexer] = []
+
+    def arm_q():
+        """Output 0 (q) of the arm's state split, built on first use."""
+        if not split_holder:
+            split = builder.AddNamedSystem(
+                f"{arm_name}_position", Demultiplexer([plant.num_positions(arm), plant.num_velocities(arm)])
+            )
+            builder.Connect(plant.get_state_output_port(arm), split.get_input_port())
+            split_holder.append(split)
+        return split_holder[0].get_output_port(0)
+
     control_flange = control_plant.GetFrameByName(flange_frame.name())
     gauge_array = sensing = strains = strains_true = None
     if add_flexdrake:
         gauge_array, sensing = _add_flexdrake(
-            builder, plant, control_plant, link_model, control_flange, X_FC0, arm, split, gauges, estimator,
+            builder, plant, control_plant, link_model, control_flange, X_FC0, arm, arm_q, gauges, estimator,
             shape_arc_lengths, fused, prefix, imu=imu,
         )  # fmt: skip
         readings = sensing.sensor if fused else gauge_array
@@ -345,7 +356,7 @@ def AddSimulatedFlexibleLinkSensing(
             f"{prefix}_rigid_baseline",
             RigidLinkBaseline(control_plant, flange_frame=control_flange, X_FC0=X_FC0, link=link_model.link),
         )
-        builder.Connect(split.get_output_port(0), rigid.get_arm_position_input_port())
+        builder.Connect(arm_q(), rigid.get_arm_position_input_port())
         wrist = WristForceTorqueBaseline.AddToBuilder(
             builder=builder,
             plant=plant,
@@ -357,7 +368,7 @@ def AddSimulatedFlexibleLinkSensing(
         )
     return SimulatedFlexibleLinkSensing(
         gauges=gauge_array,
-        arm_position=split,
+        arm_position=split_holder[0] if split_holder else None,
         sensing=sensing,
         rigid_baseline=rigid,
         wrist_baseline=wrist,

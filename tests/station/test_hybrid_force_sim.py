@@ -274,7 +274,9 @@ def test_the_logged_contact_truth_is_the_contact_force_sensors():
     from pydrake.systems.analysis import Simulator
 
     scenario = hybrid_force_run.with_contact_schedule(load_scenario(data=hybrid_force_run.DEFAULT_SCENARIO))
-    diagram, _, _control_plant, station = hybrid_force_run.build_controlled_diagram(scenario, "flexdrake")
+    diagram, _, _control_plant, station = hybrid_force_run.build_controlled_diagram(
+        scenario, "flexdrake", contact_truth="sensor"
+    )
     truth = probe_contact_truth(station)
     assert truth is not None
     simulator = Simulator(diagram)
@@ -295,3 +297,14 @@ def test_the_logged_contact_truth_is_the_contact_force_sensors():
         assert contact[0, 0] == flag
         in_contact += int(flag)
     assert in_contact > 50  # most of the window pressed on the table
+
+
+def test_the_runs_station_has_no_contact_sensor_but_logs_its_ports():
+    """The runs build the station with `contact_truth="ports"`: no `ContactForceSensor` (a Python leaf at every
+    step), the logged plant state and generalized contact forces instead; a station whose link cannot give the
+    force that way keeps the sensor (no probe: neither)."""
+    scenario = hybrid_force_run.with_contact_schedule(load_scenario(data=hybrid_force_run.DEFAULT_SCENARIO))
+    _, loggers, _control_plant, station = hybrid_force_run.build_controlled_diagram(scenario, "flexdrake")
+    assert not station.HasOutputPort("truth.contact_force_W") and probe_contact_truth(station) is not None
+    assert {"plant_state", "link_generalized_contact_forces"} <= set(loggers.layout)
+    assert "contact_force_W" not in loggers.layout
