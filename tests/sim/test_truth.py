@@ -109,3 +109,36 @@ def test_a_sample_period_needs_a_chain_and_a_positive_period() -> None:
     chain = pose_chain_from_plant(plant, model.endpoint_frame)
     with pytest.raises(ValueError, match=r"sample_period=0.0; expected a period > 0"):
         FramePoseTruth(plant, model.endpoint_frame, chain=chain, sample_period=0.0)
+
+
+def test_the_probe_contact_truth_needs_one_collision_geometry_on_the_link():
+    """`ProbeContactTruth.for_link` recovers the probe's force only where every contact on the link acts on the
+    probe: None for a link without collision geometry or with a second one (on another segment); the probe alone
+    gives a truth, for ball and revolute nodes alike."""
+    from pydrake.geometry import ProximityProperties, Sphere
+    from pydrake.math import RigidTransform
+    from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+
+    from flexdrake.sim.truth import ProbeContactTruth
+
+    def link_plant(probe: bool, extra: bool, node_joint: str = "ball"):
+        builder = DiagramBuilder()
+        plant, _ = AddMultibodyPlant(MultibodyPlantConfig(time_step=1e-3), builder)
+        model = AddFlexibleLink(
+            plant, FlexibleLinkParams.paper_link(), probe_radius=0.01 if probe else None, node_joint=node_joint
+        )
+        if extra:
+            plant.RegisterCollisionGeometry(
+                model.bodies[2], RigidTransform(), Sphere(0.02), "bump", ProximityProperties()
+            )
+        plant.Finalize()
+        return plant, model
+
+    for probe, extra, expected in ((False, False, False), (True, True, False), (True, False, True)):
+        plant, model = link_plant(probe, extra)
+        assert (ProbeContactTruth.for_link(plant, model.model_instance) is not None) == expected
+    plant, model = link_plant(True, False, "revolute")
+    truth = ProbeContactTruth.for_link(plant, model.model_instance)
+    assert truth is not None
+    f_W, contact = truth.forces(np.zeros((2, plant.num_positions())), np.zeros((2, plant.num_velocities())))
+    assert not f_W.any() and not contact.any()  # no generalized contact force: no contact
