@@ -127,7 +127,7 @@ NODE_JOINTS: tuple[str, ...] = ("ball", "revolute")
 first two on massless carrier bodies. The same kinematics and spring energy as functions of the three angles, so
 the same statics; the ball costs the plant one body and one mobilizer per node instead of three."""
 DEFAULT_NODE_JOINT: str = "ball"
-"""`AddFlexibleLink`'s default node joint (docs/simulation.md, section 1.3: ~10 % faster plant steps)."""
+"""`AddFlexibleLink`'s default node joint (docs/simulation.md sections 1 and 3: the held arm ~9 % faster)."""
 
 _AXES = np.eye(3)
 _CHANNEL_NAMES = ("twist", "bend_y", "bend_z")
@@ -404,10 +404,10 @@ class FlexibleLinkModel:
         if not plant.is_finalized():
             raise RuntimeError("FlexibleLinkModel.curvature_readout: finalise the plant first")
         K = np.zeros((3 * self.num_stations, plant.num_multibody_states()))
+        columns = self.channel_positions
         for k in range(self.num_segments):
             for c in range(3):
-                column = self.channel_positions[k, c]
-                K[c::3, column] += self.channel_signs[k, c] * self.station_weights[:, k] / self.node_weights[k]
+                K[c::3, columns[k, c]] += self.channel_signs[k, c] * self.station_weights[:, k] / self.node_weights[k]
         return K
 
     def strain_readout(self, plant: MultibodyPlant) -> np.ndarray:
@@ -711,8 +711,6 @@ def AddFlexibleLink(
         )
     else:
         station_weights = station_interpolation_matrix(node_arc_lengths, link.station_arc_lengths)
-    for array in (node_arc_lengths, node_weights, station_weights):
-        array.flags.writeable = False
     return FlexibleLinkModel(
         link=link,
         model_instance=instance,
@@ -729,11 +727,11 @@ def AddFlexibleLink(
         channel_signs=_frozen(np.array([node[4] for node in nodes], dtype=float)),
         num_segments=N,
         joint_placement=joint_placement,
-        node_arc_lengths=node_arc_lengths,
-        node_weights=node_weights,
+        node_arc_lengths=_frozen(node_arc_lengths),
+        node_weights=_frozen(node_weights),
         damping_per_stiffness=beta,
         damping_ratio=damping_ratio,
-        station_weights=station_weights,
+        station_weights=_frozen(station_weights),
         probe_geometry=probe_geometry,
     )
 

@@ -102,8 +102,7 @@ def _chain(plant: MultibodyPlant, frame: Frame, pose_only: bool) -> SerialChain 
                 fixed.append((T @ X_PJp).GetAsMatrix34() if i == 0 else RigidTransform().GetAsMatrix34())
                 kinds.append(REVOLUTE)
                 axes.append(np.array(axis))
-                positions.append(joint.position_start() + coordinate)
-                velocities.append(joint.velocity_start() + coordinate)
+                positions.append(joint.position_start() + coordinate)  # no velocity: a pose-only chain
             T = X_JcC
             continue
         fixed.append((T @ X_PJp).GetAsMatrix34())

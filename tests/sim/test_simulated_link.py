@@ -571,9 +571,8 @@ def test_the_guards_damping_threshold_is_where_the_simulation_becomes_unstable(
         # first to diverge in the revolute chain, keep a margin; the bending modes' own bound is s > 1 − 4/(ωh)²
         # (the derivation above, per mode), for the highest lumped bending mode 0.980 at Gauss N = 5 and 0.9991
         # at midpoint N = 20: 3 % under it diverges within 3 s.
-        omega_max = (
-            2 * math.pi * _bending_frequencies(*_make_link(num_segments, joint_placement=joint_placement)[::-1]).max()
-        )
+        plant, model = _make_link(num_segments, joint_placement=joint_placement, node_joint=node_joint)
+        omega_max = 2 * math.pi * _bending_frequencies(model, plant).max()
         below = 0.97 * (1 - 4 / (omega_max * TIME_STEP) ** 2)
     try:
         diverged = not np.all(np.isfinite(_ring_down(below, joint_placement, num_segments, node_joint)))
