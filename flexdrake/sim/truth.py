@@ -46,6 +46,10 @@ class FramePoseTruth(LeafSystem):
     plant state of t_k before the plant's step, as a sensor updating at those instants does, so a logger sees
     beside an estimate the truth of the same instant (docs/simulation.md, "Update order at one instant"). NaN
     until the first sample (a context that was never initialised).
+
+    `pose_vectors(positions)` computes the same pose for rows of the plant's positions, outside a simulation: a run
+    that logs the plant's state (a C++ port) gets its truth after the run without a Python evaluation per log
+    instant.
     """
 
     def __init__(
@@ -61,6 +65,7 @@ class FramePoseTruth(LeafSystem):
             raise ValueError(
                 f"FramePoseTruth: sample_period={sample_period!r}; expected a period > 0 (s), with a chain"
             )
+        self._plant, self._frame, self._chain_arrays = plant, frame, None
         self._body_index = int(frame.body().index())
         self._X_BF = frame.GetFixedPoseInBodyFrame()
         self._poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
@@ -76,6 +81,7 @@ class FramePoseTruth(LeafSystem):
                     f"FramePoseTruth: chain of {got} positions; expected the SerialChain of plant's path to the "
                     f"frame ({nq} positions)"
                 )
+            self._chain_arrays = arrays
             state = self.DeclareVectorInputPort("plant_state", plant.num_multibody_states())
 
             def calc_compiled(context: Context, out) -> None:
@@ -108,6 +114,27 @@ class FramePoseTruth(LeafSystem):
 
         if chain is None:
             self.DeclareVectorOutputPort("X_WF_vector", 12, calc_vector, prerequisites_of_calc={self._poses.ticket()})
+
+    def pose_vectors(self, positions: np.ndarray) -> np.ndarray:
+        """The frame's world pose for each row of `positions` (k, nq) (the plant's generalized positions, e.g. the
+        first nq columns of a logged `plant_state`), as `X_WF_vector`'s [p_WF (3, m); R_WF row-major (9)] rows,
+        shape (k, 12): by the chain's compiled pose pass when the system has one (the same numbers as the ports),
+        else by Drake's `CalcPoseInWorld` (the ports' pose to round-off)."""
+        positions = np.asarray(positions, dtype=float)
+        nq = self._plant.num_positions()
+        if positions.ndim != 2 or positions.shape[1] != nq:
+            raise ValueError(f"FramePoseTruth.pose_vectors: positions of shape {positions.shape}; expected (k, {nq})")
+        out = np.empty((positions.shape[0], 12))
+        if self._chain_arrays is not None:
+            for q, pose in zip(positions, out, strict=True):
+                frame_pose_vector(np.ascontiguousarray(q), *self._chain_arrays, pose)
+            return out
+        context = self._plant.CreateDefaultContext()
+        for q, pose in zip(positions, out, strict=True):
+            self._plant.SetPositions(context, q)
+            X = self._frame.CalcPoseInWorld(context)
+            pose[:3], pose[3:] = X.translation(), X.rotation().matrix().ravel()
+        return out
 
     @staticmethod
     def _reaches(plant: MultibodyPlant, frame: Frame, arrays: tuple) -> bool:

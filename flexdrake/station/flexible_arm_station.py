@@ -19,16 +19,22 @@ controller, named `{instance}.{port}`:
 | `gauges.strains`, `gauges.strains_true` | out | gauge readings, with and without non-idealities |
 | `truth.X_WCn`, `truth.contact_force_W`, `truth.in_contact` | out | simulation truth, for evaluation only (note 1) |
 | `truth.X_WCn_vector` | out | the true X_WCn as [p; R row-major] (what the runs log: no RigidTransform made) |
-| `truth.X_WCn_at_gauges_vector` | out | the same sampled at flexdrake's gauge instants (built with its sensing) |
+| `truth.X_WCn_at_gauges_vector` | out | the same sampled at flexdrake's gauge instants (its sensing; note 1) |
+| `truth.plant_state_at_gauges` | out | `truth="ports"`, flexdrake's sensing: the plant's [q; v] held there (note 1) |
 | `plant.state`, `plant.contact_results`, `plant.body_poses`, `plant.reaction_forces` | out | the plant's own |
 | `plant.link_generalized_contact_forces` | out | with a probe: the link's generalized contact forces |
 | `loads.mass` | out | the weight hanging on the extension bar now (kg), with `scenario.loads` |
 
 The `*_vector` ports are the fused sensor's state, sliced in C++ (present when `estimator.dynamics` is "static"):
 poses as [p (3, m); R row-major (9)], wrenches as [torque; force], J_WCn as the 6 × nv matrix column-major.
-`truth.contact_force_W` is the force the table applies on the probe (world, N); (1) a station built with
-`contact_truth="ports"` (the runs') has no `truth.contact_force_W` and `truth.in_contact` where `probe_contact_truth`
-recovers them from logged ports. `baseline.valid` is constant 1.
+`truth.contact_force_W` is the force the table applies on the probe (world, N). (1) A station built with
+`truth="ports"` (the runs') leaves out the truth systems whose values a caller recovers after a run from logged C++
+ports: `truth.contact_force_W` and `truth.in_contact` where `probe_contact_truth` can recover them (from `plant.state`
+and `plant.link_generalized_contact_forces`), and `truth.X_WCn_at_gauges_vector`, replaced by
+`truth.plant_state_at_gauges` (a C++ `ZeroOrderHold` of `plant.state` at the gauge instants; its pose by
+`endpoint_truth(station).pose_vectors`). That hold is zero until its first update, which runs at the initial
+instant after the loggers' publish of initialisation: a log's row of the initial instant holds zeros there, where the
+sampled pose is that of the initial state (the logged `plant.state` of that row). `baseline.valid` is constant 1.
 `estimates` ("both", the default; "flexdrake"; "baseline") chooses which sensing is built: a run that reads one
 does not pay for the other (the `flexdrake.*` and `gauges.*` ports, or the `baseline.*` ports, are then absent).
 flexdrake's sensing is the fused `FlexibleLinkSensor` (one Python update per gauge sample; the estimate of the
@@ -54,7 +60,7 @@ from pydrake.multibody.plant import (
 )
 from pydrake.multibody.tree import JacobianWrtVariable, ModelInstanceIndex
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource
+from pydrake.systems.primitives import ConstantVectorSource, ZeroOrderHold
 from pydrake.visualization import ApplyVisualizationConfig
 
 from flexdrake.core import paper
@@ -82,6 +88,7 @@ __all__ = [
     "MakeControlPlant",
     "MakeFlexibleArmStation",
     "StationParts",
+    "endpoint_truth",
     "initial_arm_positions",
     "probe_contact_truth",
     "solve_flange_ik",
@@ -89,7 +96,7 @@ __all__ = [
 
 _TABLE_HALF_THICKNESS = 0.025  # m, table.sdf: the surface frame is this far above the table body
 _LINK_INSTANCE = "flexible_link"  # the link's model instance (`AddFlexibleLink`'s name)
-_CONTACT_TRUTHS = ("sensor", "ports")
+_TRUTHS = ("systems", "ports")
 
 
 @functools.cache
@@ -193,13 +200,13 @@ def BuildFlexibleArmStation(
     meshcat: Meshcat | None = None,
     *,
     estimates: str = "both",
-    contact_truth: str = "sensor",
+    truth: str = "systems",
 ) -> StationParts:
     """Adds the station's systems to `builder` (see `MakeFlexibleArmStation`), without exporting ports."""
     if estimates not in _ESTIMATES:
         raise ValueError(f"BuildFlexibleArmStation: estimates={estimates!r}; expected one of {_ESTIMATES}")
-    if contact_truth not in _CONTACT_TRUTHS:
-        raise ValueError(f"BuildFlexibleArmStation: contact_truth={contact_truth!r}; expected one of {_CONTACT_TRUTHS}")
+    if truth not in _TRUTHS:
+        raise ValueError(f"BuildFlexibleArmStation: truth={truth!r}; expected one of {_TRUTHS}")
     plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
     plant.set_name("plant")
     arm = _add_arm(plant, scenario)
@@ -292,17 +299,26 @@ def BuildFlexibleArmStation(
     )
 
     chain = pose_chain_from_plant(plant, link_model.endpoint_frame)  # the compiled truth pose for the logs
-    # With flexdrake's sensing, the truth at its gauge instants too (what its estimate is scored against).
-    at_gauges = scenario.estimator.sample_period if chain is not None and estimates != "baseline" else None
-    truth = builder.AddNamedSystem(
-        "truth_endpoint", FramePoseTruth(plant, link_model.endpoint_frame, chain=chain, sample_period=at_gauges)
+    # With flexdrake's sensing, the truth at its gauge instants too (what its estimate is scored against): the
+    # pose sampled by the truth's own update, or for a caller that computes it after the run, the plant's state
+    # held there by C++ (a Python update per sample costs the simulator work even when nothing reads it).
+    gauges = estimates != "baseline"
+    sampled = scenario.estimator.sample_period if chain is not None and gauges and truth == "systems" else None
+    pose_truth = builder.AddNamedSystem(
+        "truth_endpoint", FramePoseTruth(plant, link_model.endpoint_frame, chain=chain, sample_period=sampled)
     )
-    builder.Connect(plant.get_body_poses_output_port(), truth.GetInputPort("body_poses"))
+    builder.Connect(plant.get_body_poses_output_port(), pose_truth.GetInputPort("body_poses"))
     if chain is not None:
-        builder.Connect(plant.get_state_output_port(), truth.GetInputPort("plant_state"))
+        builder.Connect(plant.get_state_output_port(), pose_truth.GetInputPort("plant_state"))
+    if gauges and truth == "ports":
+        held = builder.AddNamedSystem(
+            "truth_state_at_gauges",
+            ZeroOrderHold(scenario.estimator.sample_period, plant.num_multibody_states()),
+        )
+        builder.Connect(plant.get_state_output_port(), held.get_input_port())
     # The probe's contact force as a system, unless the caller recovers it from logged ports and can
     # (`probe_contact_truth`): a Python leaf costs the simulator work at every step even when nothing reads it.
-    logged = contact_truth == "ports" and ProbeContactTruth.for_link(plant, link_model.model_instance) is not None
+    logged = truth == "ports" and ProbeContactTruth.for_link(plant, link_model.model_instance) is not None
     if link_model.probe_geometry is not None and not logged:
         contact = builder.AddNamedSystem("truth_contact", ContactForceSensor(plant, link_model.probe_geometry))
         builder.Connect(plant.get_contact_results_output_port(), contact.get_input_port())
@@ -361,7 +377,7 @@ def BuildFlexibleArmStation(
                     meshcat, p_PB=paper.p_CnoB_Cn, publish_period=scenario.visualization.publish_period
                 ),
             )
-            builder.Connect(truth.GetOutputPort("X_WF"), weights.GetInputPort("X_WP"))
+            builder.Connect(pose_truth.GetOutputPort("X_WF"), weights.GetInputPort("X_WP"))
             builder.Connect(builder.GetSubsystemByName("loads").GetOutputPort("mass"), weights.GetInputPort("mass"))
         meshcat.SetProperty("/Axes", "visible", rec.show_world_axes)
         # The camera: the scenario's, else beside the link at the start, on the side away from the arm's base.
@@ -396,6 +412,12 @@ def BuildFlexibleArmStation(
     )
 
 
+def endpoint_truth(station: Diagram) -> FramePoseTruth:
+    """The station's truth of X_WCn (`sim.truth.FramePoseTruth`): its `pose_vectors` turns logged plant positions
+    (`plant.state`, `truth.plant_state_at_gauges`) into the poses of `truth.X_WCn_vector` after a run."""
+    return station.GetSubsystemByName("truth_endpoint")
+
+
 def probe_contact_truth(station: Diagram) -> ProbeContactTruth | None:
     """The probe's contact force from logged C++ ports (`flexdrake.sim.truth.ProbeContactTruth`: the station's
     `plant.state` and `plant.link_generalized_contact_forces`), for a station with a probe whose link carries no
@@ -407,15 +429,16 @@ def probe_contact_truth(station: Diagram) -> ProbeContactTruth | None:
 
 
 def MakeFlexibleArmStation(
-    scenario: Scenario, meshcat: Meshcat | None = None, *, estimates: str = "both", contact_truth: str = "sensor"
+    scenario: Scenario, meshcat: Meshcat | None = None, *, estimates: str = "both", truth: str = "systems"
 ) -> Diagram:
-    """The station Diagram for `scenario`, with the exported ports of the module docstring. `contact_truth`:
-    "sensor" builds `truth.contact_force_W` and `truth.in_contact` (`sim.truth.ContactForceSensor`, evaluated in
-    Python when read); "ports" leaves them out where `probe_contact_truth` can recover the same force after a
-    run from the logged `plant.state` and `plant.link_generalized_contact_forces` (what the runs do), and builds
-    them otherwise."""
+    """The station Diagram for `scenario`, with the exported ports of the module docstring. `truth`: "systems"
+    builds every truth port as a system (`truth.contact_force_W` and `truth.in_contact`: `sim.truth.
+    ContactForceSensor`, evaluated in Python when read; `truth.X_WCn_at_gauges_vector`: the pose sampled by a
+    Python update at every gauge instant); "ports" leaves out those that a caller recovers after the run from logged
+    C++ ports (note 1 of the module docstring; what the runs do): the contact force where `probe_contact_truth` can
+    recover it (else it builds the sensor), and the sampled pose, for `truth.plant_state_at_gauges`."""
     builder = DiagramBuilder()
-    parts = BuildFlexibleArmStation(builder, scenario, meshcat, estimates=estimates, contact_truth=contact_truth)
+    parts = BuildFlexibleArmStation(builder, scenario, meshcat, estimates=estimates, truth=truth)
     plant, arm, sensing = parts.plant, parts.arm, parts.sensing
     name = plant.GetModelInstanceName(arm)
     builder.ExportInput(plant.get_actuation_input_port(arm), f"{name}.actuation")
@@ -436,11 +459,14 @@ def MakeFlexibleArmStation(
         builder.ExportOutput(sensing.wrist_baseline.GetOutputPort("F_Cno_W"), "baseline.F_Cno_W")
         always_valid = builder.AddNamedSystem("baseline_valid", ConstantVectorSource([1.0]))
         builder.ExportOutput(always_valid.get_output_port(), "baseline.valid")
-    truth = builder.GetSubsystemByName("truth_endpoint")
-    builder.ExportOutput(truth.GetOutputPort("X_WF"), "truth.X_WCn")
-    builder.ExportOutput(truth.GetOutputPort("X_WF_vector"), "truth.X_WCn_vector")
-    if truth.HasOutputPort("X_WF_sampled_vector"):
-        builder.ExportOutput(truth.GetOutputPort("X_WF_sampled_vector"), "truth.X_WCn_at_gauges_vector")
+    pose_truth = builder.GetSubsystemByName("truth_endpoint")
+    builder.ExportOutput(pose_truth.GetOutputPort("X_WF"), "truth.X_WCn")
+    builder.ExportOutput(pose_truth.GetOutputPort("X_WF_vector"), "truth.X_WCn_vector")
+    if pose_truth.HasOutputPort("X_WF_sampled_vector"):
+        builder.ExportOutput(pose_truth.GetOutputPort("X_WF_sampled_vector"), "truth.X_WCn_at_gauges_vector")
+    if builder.HasSubsystemNamed("truth_state_at_gauges"):
+        held = builder.GetSubsystemByName("truth_state_at_gauges")
+        builder.ExportOutput(held.get_output_port(), "truth.plant_state_at_gauges")
     if parts.link_model.probe_geometry is not None:
         if builder.HasSubsystemNamed("truth_contact"):
             contact = builder.GetSubsystemByName("truth_contact")

@@ -40,10 +40,10 @@ from flexdrake.station.flexible_arm_station import (
     MakeControlPlant,
     MakeFlexibleArmStation,
     initial_arm_positions,
-    probe_contact_truth,
 )
 from flexdrake.station.plots import plot_hybrid_force
 from flexdrake.station.run_support import (
+    TRUTH_POSES,
     Readout,
     RecordingOverlay,
     RunOutputs,
@@ -54,7 +54,8 @@ from flexdrake.station.run_support import (
     run_record,
     scene_legend,
     simulate_with_progress,
-    truth_at_gauge_instants,
+    truth_from_logs,
+    truth_log_ports,
     write_recording,
     write_summary,
 )
@@ -264,18 +265,19 @@ def build_controlled_diagram(
     meshcat=None,
     *,
     controller_factory: ControllerFactory | None = None,
-    contact_truth: str = "ports",
+    truth: str = "ports",
 ):
     """Station + a controller (from `controller_factory`, default the reference hybrid controller) fed by `sensing`
-    ("flexdrake" or "baseline") + schedule + loggers. `contact_truth`: the station's (`MakeFlexibleArmStation`);
-    with "ports" the logs carry the plant state and the link's generalized contact forces where the station has
-    no `truth.contact_force_W`, which `simulate` turns into `contact_force_W` and `in_contact`."""
+    ("flexdrake" or "baseline") + schedule + loggers. `truth`: the station's (`MakeFlexibleArmStation`); with
+    "ports" the logs carry the C++ ports the truth is computed from after the run (`run_support.truth_log_ports`,
+    which `simulate` turns into `X_WCn_true`, `X_WCn_true_at_gauges`, `contact_force_W` and `in_contact` by
+    `run_support.truth_from_logs`)."""
     builder = DiagramBuilder()
     # The station builds only the sensing this run reads (the baseline run does not pay for flexdrake's chain).
     # (A recording draws flexdrake's estimate, ghost and arrow, so a recorded baseline run builds both sensings.)
     estimates = sensing if meshcat is None else "both"
     station = builder.AddNamedSystem(
-        "station", MakeFlexibleArmStation(scenario, meshcat, estimates=estimates, contact_truth=contact_truth)
+        "station", MakeFlexibleArmStation(scenario, meshcat, estimates=estimates, truth=truth)
     )
     control_plant = MakeControlPlant(scenario)
     factory = make_reference_controller if controller_factory is None else controller_factory
@@ -304,7 +306,6 @@ def build_controlled_diagram(
         return convert(station.GetOutputPort(f"{sensing}.{name}"))
 
     ports = {
-        "X_WCn_true": station.GetOutputPort("truth.X_WCn_vector"),  # [p; R], made [xyz, rpy] by `simulate`
         "X_WCn_est": estimate("X_WCn", pose),
         "F_Cno_W_est": estimate("F_Cno_W", wrench),
         "X_WT_desired": schedule.GetOutputPort("X_WT_desired_vector"),  # [p; R], made [xyz, rpy] by `simulate`
@@ -318,15 +319,8 @@ def build_controlled_diagram(
         ports["n_W"] = controller.GetOutputPort("n_W")
     if sensing == "flexdrake":
         ports["strains"] = station.GetOutputPort("gauges.strains")
-        # The truth of the plant state flexdrake's estimate was computed from (`truth_at_gauge_instants`).
-        ports["X_WCn_true_at_gauges"] = truth_at_gauge_instants(builder, station, scenario)
-    if scenario.link.probe_radius is not None and not station.HasOutputPort("truth.contact_force_W"):
-        # The contact truth from C++ ports, computed after the run (`contact_truth_from_logs`).
-        ports[_PLANT_STATE] = station.GetOutputPort("plant.state")
-        ports[_LINK_CONTACT] = station.GetOutputPort("plant.link_generalized_contact_forces")
-    elif scenario.link.probe_radius is not None:
-        ports["contact_force_W"] = station.GetOutputPort("truth.contact_force_W")
-        ports["in_contact"] = station.GetOutputPort("truth.in_contact")
+    # The truth (poses made [xyz, rpy] by `simulate`), with flexdrake's at its gauge instants (`truth_log_ports`).
+    ports.update(truth_log_ports(builder, station, scenario, at_gauges=sensing == "flexdrake", contact=True))
     loggers = log_vector_ports(builder, ports, LOG_PERIOD)
     diagram = builder.Build()
     return diagram, loggers, control_plant, station
@@ -362,28 +356,8 @@ def simulate(
         fps=1.0 / scenario.visualization.publish_period,
         live=live,
     )
-    poses = ("X_WCn_est", "X_WT_desired", "X_WCn_true", "X_WCn_true_at_gauges")  # logged as [p; R]
-    log = contact_truth_from_logs(station, collect_logs(loggers, simulator.get_context()))
-    return pose_logs_as_xyz_rpy(log, poses), rtf
-
-
-_PLANT_STATE, _LINK_CONTACT = "plant_state", "link_generalized_contact_forces"
-
-
-def contact_truth_from_logs(station, log: dict) -> dict:
-    """`log` with its `contact_force_W` (N, world) and `in_contact` computed from the logged plant state and link
-    generalized contact forces (`flexdrake.station.flexible_arm_station.probe_contact_truth`), which it drops; a log
-    without them as it is. The same force as the station's `truth.contact_force_W` at the same instants, without a
-    Python read of the contact results at every log instant (measured: ~8 % of the main job's time)."""
-    if _LINK_CONTACT not in log:
-        return log
-    log = dict(log)
-    state, generalized = log.pop(_PLANT_STATE), log.pop(_LINK_CONTACT)
-    plant = station.GetSubsystemByName("plant")
-    log["contact_force_W"], log["in_contact"] = probe_contact_truth(station).forces(
-        state[:, : plant.num_positions()], generalized
-    )
-    return log
+    log = truth_from_logs(station, collect_logs(loggers, simulator.get_context()))
+    return pose_logs_as_xyz_rpy(log, ("X_WCn_est", "X_WT_desired", *TRUTH_POSES)), rtf  # logged as [p; R]
 
 
 def hybrid_force_metrics(scenario: Scenario, log: dict) -> dict:

@@ -35,12 +35,14 @@ from flexdrake.sim.simulated_link import SolveLinkStaticEquilibrium
 from flexdrake.station.flexible_arm_station import BuildFlexibleArmStation, MakeControlPlant, MakeFlexibleArmStation
 from flexdrake.station.hybrid_force_run import LOG_PERIOD
 from flexdrake.station.run_support import (
+    TRUTH_POSES,
     PortLogs,
     RecordingOverlay,
     collect_logs,
     log_vector_ports,
     simulate_with_progress,
-    truth_at_gauge_instants,
+    truth_from_logs,
+    truth_log_ports,
     write_recording,
     write_summary,
 )
@@ -143,10 +145,12 @@ def build_joint_space_diagram(
     `strains_true`, `valid`, `arm_state`,
     `q_desired` ([q_d; v_d]), `actuation` (after saturation), and `load_mass` (kg) when the scenario hangs weights.
     flexdrake's estimates are logged from the fused sensor's vector ports (no Python per log sample); the poses among
-    them are recorded as [p; R] and converted to the layout above when `simulate_run` collects the logs.
+    them are recorded as [p; R] and converted to the layout above when `simulate_run` collects the logs. The station
+    is built with `truth="ports"`: the truth (`X_WCn_true`, and `X_WCn_true_at_gauges`, the truth of flexdrake's
+    gauge instants) is computed by `simulate_run` from the logged plant state (`run_support.truth_from_logs`).
     """
     builder = DiagramBuilder()
-    station = builder.AddNamedSystem("station", MakeFlexibleArmStation(scenario, meshcat))
+    station = builder.AddNamedSystem("station", MakeFlexibleArmStation(scenario, meshcat, truth="ports"))
     control_plant = MakeControlPlant(scenario)
     n = control_plant.num_positions()
     if trajectory.rows() != n:
@@ -188,7 +192,6 @@ def build_joint_space_diagram(
         return converted(system, port_name)
 
     ports = {
-        "X_WCn_true": station.GetOutputPort("truth.X_WCn_vector"),  # [p; R], made [xyz, rpy] by `simulate_run`
         "X_WCn_est": estimate(PoseToVector(), "flexdrake.X_WCn"),
         "X_WCn_baseline": converted(PoseToVector(), "baseline.X_WCn"),
         "X_WC0": estimate(PoseToVector(), "flexdrake.X_WC0"),
@@ -207,8 +210,8 @@ def build_joint_space_diagram(
     }
     if scenario.loads:
         ports["load_mass"] = station.GetOutputPort("loads.mass")
-    # The truth of the plant state flexdrake's estimate was computed from (`truth_at_gauge_instants`).
-    ports["X_WCn_true_at_gauges"] = truth_at_gauge_instants(builder, station, scenario)
+    # The truth (poses made [xyz, rpy] by `simulate_run`), with flexdrake's at its gauge instants (`truth_log_ports`).
+    ports.update(truth_log_ports(builder, station, scenario, at_gauges=True, contact=False))
     loggers = log_vector_ports(builder, ports, log_period)
     diagram = builder.Build()
     diagram.set_name(f"joint_space[{scenario.name}]")
@@ -267,9 +270,8 @@ def simulate_run(
         fps=1.0 / scenario.visualization.publish_period,
         live=live,
     )
-    logs = collect_logs(run.loggers, simulator.get_context())
-    poses = ("X_WCn_est", "X_WC0", "X_C0Cn_est", "X_WCn_true", "X_WCn_true_at_gauges")  # logged as [p; R]
-    return pose_logs_as_xyz_rpy(logs, poses), rtf
+    logs = truth_from_logs(run.station, collect_logs(run.loggers, simulator.get_context()))
+    return pose_logs_as_xyz_rpy(logs, ("X_WCn_est", "X_WC0", "X_C0Cn_est", *TRUTH_POSES)), rtf  # logged as [p; R]
 
 
 def gravity_W(run: JointSpaceRun) -> np.ndarray:

@@ -49,6 +49,7 @@ from flexdrake.systems import visualizer
 from flexdrake.systems.primitives import InitializedZeroOrderHold
 
 __all__ = [
+    "TRUTH_POSES",
     "Readout",
     "RecordingOverlay",
     "RunOutputs",
@@ -59,6 +60,8 @@ __all__ = [
     "run_record",
     "scene_legend",
     "simulate_with_progress",
+    "truth_from_logs",
+    "truth_log_ports",
     "write_recording",
     "write_summary",
 ]
@@ -231,23 +234,81 @@ def log_vector_ports(builder: DiagramBuilder, ports: dict[str, OutputPort], peri
     return PortLogs(LogVectorOutput(mux.get_output_port(), builder, publish_period=period), layout)
 
 
-def truth_at_gauge_instants(builder: DiagramBuilder, station: Diagram, scenario: Scenario) -> OutputPort:
-    """The true X_WCn as [p; R row-major] at flexdrake's gauge instants k·`scenario.estimator.sample_period`: the
-    station's `truth.X_WCn_at_gauges_vector` (the compiled truth pose sampled by its own discrete update, held in
-    state) where it has one, else `truth.X_WCn_vector` through a discrete hold of that period.
+TRUTH_POSES = ("X_WCn_true", "X_WCn_true_at_gauges")
+"""The logged truth poses (`truth_log_ports`), as [p; R row-major] rows until a run makes them [xyz, rpy]."""
+_PLANT_STATE, _HELD_STATE, _LINK_CONTACT = "plant_state", "plant_state_at_gauges", "link_generalized_contact_forces"
 
-    Why: at an instant t_k Drake runs the publish events (the loggers) before the updates of t_k, so a logger at t_k
-    sees the plant state of t_k while flexdrake's estimate still holds what its update at the previous gauge
-    instant computed from the plant state of that instant (docs/simulation.md, "Update order at one instant"). A
-    sample taken at the same instants as the sensor's shows, at t_k, the truth of that same earlier state: the truth
-    to score the estimate by. (A sample taken more rarely would show an older state still.) Estimates computed on
-    demand, the baselines', are scored against the truth read directly."""
-    if station.HasOutputPort("truth.X_WCn_at_gauges_vector"):
-        return station.GetOutputPort("truth.X_WCn_at_gauges_vector")
-    port = station.GetOutputPort("truth.X_WCn_vector")
-    hold = builder.AddSystem(InitializedZeroOrderHold(scenario.estimator.sample_period, port.size()))
-    builder.Connect(port, hold.get_input_port())
-    return hold.get_output_port()
+
+def truth_log_ports(
+    builder: DiagramBuilder, station: Diagram, scenario: Scenario, *, at_gauges: bool, contact: bool
+) -> dict[str, OutputPort]:
+    """The ports a run logs for its truth, by name: `truth_from_logs` makes `X_WCn_true` (the true X_WCn at each
+    log instant), with `at_gauges` (a run that scores flexdrake's estimate) `X_WCn_true_at_gauges` (the true X_WCn
+    at its gauge instants, below), and with `contact` (and a probe) `contact_force_W` and `in_contact`, of them
+    after the run.
+
+    From a station built with `truth="ports"` (`MakeFlexibleArmStation`) these are C++ ports: `plant.state`,
+    `truth.plant_state_at_gauges` and `plant.link_generalized_contact_forces` where the station has them, so no
+    truth is computed in Python during the run; else the station's truth systems (`truth.X_WCn_vector`, ...).
+
+    Why the gauge instants: at an instant t_k Drake runs the publish events (the loggers) before the updates of t_k,
+    so a logger at t_k sees the plant state of t_k while flexdrake's estimate still holds what its update at the
+    previous gauge instant computed from the plant state of that instant (docs/simulation.md, "Update order at one
+    instant"). A sample taken at the same instants as the sensor's shows, at t_k, the truth of that same earlier
+    state: the truth to score the estimate by. (A sample taken more rarely would show an older state still.)
+    Estimates computed on demand, the baselines', are scored against the truth read directly. A station without the
+    sampled pose or the held state (a station of another caller) gets `truth.X_WCn_vector` held at that period."""
+    ports: dict[str, OutputPort] = {}
+    held = at_gauges and station.HasOutputPort("truth.plant_state_at_gauges")
+    contact = contact and scenario.link.probe_radius is not None
+    if held or (contact and not station.HasOutputPort("truth.contact_force_W")):
+        ports[_PLANT_STATE] = station.GetOutputPort("plant.state")
+    else:
+        ports["X_WCn_true"] = station.GetOutputPort("truth.X_WCn_vector")
+    if held:
+        ports[_HELD_STATE] = station.GetOutputPort("truth.plant_state_at_gauges")
+    elif at_gauges and station.HasOutputPort("truth.X_WCn_at_gauges_vector"):
+        ports["X_WCn_true_at_gauges"] = station.GetOutputPort("truth.X_WCn_at_gauges_vector")
+    elif at_gauges:  # a station without its own sample of the truth
+        port = station.GetOutputPort("truth.X_WCn_vector")
+        hold = builder.AddSystem(InitializedZeroOrderHold(scenario.estimator.sample_period, port.size()))
+        builder.Connect(port, hold.get_input_port())
+        ports["X_WCn_true_at_gauges"] = hold.get_output_port()
+    if contact:
+        if station.HasOutputPort("truth.contact_force_W"):
+            ports["contact_force_W"] = station.GetOutputPort("truth.contact_force_W")
+            ports["in_contact"] = station.GetOutputPort("truth.in_contact")
+        else:
+            ports[_LINK_CONTACT] = station.GetOutputPort("plant.link_generalized_contact_forces")
+    return ports
+
+
+def truth_from_logs(station: Diagram, log: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """`log` (of `truth_log_ports`) with its truth computed from the logged C++ ports, which it drops: the same
+    numbers as the station's truth systems at the same instants (`X_WCn_true`, `X_WCn_true_at_gauges` as [p; R]
+    rows by the truth's own pose pass, `sim.truth.FramePoseTruth.pose_vectors`; `contact_force_W`, `in_contact` by
+    `probe_contact_truth`). The held state's rows logged before its first update (the initial instant, `log["t"]
+    [0]`: the hold's zeros, see `MakeFlexibleArmStation`) are that instant's state, which the sampled truth reads.
+    A log without those ports is returned as it is."""
+    if _PLANT_STATE not in log:
+        return log
+    from flexdrake.station.flexible_arm_station import endpoint_truth, probe_contact_truth
+
+    log = dict(log)
+    nq = station.GetSubsystemByName("plant").num_positions()
+    state = log.pop(_PLANT_STATE)
+    pose_truth = endpoint_truth(station)
+    log["X_WCn_true"] = pose_truth.pose_vectors(state[:, :nq])
+    if _HELD_STATE in log:
+        held = log.pop(_HELD_STATE)
+        initial = log["t"] <= log["t"][0]
+        held[initial] = state[initial]
+        log["X_WCn_true_at_gauges"] = pose_truth.pose_vectors(held[:, :nq])
+    if _LINK_CONTACT in log:
+        log["contact_force_W"], log["in_contact"] = probe_contact_truth(station).forces(
+            state[:, :nq], log.pop(_LINK_CONTACT)
+        )
+    return log
 
 
 def collect_logs(logs: PortLogs, root_context) -> dict[str, np.ndarray]:

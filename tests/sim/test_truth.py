@@ -54,6 +54,39 @@ def test_the_compiled_truth_pose_is_drakes() -> None:
         np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-14)
 
 
+def test_the_poses_of_logged_positions_are_the_ports() -> None:
+    """`pose_vectors` (the truth of logged plant positions, after a run) gives each row the pose the system's
+    `X_WF_vector` gives at those positions: bit for bit with the compiled pose pass (the same function on the same
+    numbers), to round-off with Drake's kinematics (CalcPoseInWorld against the body pose times the frame's fixed
+    pose: 1e-15 on a ~1 m reach). A wrong shape is refused in one line."""
+    plant, _arm, model = _arm_with_link()
+    frame = model.endpoint_frame
+    builder = DiagramBuilder()
+    builder.AddSystem(plant)
+    compiled = builder.AddSystem(FramePoseTruth(plant, frame, chain=pose_chain_from_plant(plant, frame)))
+    reference = builder.AddSystem(FramePoseTruth(plant, frame))
+    for truth in (compiled, reference):
+        builder.Connect(plant.get_body_poses_output_port(), truth.GetInputPort("body_poses"))
+    builder.Connect(plant.get_state_output_port(), compiled.GetInputPort("plant_state"))
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    rng = np.random.default_rng(5)
+    rows = rng.uniform(-0.05, 0.05, (4, plant.num_positions()))
+    rows[:, :6] += UR5E_HOME_Q + rng.uniform(-1, 1, (4, 6))  # the arm's coordinates come first
+    for truth, exact in ((compiled, True), (reference, False)):
+        poses = truth.pose_vectors(rows)
+        assert poses.shape == (4, 12)
+        for q, pose in zip(rows, poses, strict=True):
+            plant.SetPositions(plant.GetMyMutableContextFromRoot(context), q)
+            port = truth.GetOutputPort("X_WF_vector").Eval(truth.GetMyContextFromRoot(context))
+            if exact:
+                np.testing.assert_array_equal(pose, port)
+            else:
+                np.testing.assert_allclose(pose, port, rtol=0, atol=1e-15)
+    with pytest.raises(ValueError, match=r"positions of shape \(4, 3\); expected \(k, \d+\)"):
+        compiled.pose_vectors(rows[:, :3])
+
+
 def test_a_chain_of_another_plant_or_frame_is_refused() -> None:
     plant, arm, model = _arm_with_link()
     other = MultibodyPlant(0.0)

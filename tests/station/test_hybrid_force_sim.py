@@ -275,7 +275,7 @@ def test_the_logged_contact_truth_is_the_contact_force_sensors():
 
     scenario = hybrid_force_run.with_contact_schedule(load_scenario(data=hybrid_force_run.DEFAULT_SCENARIO))
     diagram, _, _control_plant, station = hybrid_force_run.build_controlled_diagram(
-        scenario, "flexdrake", contact_truth="sensor"
+        scenario, "flexdrake", truth="systems"
     )
     truth = probe_contact_truth(station)
     assert truth is not None
@@ -300,11 +300,50 @@ def test_the_logged_contact_truth_is_the_contact_force_sensors():
 
 
 def test_the_runs_station_has_no_contact_sensor_but_logs_its_ports():
-    """The runs build the station with `contact_truth="ports"`: no `ContactForceSensor` (a Python leaf at every
-    step), the logged plant state and generalized contact forces instead; a station whose link cannot give the
-    force that way keeps the sensor (no probe: neither)."""
+    """The runs build the station with `truth="ports"`: no `ContactForceSensor` (a Python leaf at every step), the
+    logged plant state and generalized contact forces instead; a station whose link cannot give the force that way
+    keeps the sensor (no probe: neither)."""
     scenario = hybrid_force_run.with_contact_schedule(load_scenario(data=hybrid_force_run.DEFAULT_SCENARIO))
     _, loggers, _control_plant, station = hybrid_force_run.build_controlled_diagram(scenario, "flexdrake")
     assert not station.HasOutputPort("truth.contact_force_W") and probe_contact_truth(station) is not None
     assert {"plant_state", "link_generalized_contact_forces"} <= set(loggers.layout)
     assert "contact_force_W" not in loggers.layout
+
+
+def test_the_truth_from_logged_ports_is_the_truth_systems():
+    """The runs (`truth="ports"`) log the plant's state and its state held at the gauge instants (C++ ports) and
+    compute the true poses after the run (`run_support.truth_from_logs`): over the main job's start, approach and
+    impact, every logged row equals that of a run whose station computes them as systems (the pose sampled by the
+    truth's own update at the gauge instants, the contact sensor), the row of the initial instant included. The two
+    runs are the same simulation (the truth systems read, never write), and the poses come from the same compiled
+    pose pass on the same state: bit for bit. The contact force: round-off of its least-squares solve (1e-9 N, see
+    the test above)."""
+    from pydrake.systems.analysis import Simulator
+
+    from flexdrake.station.run_support import TRUTH_POSES, collect_logs, truth_from_logs
+
+    scenario = hybrid_force_run.with_contact_schedule(load_scenario(data=hybrid_force_run.DEFAULT_SCENARIO))
+    q_rest, _ = hybrid_force_run.rest_state(scenario)
+    logs = {}
+    for truth in ("ports", "systems"):
+        diagram, loggers, _control_plant, station = hybrid_force_run.build_controlled_diagram(
+            scenario, "flexdrake", truth=truth
+        )
+        assert station.HasOutputPort("truth.plant_state_at_gauges") == (truth == "ports")
+        assert station.HasOutputPort("truth.X_WCn_at_gauges_vector") == (truth == "systems")
+        simulator = Simulator(diagram)
+        plant = station.GetSubsystemByName("plant")
+        plant.SetPositions(plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), q_rest)
+        simulator.Initialize()
+        simulator.AdvanceTo(2.3)  # the press starts at ~2 s: rest, approach, impact
+        logs[truth] = truth_from_logs(station, collect_logs(loggers, simulator.get_context()))
+    ports, systems = logs["ports"], logs["systems"]
+    assert set(ports) == set(systems)
+    for name in TRUTH_POSES:
+        np.testing.assert_array_equal(ports[name], systems[name], err_msg=name)
+    moved = np.linalg.norm(ports["X_WCn_true"][-1, :3] - ports["X_WCn_true"][0, :3])
+    assert moved > 0.01  # the tip moved: the gauge instants' truth lags a moving pose, not a resting one
+    assert not np.array_equal(ports["X_WCn_true_at_gauges"], ports["X_WCn_true"])
+    np.testing.assert_allclose(ports["contact_force_W"], systems["contact_force_W"], rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(ports["in_contact"], systems["in_contact"])
+    assert ports["in_contact"].any()
