@@ -24,14 +24,9 @@ def _arm_with_link():
     return plant, arm, model
 
 
-def test_the_compiled_truth_pose_is_drakes() -> None:
-    plant, arm, model = _arm_with_link()
-    frame = model.endpoint_frame
-    assert serial_chain_from_plant(plant, frame) is None  # the link's ball nodes: no velocity map of revolutes
-    chain = pose_chain_from_plant(plant, frame)
-    assert chain is not None and chain.pose_only  # the arm's revolute joints and the link's balls, unrolled
-    with pytest.raises(ValueError, match="pose-only chain has no velocity map"):  # no Jacobian from it
-        chain.arrays
+def _compiled_and_reference_truths(plant, frame, chain):
+    """(diagram, its context, the truth of `frame` by the compiled `chain`, the truth from Drake's body poses): one
+    diagram with `plant`."""
     builder = DiagramBuilder()
     builder.AddSystem(plant)
     compiled = builder.AddSystem(FramePoseTruth(plant, frame, chain=chain))
@@ -40,7 +35,18 @@ def test_the_compiled_truth_pose_is_drakes() -> None:
         builder.Connect(plant.get_body_poses_output_port(), truth.GetInputPort("body_poses"))
     builder.Connect(plant.get_state_output_port(), compiled.GetInputPort("plant_state"))
     diagram = builder.Build()
-    context = diagram.CreateDefaultContext()
+    return diagram, diagram.CreateDefaultContext(), compiled, reference
+
+
+def test_the_compiled_truth_pose_is_drakes() -> None:
+    plant, arm, model = _arm_with_link()
+    frame = model.endpoint_frame
+    assert serial_chain_from_plant(plant, frame) is None  # the link's ball nodes: no velocity map of revolutes
+    chain = pose_chain_from_plant(plant, frame)
+    assert chain is not None and chain.pose_only  # the arm's revolute joints and the link's balls, unrolled
+    with pytest.raises(ValueError, match="pose-only chain has no velocity map"):  # no Jacobian from it
+        chain.arrays
+    _diagram, context, compiled, reference = _compiled_and_reference_truths(plant, frame, chain)
     rng = np.random.default_rng(4)
     for _ in range(5):  # the arm anywhere, the link bent by up to 0.05 rad per coordinate in every direction
         q = rng.uniform(-0.05, 0.05, plant.num_positions())
@@ -61,15 +67,9 @@ def test_the_poses_of_logged_positions_are_the_ports() -> None:
     pose: 1e-15 on a ~1 m reach). A wrong shape is refused in one line."""
     plant, _arm, model = _arm_with_link()
     frame = model.endpoint_frame
-    builder = DiagramBuilder()
-    builder.AddSystem(plant)
-    compiled = builder.AddSystem(FramePoseTruth(plant, frame, chain=pose_chain_from_plant(plant, frame)))
-    reference = builder.AddSystem(FramePoseTruth(plant, frame))
-    for truth in (compiled, reference):
-        builder.Connect(plant.get_body_poses_output_port(), truth.GetInputPort("body_poses"))
-    builder.Connect(plant.get_state_output_port(), compiled.GetInputPort("plant_state"))
-    diagram = builder.Build()
-    context = diagram.CreateDefaultContext()
+    _diagram, context, compiled, reference = _compiled_and_reference_truths(
+        plant, frame, pose_chain_from_plant(plant, frame)
+    )
     rng = np.random.default_rng(5)
     rows = rng.uniform(-0.05, 0.05, (4, plant.num_positions()))
     rows[:, :6] += UR5E_HOME_Q + rng.uniform(-1, 1, (4, 6))  # the arm's coordinates come first
