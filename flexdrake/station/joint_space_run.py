@@ -139,7 +139,7 @@ def build_joint_space_diagram(
 ) -> JointSpaceRun:
     """Station + InverseDynamicsController tracking `trajectory` + loggers of every signal the sims plot.
 
-    Logged (names of `collect_logs`' dict): poses as [x, y, z, roll, pitch, yaw] (m, rad) — `X_WCn_true`,
+    Logged (names of `simulate_run`'s log): poses as [x, y, z, roll, pitch, yaw] (m, rad) — `X_WCn_true`,
     `X_WCn_est`, `X_WCn_baseline`, `X_WC0`, `X_C0Cn_est`; wrenches as [torque; force] (N·m, N) — `F_Cno_Cn_est`,
     `F_Cno_C0_est`, `F_Cno_W_est`, `F_Cno_W_baseline`; `strains`, `gravity_C0` (the estimator's, m/s²),
     `strains_true`, `valid`, `arm_state`,

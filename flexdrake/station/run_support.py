@@ -14,6 +14,9 @@
   with a clear error if the state stops being finite (a diverging simulation).
 - `log_vector_ports`: named vector output ports logged by one VectorLogSink, collected into one dict of arrays for
   `.npz` logs.
+- `truth_log_ports`, `truth_from_logs`: the truth a run logs as C++ ports (the plant's state, its state held at the
+  gauge instants, the link's generalized contact forces) and the true poses and contact force computed from them
+  after the run.
 - `run_record`, `write_summary`: summary.json with the scenario as run, the seed, the versions, the date, the
   cores and the wall time; results rounded to 4 significant digits.
 """
@@ -44,6 +47,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
 from pydrake.systems.primitives import LogVectorOutput, Multiplexer, VectorLogSink
 
 from flexdrake.core.atomic_output import FOLDER_NAME_RULE, atomic_folder, folder_name_problem
+from flexdrake.station.flexible_arm_station import endpoint_truth, probe_contact_truth
 from flexdrake.station.scenario import Scenario
 from flexdrake.systems import visualizer
 from flexdrake.systems.primitives import InitializedZeroOrderHold
@@ -247,9 +251,10 @@ def truth_log_ports(
     at its gauge instants, below), and with `contact` (and a probe) `contact_force_W` and `in_contact`, of them
     after the run.
 
-    From a station built with `truth="ports"` (`MakeFlexibleArmStation`) these are C++ ports: `plant.state`,
-    `truth.plant_state_at_gauges` and `plant.link_generalized_contact_forces` where the station has them, so no
-    truth is computed in Python during the run; else the station's truth systems (`truth.X_WCn_vector`, ...).
+    `X_WCn_true` always comes from the logged `plant.state` (a C++ port). From a station built with `truth="ports"`
+    (`MakeFlexibleArmStation`) the others are C++ ports too: `truth.plant_state_at_gauges` and `plant.
+    link_generalized_contact_forces` where the station has them, so no truth is computed in Python during the run;
+    else the station's truth systems (`truth.X_WCn_at_gauges_vector`, `truth.contact_force_W`, ...).
 
     Why the gauge instants: at an instant t_k Drake runs the publish events (the loggers) before the updates of t_k,
     so a logger at t_k sees the plant state of t_k while flexdrake's estimate still holds what its update at the
@@ -258,13 +263,9 @@ def truth_log_ports(
     state: the truth to score the estimate by. (A sample taken more rarely would show an older state still.)
     Estimates computed on demand, the baselines', are scored against the truth read directly. A station without the
     sampled pose or the held state (a station of another caller) gets `truth.X_WCn_vector` held at that period."""
-    ports: dict[str, OutputPort] = {}
+    ports: dict[str, OutputPort] = {_PLANT_STATE: station.GetOutputPort("plant.state")}
     held = at_gauges and station.HasOutputPort("truth.plant_state_at_gauges")
     contact = contact and scenario.link.probe_radius is not None
-    if held or (contact and not station.HasOutputPort("truth.contact_force_W")):
-        ports[_PLANT_STATE] = station.GetOutputPort("plant.state")
-    else:
-        ports["X_WCn_true"] = station.GetOutputPort("truth.X_WCn_vector")
     if held:
         ports[_HELD_STATE] = station.GetOutputPort("truth.plant_state_at_gauges")
     elif at_gauges and station.HasOutputPort("truth.X_WCn_at_gauges_vector"):
@@ -284,16 +285,20 @@ def truth_log_ports(
 
 
 def truth_from_logs(station: Diagram, log: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """`log` (of `truth_log_ports`) with its truth computed from the logged C++ ports, which it drops: the same
-    numbers as the station's truth systems at the same instants (`X_WCn_true`, `X_WCn_true_at_gauges` as [p; R]
-    rows by the truth's own pose pass, `sim.truth.FramePoseTruth.pose_vectors`; `contact_force_W`, `in_contact` by
-    `probe_contact_truth`). The held state's rows logged before its first update (the initial instant, `log["t"]
-    [0]`: the hold's zeros, see `MakeFlexibleArmStation`) are that instant's state, which the sampled truth reads.
-    A log without those ports is returned as it is."""
+    """`log` (of `truth_log_ports`) with its truth computed from the logged C++ ports, which it drops: the numbers of
+    the station's truth systems at the same instants (`X_WCn_true`, `X_WCn_true_at_gauges` as [p; R] rows by the
+    truth's own pose pass, `sim.truth.FramePoseTruth.pose_vectors`: bit for bit where the station has a compiled
+    pose chain, else Drake's kinematics to round-off; `contact_force_W`, `in_contact` by `probe_contact_truth`, to
+    the round-off of its least squares).
+
+    The held state's rows logged before its first update hold the hold's zeros (`MakeFlexibleArmStation`, note 1):
+    in a run from the sample grid, the row of the initial instant; from another start, every row up to the first
+    sample instant. They are the leading rows that are exactly zero, and become the state of the first row: the
+    state at initialisation, which the sampled truth holds until its first sample, where the log's first row comes
+    before the plant's first step (a log from the initial instant, as the runs'; zero state included). A log
+    without the plant's state is returned as it is."""
     if _PLANT_STATE not in log:
         return log
-    from flexdrake.station.flexible_arm_station import endpoint_truth, probe_contact_truth
-
     log = dict(log)
     nq = station.GetSubsystemByName("plant").num_positions()
     state = log.pop(_PLANT_STATE)
@@ -301,8 +306,9 @@ def truth_from_logs(station: Diagram, log: dict[str, np.ndarray]) -> dict[str, n
     log["X_WCn_true"] = pose_truth.pose_vectors(state[:, :nq])
     if _HELD_STATE in log:
         held = log.pop(_HELD_STATE)
-        initial = log["t"] <= log["t"][0]
-        held[initial] = state[initial]
+        sampled = np.flatnonzero(np.any(held != 0.0, axis=1))
+        before = held.shape[0] if sampled.size == 0 else sampled[0]  # the leading rows of the hold's zeros
+        held[:before] = state[:1]
         log["X_WCn_true_at_gauges"] = pose_truth.pose_vectors(held[:, :nq])
     if _LINK_CONTACT in log:
         log["contact_force_W"], log["in_contact"] = probe_contact_truth(station).forces(

@@ -6,11 +6,12 @@ import re
 import matplotlib.image
 import numpy as np
 import pytest
+from pydrake.systems.framework import DiagramBuilder
 
 import flexdrake.station.hybrid_force_run as sim_common
 from flexdrake.station import hybrid_force_run
 from flexdrake.station.flexible_arm_station import probe_contact_truth
-from flexdrake.station.run_support import SimulationDiverged
+from flexdrake.station.run_support import SimulationDiverged, truth_log_ports
 from flexdrake.station.scenario import load_scenario
 from tests.station.meshcat_recording import (
     animation_tracks,
@@ -331,12 +332,23 @@ def test_the_truth_from_logged_ports_is_the_truth_systems():
         )
         assert station.HasOutputPort("truth.plant_state_at_gauges") == (truth == "ports")
         assert station.HasOutputPort("truth.X_WCn_at_gauges_vector") == (truth == "systems")
+        logged = set(loggers.layout)  # what each run logs: C++ ports only with "ports"
+        assert {"plant_state", "plant_state_at_gauges"} <= logged if truth == "ports" else "plant_state" in logged
+        assert ("X_WCn_true_at_gauges" in logged) == (truth == "systems") and "X_WCn_true" not in logged
+        assert ("contact_force_W" in logged) == (truth == "systems")
         simulator = Simulator(diagram)
         plant = station.GetSubsystemByName("plant")
         plant.SetPositions(plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), q_rest)
         simulator.Initialize()
         simulator.AdvanceTo(2.3)  # the press starts at ~2 s: rest, approach, impact
+        diagram.ForcedPublish(simulator.get_context())  # one row more, of the context as it stands now
         logs[truth] = truth_from_logs(station, collect_logs(loggers, simulator.get_context()))
+        # That last row's pose, from the logged state, is the station's own truth port in the same context.
+        context = station.GetMyContextFromRoot(simulator.get_context())
+        assert logs[truth]["t"][-1] == 2.3
+        np.testing.assert_array_equal(
+            logs[truth]["X_WCn_true"][-1], station.GetOutputPort("truth.X_WCn_vector").Eval(context)
+        )
     ports, systems = logs["ports"], logs["systems"]
     assert set(ports) == set(systems)
     for name in TRUTH_POSES:
@@ -347,3 +359,24 @@ def test_the_truth_from_logged_ports_is_the_truth_systems():
     np.testing.assert_allclose(ports["contact_force_W"], systems["contact_force_W"], rtol=0, atol=1e-9)
     np.testing.assert_array_equal(ports["in_contact"], systems["in_contact"])
     assert ports["in_contact"].any()
+
+
+def test_a_baseline_run_logs_no_truth_of_gauge_instants():
+    """The baseline's estimates are computed on demand: scored against the truth read at the log instants, its run
+    logs no truth of flexdrake's gauge instants, with or without flexdrake's sensing built beside it (a recorded
+    baseline run builds both); a station without flexdrake's sensing has no held state at all."""
+    from flexdrake.station.flexible_arm_station import MakeFlexibleArmStation
+
+    scenario = hybrid_force_run.with_contact_schedule(load_scenario(data=hybrid_force_run.DEFAULT_SCENARIO))
+    _, loggers, _control_plant, station = hybrid_force_run.build_controlled_diagram(scenario, "baseline")
+    assert not station.HasOutputPort("truth.plant_state_at_gauges")
+    assert not {"plant_state_at_gauges", "X_WCn_true_at_gauges"} & set(loggers.layout)
+    assert "plant_state" in loggers.layout  # X_WCn_true from it after the run
+    both = MakeFlexibleArmStation(scenario, estimates="both", truth="ports")
+    assert both.HasOutputPort("truth.plant_state_at_gauges")  # built, and a baseline run does not log it:
+    builder = DiagramBuilder()
+    station = builder.AddSystem(both)
+    ports = truth_log_ports(builder, station, scenario, at_gauges=False, contact=True)
+    assert set(ports) == {"plant_state", "link_generalized_contact_forces"}
+    with pytest.raises(ValueError, match=r"truth='sensor'; expected one of \('systems', 'ports'\)"):
+        MakeFlexibleArmStation(scenario, truth="sensor")

@@ -203,6 +203,41 @@ def test_the_truth_at_the_gauge_instants_comes_with_flexdrakes_sensing(scenario)
     )
 
 
+@pytest.mark.parametrize("start", [0.0, 0.0013])  # on the gauges' 2 ms grid, and between two of its instants
+def test_the_held_state_gives_the_sampled_truth_from_any_start(scenario, start):
+    """A station built with `truth="ports"` holds the plant's state at the gauge instants (a C++ ZeroOrderHold)
+    instead of sampling the truth pose in Python; `run_support.truth_from_logs` turns the logged hold into the
+    sampled truth's rows, bit for bit, including the rows logged before the hold's first update (its zeros: at the
+    initial instant only, from a start on the sample grid; up to the first sample instant from another), which
+    hold the initial state's pose. The arm falls under gravity without torque, so every row differs."""
+    from flexdrake.station.run_support import collect_logs, log_vector_ports, truth_from_logs, truth_log_ports
+
+    logs = {}
+    for truth in ("ports", "systems"):
+        builder = DiagramBuilder()
+        station = builder.AddSystem(MakeFlexibleArmStation(scenario, estimates="flexdrake", truth=truth))
+        ports = truth_log_ports(builder, station, scenario, at_gauges=True, contact=False)
+        loggers = log_vector_ports(builder, ports, 1e-3)
+        diagram = builder.Build()
+        simulator = Simulator(diagram)
+        context = simulator.get_mutable_context()
+        context.SetTime(start)
+        station.GetInputPort("ur5e.actuation").FixValue(station.GetMyMutableContextFromRoot(context), np.zeros(6))
+        simulator.Initialize()
+        simulator.AdvanceTo(start + 0.012)
+        logs[truth] = truth_from_logs(station, collect_logs(loggers, simulator.get_context()))
+    held, sampled = logs["ports"]["X_WCn_true_at_gauges"], logs["systems"]["X_WCn_true_at_gauges"]
+    np.testing.assert_array_equal(held, sampled)
+    np.testing.assert_array_equal(logs["ports"]["X_WCn_true"], logs["systems"]["X_WCn_true"])
+    t = logs["ports"]["t"]
+    # Logged before the hold's first update: the initial instant's row (start 0); from 1.3 ms the logger's first
+    # row, 2 ms, which precedes that instant's updates (the first sample and the plant's first step).
+    before = t <= (0.0 if start == 0.0 else 0.002) + 1e-9
+    assert before.sum() == 1 and t[0] == (0.0 if start == 0.0 else pytest.approx(0.002, abs=1e-12))
+    np.testing.assert_array_equal(held[before], np.repeat(logs["ports"]["X_WCn_true"][:1], before.sum(), axis=0))
+    assert np.all(np.abs(np.diff(logs["ports"]["X_WCn_true"][:, 2])) > 0)  # moving: the rows tell instants apart
+
+
 def test_the_node_joint_is_a_scenario_key_with_the_same_rest(scenario):
     """`link.node_joint` reaches the station's link; ball and revolute nodes give the same sag of the link at rest
     under its own weight (the same statics: the equilibrium's tolerance, 1e-13 rad per node, ~1e-12 m at the tip;
