@@ -18,7 +18,7 @@ controller, named `{instance}.{port}`:
 | `baseline.X_WCn`, `.F_Cno_W`, `.J_WCn`, `.valid` | out | rigid-link kinematics + wrist force/torque sensor |
 | `gauges.strains`, `gauges.strains_true` | out | gauge readings, with and without non-idealities |
 | `truth.X_WCn`, `truth.contact_force_W`, `truth.in_contact` | out | simulation truth, for evaluation only (note 1) |
-| `truth.X_WCn_vector` | out | the true X_WCn as [p; R row-major] (what the runs log: no RigidTransform made) |
+| `truth.X_WCn_vector` | out | the true X_WCn as [p; R row-major] (no RigidTransform made; note 1) |
 | `truth.X_WCn_at_gauges_vector` | out | the same sampled at flexdrake's gauge instants (its sensing; note 1) |
 | `truth.plant_state_at_gauges` | out | `truth="ports"`, flexdrake's sensing: the plant's [q; v] held there (note 1) |
 | `plant.state`, `plant.contact_results`, `plant.body_poses`, `plant.reaction_forces` | out | the plant's own |
@@ -30,9 +30,10 @@ poses as [p (3, m); R row-major (9)], wrenches as [torque; force], J_WCn as the 
 `truth.contact_force_W` is the force the table applies on the probe (world, N). (1) A station built with
 `truth="ports"` (the runs') leaves out the truth systems whose values a caller recovers after a run from logged C++
 ports: `truth.contact_force_W` and `truth.in_contact` where `probe_contact_truth` can recover them (from `plant.state`
-and `plant.link_generalized_contact_forces`), and `truth.X_WCn_at_gauges_vector`, replaced by
-`truth.plant_state_at_gauges` (a C++ `ZeroOrderHold` of `plant.state` at the gauge instants; its pose by
-`endpoint_truth(station).pose_vectors`). That hold is zero until its first update, which runs at the initial
+and `plant.link_generalized_contact_forces`); `truth.X_WCn` and `truth.X_WCn_vector` (the pose of a logged
+`plant.state` by `endpoint_truth(station).pose_vectors`), unless a recording draws hanging weights at that pose; and
+`truth.X_WCn_at_gauges_vector`, replaced by `truth.plant_state_at_gauges` (a C++ `ZeroOrderHold` of `plant.state` at
+the gauge instants, its pose likewise). That hold is zero until its first update, which runs at the initial
 instant after the loggers' publish of initialisation: a log's row of the initial instant holds zeros there, where the
 sampled pose is that of the initial state (the logged `plant.state` of that row). `baseline.valid` is constant 1.
 `estimates` ("both", the default; "flexdrake"; "baseline") chooses which sensing is built: a run that reads one
@@ -96,6 +97,7 @@ __all__ = [
 
 _TABLE_HALF_THICKNESS = 0.025  # m, table.sdf: the surface frame is this far above the table body
 _LINK_INSTANCE = "flexible_link"  # the link's model instance (`AddFlexibleLink`'s name)
+_ENDPOINT_FRAME = "Cn"  # the link's endpoint frame in that instance (`FlexibleLinkModel.endpoint_frame`)
 _TRUTHS = ("systems", "ports")
 
 
@@ -302,14 +304,18 @@ def BuildFlexibleArmStation(
     # With flexdrake's sensing, the truth at its gauge instants too (what its estimate is scored against): the
     # pose sampled by the truth's own update, or for a caller that computes it after the run, the plant's state
     # held there by C++ (a Python update per sample costs the simulator work even when nothing reads it).
+    # With "ports" no pose truth is built as a system unless the recording draws at it (the hanging weights): a
+    # leaf fed by the plant costs the simulator work at every step (2.7 µs measured in the main job) unread.
     gauges = estimates != "baseline"
     sampled = scenario.estimator.sample_period if chain is not None and gauges and truth == "systems" else None
-    pose_truth = builder.AddNamedSystem(
-        "truth_endpoint", FramePoseTruth(plant, link_model.endpoint_frame, chain=chain, sample_period=sampled)
-    )
-    builder.Connect(plant.get_body_poses_output_port(), pose_truth.GetInputPort("body_poses"))
-    if chain is not None:
-        builder.Connect(plant.get_state_output_port(), pose_truth.GetInputPort("plant_state"))
+    pose_truth = None
+    if truth == "systems" or (meshcat is not None and scenario.loads):
+        pose_truth = builder.AddNamedSystem(
+            "truth_endpoint", FramePoseTruth(plant, link_model.endpoint_frame, chain=chain, sample_period=sampled)
+        )
+        builder.Connect(plant.get_body_poses_output_port(), pose_truth.GetInputPort("body_poses"))
+        if chain is not None:
+            builder.Connect(plant.get_state_output_port(), pose_truth.GetInputPort("plant_state"))
     if gauges and truth == "ports":
         held = builder.AddNamedSystem(
             "truth_state_at_gauges",
@@ -414,8 +420,14 @@ def BuildFlexibleArmStation(
 
 def endpoint_truth(station: Diagram) -> FramePoseTruth:
     """The station's truth of X_WCn (`sim.truth.FramePoseTruth`): its `pose_vectors` turns logged plant positions
-    (`plant.state`, `truth.plant_state_at_gauges`) into the poses of `truth.X_WCn_vector` after a run."""
-    return station.GetSubsystemByName("truth_endpoint")
+    (`plant.state`, `truth.plant_state_at_gauges`) into the poses of `truth.X_WCn_vector` after a run. A station
+    built with `truth="ports"` has none as a system: one is made for it, on its plant's link endpoint frame Cn
+    (the same pose pass, not part of the diagram)."""
+    if station.HasSubsystemNamed("truth_endpoint"):
+        return station.GetSubsystemByName("truth_endpoint")
+    plant = station.GetSubsystemByName("plant")
+    frame = plant.GetFrameByName(_ENDPOINT_FRAME, plant.GetModelInstanceByName(_LINK_INSTANCE))
+    return FramePoseTruth(plant, frame, chain=pose_chain_from_plant(plant, frame))
 
 
 def probe_contact_truth(station: Diagram) -> ProbeContactTruth | None:
@@ -459,11 +471,12 @@ def MakeFlexibleArmStation(
         builder.ExportOutput(sensing.wrist_baseline.GetOutputPort("F_Cno_W"), "baseline.F_Cno_W")
         always_valid = builder.AddNamedSystem("baseline_valid", ConstantVectorSource([1.0]))
         builder.ExportOutput(always_valid.get_output_port(), "baseline.valid")
-    pose_truth = builder.GetSubsystemByName("truth_endpoint")
-    builder.ExportOutput(pose_truth.GetOutputPort("X_WF"), "truth.X_WCn")
-    builder.ExportOutput(pose_truth.GetOutputPort("X_WF_vector"), "truth.X_WCn_vector")
-    if pose_truth.HasOutputPort("X_WF_sampled_vector"):
-        builder.ExportOutput(pose_truth.GetOutputPort("X_WF_sampled_vector"), "truth.X_WCn_at_gauges_vector")
+    if builder.HasSubsystemNamed("truth_endpoint"):
+        pose_truth = builder.GetSubsystemByName("truth_endpoint")
+        builder.ExportOutput(pose_truth.GetOutputPort("X_WF"), "truth.X_WCn")
+        builder.ExportOutput(pose_truth.GetOutputPort("X_WF_vector"), "truth.X_WCn_vector")
+        if pose_truth.HasOutputPort("X_WF_sampled_vector"):
+            builder.ExportOutput(pose_truth.GetOutputPort("X_WF_sampled_vector"), "truth.X_WCn_at_gauges_vector")
     if builder.HasSubsystemNamed("truth_state_at_gauges"):
         held = builder.GetSubsystemByName("truth_state_at_gauges")
         builder.ExportOutput(held.get_output_port(), "truth.plant_state_at_gauges")

@@ -271,6 +271,10 @@ def truth_log_ports(
     elif at_gauges and station.HasOutputPort("truth.X_WCn_at_gauges_vector"):
         ports["X_WCn_true_at_gauges"] = station.GetOutputPort("truth.X_WCn_at_gauges_vector")
     elif at_gauges:  # a station without its own sample of the truth
+        if not station.HasOutputPort("truth.X_WCn_vector"):
+            raise ValueError(
+                "truth_log_ports: at_gauges=True for a station without flexdrake's sensing (no gauge instants)"
+            )
         port = station.GetOutputPort("truth.X_WCn_vector")
         hold = builder.AddSystem(InitializedZeroOrderHold(scenario.estimator.sample_period, port.size()))
         builder.Connect(port, hold.get_input_port())

@@ -343,12 +343,15 @@ def test_the_truth_from_logged_ports_is_the_truth_systems():
         simulator.AdvanceTo(2.3)  # the press starts at ~2 s: rest, approach, impact
         diagram.ForcedPublish(simulator.get_context())  # one row more, of the context as it stands now
         logs[truth] = truth_from_logs(station, collect_logs(loggers, simulator.get_context()))
-        # That last row's pose, from the logged state, is the station's own truth port in the same context.
-        context = station.GetMyContextFromRoot(simulator.get_context())
         assert logs[truth]["t"][-1] == 2.3
-        np.testing.assert_array_equal(
-            logs[truth]["X_WCn_true"][-1], station.GetOutputPort("truth.X_WCn_vector").Eval(context)
-        )
+        # No pose truth as a system with "ports" (nothing reads it during the run); with "systems", the last
+        # row's pose, from the logged state, is the station's own truth port in the same context.
+        assert station.HasSubsystemNamed("truth_endpoint") == (truth == "systems")
+        if truth == "systems":
+            context = station.GetMyContextFromRoot(simulator.get_context())
+            np.testing.assert_array_equal(
+                logs[truth]["X_WCn_true"][-1], station.GetOutputPort("truth.X_WCn_vector").Eval(context)
+            )
     ports, systems = logs["ports"], logs["systems"]
     assert set(ports) == set(systems)
     for name in TRUTH_POSES:
