@@ -301,11 +301,11 @@ def BuildFlexibleArmStation(
     )
 
     chain = pose_chain_from_plant(plant, link_model.endpoint_frame)  # the compiled truth pose for the logs
-    # With flexdrake's sensing, the truth at its gauge instants too (what its estimate is scored against): the
-    # pose sampled by the truth's own update, or for a caller that computes it after the run, the plant's state
-    # held there by C++ (a Python update per sample costs the simulator work even when nothing reads it).
-    # With "ports" no pose truth is built as a system unless the recording draws at it (the hanging weights): a
-    # leaf fed by the plant costs the simulator work at every step (2.7 µs measured in the main job) unread.
+    # The pose truth as a system ("systems"), with flexdrake's sensing also sampled at its gauge instants (what its
+    # estimate is scored against) by the truth's own update. With "ports" none unless the recording draws at it
+    # (the hanging weights): a leaf fed by the plant costs the simulator work at every step even unread (2.7 µs
+    # measured in the main job); the plant's state is held at the gauge instants by C++ instead, for the caller
+    # to compute the pose after the run.
     gauges = estimates != "baseline"
     sampled = scenario.estimator.sample_period if chain is not None and gauges and truth == "systems" else None
     pose_truth = None
@@ -448,7 +448,9 @@ def MakeFlexibleArmStation(
     ContactForceSensor`, evaluated in Python when read; `truth.X_WCn_at_gauges_vector`: the pose sampled by a
     Python update at every gauge instant); "ports" leaves out those that a caller recovers after the run from logged
     C++ ports (note 1 of the module docstring; what the runs do): the contact force where `probe_contact_truth` can
-    recover it (else it builds the sensor), and the sampled pose, for `truth.plant_state_at_gauges`."""
+    recover it (else it builds the sensor), the pose (`truth.X_WCn`, `truth.X_WCn_vector`: `endpoint_truth`'s
+    `pose_vectors` of the logged `plant.state`) unless a recording draws the hanging weights at it, and the sampled
+    pose, for `truth.plant_state_at_gauges`."""
     builder = DiagramBuilder()
     parts = BuildFlexibleArmStation(builder, scenario, meshcat, estimates=estimates, truth=truth)
     plant, arm, sensing = parts.plant, parts.arm, parts.sensing
