@@ -160,20 +160,19 @@ class TaskSchedule:
 # Rows of the schedule's trajectory: [ω_WT (3), v_WT (3), F_desired_T (6), force_selection (6), phase (1), p_WT (3),
 # R_k (9, row-major: the phase's start orientation, constant in the phase), ϑ (1): the angle turned so far in the
 # phase about its fixed axis]. Without a turn (ϑ ≡ 0) rows 19..30 are [p_WT; R_WT] exactly.
-_ROWS = 32
-_THETA = 31
-_SPLIT = [6, 6, 6, 1, 12, 1]  # V_WT_desired, F_desired_T, force_selection, phase, [p_WT; R_k], ϑ
+# The schedule trajectory's rows, in order: the outputs' vectors ([p_WT; R_k] is `X_WT_desired_vector` without a
+# turn), then ϑ, the angle turned.
+_ROW_GROUPS = (("V_WT_desired", 6), ("F_desired_T", 6), ("force_selection", 6), ("phase", 1),
+               ("X_WT_desired_vector", 12), ("theta", 1))  # fmt: skip
+_SPLIT = [size for _, size in _ROW_GROUPS]  # the `outputs` Demultiplexer's
+_ROWS = sum(_SPLIT)
+_STARTS = dict(zip((name for name, _ in _ROW_GROUPS), np.cumsum([0, *_SPLIT[:-1]]).tolist(), strict=True))
+_THETA = _STARTS["theta"]
 TASK_VECTOR_SIZE = _ROWS
-TASK_VECTOR_LAYOUT = {
-    "V_WT_desired": slice(0, 6),
-    "F_desired_T": slice(6, 12),
-    "force_selection": slice(12, 18),
-    "phase": slice(18, 19),
-    "X_WT_desired_vector": slice(19, 31),
-}
+TASK_VECTOR_LAYOUT = {name: slice(_STARTS[name], _STARTS[name] + size) for name, size in _ROW_GROUPS if name != "theta"}
 """The rows of `TaskScheduleSource`'s `task_vector` (offered by a schedule that never turns T): the four vector
 ports and `phase` in one vector, for a reader that reads them all at each update (one port read instead of five);
-row 31 is the turned angle, 0."""
+the last row is the turned angle, 0."""
 _HOLD = 1.0  # s: the constant segment after the schedule's end (a PiecewisePolynomial holds its end value beyond)
 
 

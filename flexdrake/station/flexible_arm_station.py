@@ -300,16 +300,16 @@ def BuildFlexibleArmStation(
         imu=dc.replace(scenario.imu, seed=scenario.random_seed),
     )
 
-    chain = pose_chain_from_plant(plant, link_model.endpoint_frame)  # the compiled truth pose for the logs
     # The pose truth as a system ("systems"), with flexdrake's sensing also sampled at its gauge instants (what its
     # estimate is scored against) by the truth's own update. With "ports" none unless the recording draws at it
     # (the hanging weights): a leaf fed by the plant costs the simulator work at every step even unread (2.7 µs
     # measured in the main job); the plant's state is held at the gauge instants by C++ instead, for the caller
     # to compute the pose after the run.
     gauges = estimates != "baseline"
-    sampled = scenario.estimator.sample_period if chain is not None and gauges and truth == "systems" else None
     pose_truth = None
     if truth == "systems" or (meshcat is not None and scenario.loads):
+        chain = pose_chain_from_plant(plant, link_model.endpoint_frame)  # the compiled pose pass, where it exists
+        sampled = scenario.estimator.sample_period if chain is not None and gauges and truth == "systems" else None
         pose_truth = builder.AddNamedSystem(
             "truth_endpoint", FramePoseTruth(plant, link_model.endpoint_frame, chain=chain, sample_period=sampled)
         )
