@@ -9,18 +9,23 @@ IMU of `ImuNoiseConfig.mems()`) with the estimator configurations of `CONFIGS`; 
 
 - `after_contact_skip20_rms_N`: estimated − true normal force from 20 ms to 0.5 s after first contact (what is left
   once the impact itself, which no estimator sampled at 500 Hz can follow, is over);
-- `latency_floor_2ms_N`, `latency_floor_4ms_N`: the after-contact RMS of an ideal estimator that is exact but one
-  (two) gauge samples late, est(t) = f(t − 2 ms) (f(t − 4 ms)), on the same run's true force (logged at 1 ms):
-  the floor of the issue's metric for any causal estimator with that latency.
+- `latency_floor_1ms_N`, `latency_floor_2ms_N`, `latency_floor_4ms_N`: the after-contact RMS of an ideal estimator
+  that is exact but 1, 2 or 4 ms late, est(t) = f(t − d), on the same run's true force (logged at 1 ms): the floor
+  of the issue's metric for any causal estimator with that latency (one gauge sample is 2 ms at the station's
+  500 Hz, 1 ms with `--sample-period 0.001`).
+
+`--sample-period` sets the gauges' and the estimator's period (the station's 0.002 s by default): what faster gauges
+buy at the impact. A run at another period writes its JSON under its own name (`contact_estimate_T<ms>ms.json`), so
+that the default's results are not replaced.
 
 Targets (issue 12's closing note, contact after a 0.1 s force ramp, c_ramp_step): `after_contact_estimate_rms_N`
 ≤ 0.3 N, `precontact_phantom_max_N` ≤ 0.5 N; and (the task's brief) the slide's accuracy kept, a_slide
 `estimate_vs_true_rms_N` ≤ 0.1 N. Pass/fail is reported for each (and the same two contact targets on a and b).
 
     ./run python -m benchmarks.bench_contact_estimate [--scenes a_slide,b_touchdown,c_ramp_step]
-        [--configs static_none,...] [--seeds 7,8,9]
+        [--configs static_none,...] [--seeds 7,8,9] [--sample-period 0.002]
 
-Writes benchmarks/results/contact_estimate.json.
+Writes benchmarks/results/contact_estimate.json (`contact_estimate_T1ms.json` at 0.001 s).
 """
 
 from __future__ import annotations
@@ -57,7 +62,9 @@ LOG_PERIOD = 1e-3
 """The logs at 1 ms (the bench's 4 ms metrics are computed on every 4th sample: the same instants)."""
 
 
-def _suite_folder(folder: Path, scenes: list[str], configs: list[str], seeds: list[int]) -> list[str]:
+def _suite_folder(
+    folder: Path, scenes: list[str], configs: list[str], seeds: list[int], sample_period: float
+) -> list[str]:
     from flexdrake.station.suite import SUITE_DIR
 
     names = []
@@ -69,7 +76,7 @@ def _suite_folder(folder: Path, scenes: list[str], configs: list[str], seeds: li
                 scenario = dict(entry["scenario"])
                 scenario["name"] = f"{scene}__{config}__{seed}"
                 scenario["random_seed"] = seed
-                scenario["estimator"] = {**BASE, **CONFIGS[config]}
+                scenario["estimator"] = {**BASE, **CONFIGS[config], "sample_period": sample_period}
                 entry["scenario"] = scenario
                 (folder / f"{scenario['name']}.yaml").write_text(yaml.safe_dump(entry, sort_keys=False))
                 names.append(scenario["name"])
@@ -88,13 +95,13 @@ def _extra_metrics(log: dict) -> dict:
     window = (ts >= first) & (ts < first + 0.5)
     late = window & (ts >= first + 0.02)
     out = {"after_contact_skip20_rms_N": float(np.sqrt(np.mean((est - fs)[late] ** 2)))}
-    for ms in (2, 4):
+    for ms in (1, 2, 4):
         delayed = np.interp(ts - 1e-3 * ms, t, f)
         out[f"latency_floor_{ms}ms_N"] = float(np.sqrt(np.mean((delayed - fs)[window] ** 2)))
     return out
 
 
-def run(scenes: list[str], configs: list[str], seeds: list[int]) -> list[dict]:
+def run(scenes: list[str], configs: list[str], seeds: list[int], sample_period: float) -> list[dict]:
     """Each scene × config × seed in this process (`flexdrake.station.suite.run_entry`, the suite's own runner, with
     the logs at 1 ms), one after the other."""
     import flexdrake.station.hybrid_force_run as hybrid_force_run
@@ -104,7 +111,7 @@ def run(scenes: list[str], configs: list[str], seeds: list[int]) -> list[dict]:
     rows = []
     with tempfile.TemporaryDirectory(prefix="bench-contact-") as tmp:
         folder = Path(tmp)
-        for name in _suite_folder(folder, scenes, configs, seeds):
+        for name in _suite_folder(folder, scenes, configs, seeds, sample_period):
             scene, config, seed = name.split("__")
             entry = SuiteEntry.load(folder / f"{name}.yaml")
             result = run_entry(entry.name, entry.scenario_yaml, "flexdrake", None, False, [])
@@ -149,30 +156,39 @@ def main() -> None:
     parser.add_argument("--scenes", default=",".join(SCENES))
     parser.add_argument("--configs", default=",".join(CONFIGS))
     parser.add_argument("--seeds", default="7", help="random seeds (gauges, IMU), comma-separated")
+    parser.add_argument(
+        "--sample-period", type=float, default=BASE["sample_period"], help="the gauges' and estimator's period (s)"
+    )
     args = parser.parse_args()
+    period = args.sample_period
+    if not (period > 0 and abs(period / LOG_PERIOD - round(period / LOG_PERIOD)) < 1e-9):
+        parser.error(f"--sample-period={period!r}; expected a positive multiple of the plant's 0.001 s step")
     scenes, configs = args.scenes.split(","), args.configs.split(",")
     seeds = [int(s) for s in args.seeds.split(",")]
     started = time.perf_counter()
-    rows = run(scenes, configs, seeds)
+    rows = run(scenes, configs, seeds, period)
     keys = ["after_contact_estimate_rms_N", "after_contact_estimate_max_N", "after_contact_skip20_rms_N",
-            "precontact_phantom_max_N", "estimate_vs_true_rms_N", "force_rms_error_N", "latency_floor_2ms_N",
-            "latency_floor_4ms_N"]  # fmt: skip
-    short = ["after RMS", "after max", "after 20ms+", "phantom max", "steady est", "force err", "floor 2ms",
-             "floor 4ms"]  # fmt: skip
+            "precontact_phantom_max_N", "estimate_vs_true_rms_N", "force_rms_error_N", "latency_floor_1ms_N",
+            "latency_floor_2ms_N", "latency_floor_4ms_N"]  # fmt: skip
+    short = ["after RMS", "after max", "after 20ms+", "phantom max", "steady est", "force err", "floor 1ms",
+             "floor 2ms", "floor 4ms"]  # fmt: skip
     checks = verdicts(rows)
     table = []
     for r, v in zip(rows, checks, strict=True):
         mark = " ".join(("pass" if ok else "FAIL") for ok in v["pass"].values())
         table.append([r["scene"], r["config"], r["seed"], *[r.get(k, float("nan")) for k in keys], mark])
     print_table(
-        "Contact estimate, closed loop (N; targets: after RMS <= 0.3, phantom <= 0.5, a_slide steady <= 0.1)",
+        f"Contact estimate, closed loop, gauges at {1e3 * period:g} ms "
+        "(N; targets: after RMS <= 0.3, phantom <= 0.5, a_slide steady <= 0.1)",
         ["scene", "config", "seed", *short, "targets"],
         table,
     )
+    default = abs(period - BASE["sample_period"]) < 1e-12
     write_json(
-        "contact_estimate",
+        "contact_estimate" if default else f"contact_estimate_T{1e3 * period:g}ms",
         {
-            "configs": {k: {**BASE, **CONFIGS[k]} for k in configs},
+            "sample_period": period,
+            "configs": {k: {**BASE, **CONFIGS[k], "sample_period": period} for k in configs},
             "targets": {**TARGETS, "a_slide " + SLIDE_TARGET[0]: SLIDE_TARGET[1]},
             "rows": rows,
             "verdicts": checks,

@@ -17,7 +17,8 @@ limits:
     responds (their first response is reversed), so no causal estimator can follow the window's first samples: an
     exact estimate two gauge samples (4 ms) late scores 0.9 N RMS over the 0.5 s on the suite's 4 ms log samples
     (0.54 N on 1 ms samples, docs/math.md section 3.9); the modal observer is at that floor. Scored instead from 20 ms after contact on
-    (after_impact_estimate_rms_N); a slower approach or faster gauges would lower it
+    (after_impact_estimate_rms_N); a slower approach would lower it, 1 kHz gauges do not (0.64-0.87 N RMS: the
+    link's reversed response lasts ~8 ms, docs/math.md section 3.9)
 scenario:
   name: c_ramp_step
   estimator: {order: second, selfweight: model, sample_period: 0.002, axial_force_prior: 5.0, strain_noise: 1.0e-6,
