@@ -157,17 +157,19 @@ class TaskSchedule:
         return R, np.zeros(3)
 
 
-# Rows of the schedule's trajectory: [ω_WT (3), v_WT (3), F_desired_T (6), force_selection (6), phase (1), p_WT (3),
-# R_k (9, row-major: the phase's start orientation, constant in the phase), ϑ (1): the angle turned so far in the
-# phase about its fixed axis]. Without a turn (ϑ ≡ 0) rows 19..30 are [p_WT; R_WT] exactly.
-# The schedule trajectory's rows, in order: the outputs' vectors ([p_WT; R_k] is `X_WT_desired_vector` without a
-# turn), then ϑ, the angle turned.
+# Rows of the schedule's trajectory, in order: V_WT_desired [ω_WT (3), v_WT (3)], F_desired_T (6), force_selection
+# (6), phase (1), [p_WT (3), R_k (9, row-major: the phase's start orientation, constant in the phase)], ϑ (1): the
+# angle turned so far in the phase about its fixed axis. Without a turn (ϑ ≡ 0) [p_WT; R_k] is
+# `X_WT_desired_vector` exactly.
 _ROW_GROUPS = (("V_WT_desired", 6), ("F_desired_T", 6), ("force_selection", 6), ("phase", 1),
                ("X_WT_desired_vector", 12), ("theta", 1))  # fmt: skip
 _SPLIT = [size for _, size in _ROW_GROUPS]  # the `outputs` Demultiplexer's
 _ROWS = sum(_SPLIT)
 _STARTS = dict(zip((name for name, _ in _ROW_GROUPS), np.cumsum([0, *_SPLIT[:-1]]).tolist(), strict=True))
 _THETA = _STARTS["theta"]
+_W, _V = _STARTS["V_WT_desired"], _STARTS["V_WT_desired"] + 3  # ω_WT's first row, v_WT's
+_F, _SELECTION, _PHASE = _STARTS["F_desired_T"], _STARTS["force_selection"], _STARTS["phase"]
+_P, _R = _STARTS["X_WT_desired_vector"], _STARTS["X_WT_desired_vector"] + 3  # p_WT's first row, R_k's
 TASK_VECTOR_SIZE = _ROWS
 TASK_VECTOR_LAYOUT = {name: slice(_STARTS[name], _STARTS[name] + size) for name, size in _ROW_GROUPS if name != "theta"}
 """The rows of `TaskScheduleSource`'s `task_vector` (offered by a schedule that never turns T): the four vector
@@ -231,28 +233,33 @@ def schedule_trajectory(schedule: TaskSchedule) -> tuple[PiecewisePolynomial, li
             rows = [np.zeros(1)] * _ROWS
             s_k, ds_k = _shifted(s, delta), _shifted(ds, delta)
             for i in range(3):
-                rows[i] = ds_k * turn.angle * turn.axis_W[i]
-                rows[3 + i] = ds_k * (target[i] - p[i])
-                rows[19 + i] = np.concatenate([[p[i]], np.zeros(len(s_k) - 1)]) + s_k * (target[i] - p[i])
+                rows[_W + i] = ds_k * turn.angle * turn.axis_W[i]
+                rows[_V + i] = ds_k * (target[i] - p[i])
+                rows[_P + i] = np.concatenate([[p[i]], np.zeros(len(s_k) - 1)]) + s_k * (target[i] - p[i])
             for i, r in enumerate(turn.R.matrix().ravel()):
-                rows[22 + i] = np.array([r])
+                rows[_R + i] = np.array([r])
             for i in range(6):
                 if ramp > 0.0 and delta == 0.0:  # the ramp, linear from the previous phase's wrench
-                    rows[6 + i] = np.array([wrench[i], (w_target[i] - wrench[i]) / ramp])
+                    rows[_F + i] = np.array([wrench[i], (w_target[i] - wrench[i]) / ramp])
                 else:
-                    rows[6 + i] = np.array([w_target[i]])
-                rows[12 + i] = np.array([float(phase.force_axes[i])])
-            rows[18] = np.array([float(k)])
+                    rows[_F + i] = np.array([w_target[i]])
+                rows[_SELECTION + i] = np.array([float(phase.force_axes[i])])
+            rows[_PHASE] = np.array([float(k)])
             rows[_THETA] = s_k * turn.angle
             breaks.append(t0 + delta)
             segments.append(_polynomial_column(rows))
         p, wrench, R, t0 = target, w_target, R_target, t0 + phase.duration
-    last = schedule.phases[-1]
-    rows = [np.zeros(1)] * 6 + [np.array([w]) for w in wrench]
-    rows += [np.array([float(a)]) for a in last.force_axes] + [np.array([float(len(schedule.phases) - 1)])]
-    last_turn = orientations[-1]  # the last phase's start orientation and whole turn: its end orientation
-    rows += [np.array([v]) for v in p] + [np.array([r]) for r in last_turn.R.matrix().ravel()]
-    rows += [np.array([last_turn.angle])]
+    last, last_turn = schedule.phases[-1], orientations[-1]  # its start orientation and whole turn: the end's
+    rows = [np.zeros(1)] * _ROWS  # at rest (V_WT_desired 0) at the end's pose, wrench, selection and phase
+    for i in range(3):
+        rows[_P + i] = np.array([p[i]])
+    for i, r in enumerate(last_turn.R.matrix().ravel()):
+        rows[_R + i] = np.array([r])
+    for i in range(6):
+        rows[_F + i] = np.array([wrench[i]])
+        rows[_SELECTION + i] = np.array([float(last.force_axes[i])])
+    rows[_PHASE] = np.array([float(len(schedule.phases) - 1)])
+    rows[_THETA] = np.array([last_turn.angle])
     breaks += [t0, t0 + _HOLD]
     segments.append(_polynomial_column(rows))
     return PiecewisePolynomial(segments, breaks), orientations
@@ -305,10 +312,10 @@ class _TaskPose(LeafSystem):
 
     def _calc_pose(self, context: Context, value: AbstractValue) -> None:
         y = self._input.Eval(context)
-        turn, angle, a = self._turns[int(y[18] + 0.5)], y[_THETA], self._coefficients
+        turn, angle, a = self._turns[int(y[_PHASE] + 0.5)], y[_THETA], self._coefficients
         a[0], a[1], a[2] = 1.0, math.sin(angle), 1.0 - math.cos(angle)
         pose = value.get_mutable_value()  # [p; R row-major], written in place
-        pose[:3] = y[19:22]
+        pose[:3] = y[_P:_R]
         np.dot(a, turn, out=pose[3:])
 
 
