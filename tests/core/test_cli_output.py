@@ -23,6 +23,7 @@ from flexdrake.core.gauge_log import OUTPUT_COLUMNS
 from flexdrake.core.paper_study import paper_load_solution
 from flexdrake.core.params import FlexibleLinkParams
 from tests.core.cli_logs import HEADER, LINK, PLAIN, umask
+from tests.signals import ctrl_c_as_from_a_terminal, python_default_ctrl_c
 
 CLI = [sys.executable, "-m", "flexdrake.core.cli"]
 
@@ -209,7 +210,10 @@ def test_no_temporary_file_is_left_after_sigterm_or_ctrl_c(tmp_path, signum, sta
     out = tmp_path / "out.csv"
     out.write_text("previous\n")
     proc = subprocess.Popen(
-        [*CLI, "estimate", *PLAIN, LINK, str(src), "-o", str(out)], stderr=subprocess.PIPE, text=True
+        [*CLI, "estimate", *PLAIN, LINK, str(src), "-o", str(out)],
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=ctrl_c_as_from_a_terminal,
     )
     try:
         deadline = time.monotonic() + 60
@@ -230,10 +234,12 @@ def test_no_temporary_file_is_left_after_sigterm_or_ctrl_c(tmp_path, signum, sta
 
 
 def test_termination_handlers_are_only_installed_during_awrite_log(tmp_path):
-    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
-    with atomic_output.atomic_text_output(tmp_path / "x.csv") as f:
-        assert signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL
-        f.write("x\n")
-    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    with python_default_ctrl_c():  # whatever the suite was started with (tests/signals.py)
+        assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+        with atomic_output.atomic_text_output(tmp_path / "x.csv") as f:
+            assert signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL
+            assert signal.getsignal(signal.SIGINT) is not signal.default_int_handler
+            f.write("x\n")
+        assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
     assert (tmp_path / "x.csv").read_text() == "x\n"

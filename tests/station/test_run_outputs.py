@@ -15,6 +15,7 @@ import pytest
 from flexdrake.station.run_support import RunOutputs
 from flexdrake.station.scenario import Scenario, load_scenario
 from tests.core.cli_logs import umask
+from tests.signals import ctrl_c_as_from_a_terminal
 
 
 def _tree(folder: Path) -> dict[str, str]:
@@ -180,7 +181,13 @@ def test_no_temporary_folder_is_left_after_sigterm_or_ctrl_c(runs, signum):
         """
     )
     before = _tree(runs)
-    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", script],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=ctrl_c_as_from_a_terminal,  # tests/signals.py
+    )
     try:
         assert proc.stdout.readline() == "ready\n"
         assert len(list(runs.iterdir())) == 3  # the temporary folder exists
