@@ -433,6 +433,67 @@ def _clamp_motion_C0(w, o, X_WF, q, v, vdot, kinds, position_index, velocity_ind
         out[6 + r] = R_WC0[0, r] * moving[3] + R_WC0[1, r] * moving[4] + R_WC0[2, r] * moving[5]
 
 
+@numba.njit(cache=True)
+def _specific_force(motion: np.ndarray, gravity_C0: np.ndarray, readings: np.ndarray) -> None:
+    """readings (6,) ← an ideal IMU's [m = a − g; ω] in {C0} from the clamp's motion [a_C0, ω, α] (9,)."""
+    for r in range(3):
+        readings[r] = motion[r] - gravity_C0[r]
+        readings[3 + r] = motion[3 + r]
+
+
+@numba.njit(cache=True)
+def _clamp_frame(X_WF, X_FC0, gravity_W, R_WC0, gravity_C0) -> None:
+    """R_WC0 (3, 3) ← R_WF R_FC0 and gravity_C0 (3,) ← R_WC0ᵀ gravity_W."""
+    for r in range(3):
+        for c in range(3):
+            R_WC0[r, c] = X_WF[r, 0] * X_FC0[0, c] + X_WF[r, 1] * X_FC0[1, c] + X_WF[r, 2] * X_FC0[2, c]
+    for r in range(3):
+        gravity_C0[r] = R_WC0[0, r] * gravity_W[0] + R_WC0[1, r] * gravity_W[1] + R_WC0[2, r] * gravity_W[2]
+
+
+@numba.njit(cache=True)
+def _previous_sample_imu(
+    q, v, time, step, fixed, kinds, axes, position_index, velocity_index, X_FC0, gravity_W, imu_params, imu_knots,
+    imu_slopes, samples, imu_state, used,
+) -> None:  # fmt: skip
+    """used (9,) ← the clamp's motion of the previous sample from the ideal IMU's readings of that sample: its (q, v)
+    from `samples` ([t, q, v] of the current sample, then of the previous one: `sensor_state_layout`'s
+    `imu_arm_samples`, shifted here at a new sample; a repeat at the same instant keeps them) and v̇ = (v −
+    v_previous) / `step`; zeros (and no sample processed) before there is a previous sample."""
+    nq, nv = q.shape[0], v.shape[0]
+    width = 1 + nq + nv
+    if time != samples[0]:  # a new sample: the current one becomes the previous
+        for k in range(width):
+            samples[width + k] = samples[k]
+        samples[0] = time
+        for k in range(nq):
+            samples[1 + k] = q[k]
+        for k in range(nv):
+            samples[1 + nq + k] = v[k]
+    previous = samples[width:]
+    if math.isnan(previous[0]):
+        for k in range(9):
+            used[k] = 0.0
+        return
+    q_p = previous[1 : 1 + nq]
+    v_p = previous[1 + nq : width]
+    vdot = np.empty(nv)
+    for k in range(nv):
+        vdot[k] = (v[k] - v_p[k]) / step
+    n_joints = kinds.shape[0]
+    w = np.empty((n_joints, 3))
+    o = np.empty((n_joints, 3))
+    X_WF = np.empty((3, 4))
+    joint_frames(q_p, fixed, kinds, axes, position_index, w, o, X_WF)
+    R_WC0 = np.empty((3, 3))
+    gravity_C0 = np.empty(3)
+    _clamp_frame(X_WF, X_FC0, gravity_W, R_WC0, gravity_C0)
+    readings = np.empty(6)
+    _clamp_motion_C0(w, o, X_WF, q_p, v_p, vdot, kinds, position_index, velocity_index, X_FC0, R_WC0, used)
+    _specific_force(used, gravity_C0, readings)
+    imu_sample(readings, gravity_C0, previous[0], imu_params, imu_knots, imu_slopes, imu_state, used)
+
+
 GIVEN, ESTIMATE, GRAVITY_ONLY = 0, 1, 2
 """`sensor_step`'s `estimate` argument."""
 
@@ -456,12 +517,19 @@ SENSOR_SLOTS = (
     ("gauge_readings", None),  # 3 N_e with the gauges' bridges in the update, else 0
     ("gauge_strains_true", None),  # 3 N_e likewise
     ("gauge_frozen", None),  # 3 N_e likewise
+    ("imu_arm_samples", None),  # 2 (1 + n_q + n_v) with v̇ by difference (`imu_vdot_step`), else 0
 )
 """The fused sensor's state vector, in order (`sensor_state_layout`)."""
 
 
 def sensor_state_layout(
-    num_velocities: int, num_stations: int, imu: bool = False, joints: bool = False, gauges: bool = False
+    num_velocities: int,
+    num_stations: int,
+    imu: bool = False,
+    joints: bool = False,
+    gauges: bool = False,
+    imu_by_difference: bool = False,
+    num_positions: int | None = None,
 ) -> dict[str, slice]:
     """{name: slice} of `sensor_step`'s state vector: `X_WCn` [p_WCno (3, m); R_WCn row-major (9)], `F_Cno_W` (6,
     [torque; force], on the link at Cno, world), `J_WCn` (6 n_v: the 6 × n_v Jacobian of the point Cn fixed to the
@@ -474,8 +542,12 @@ def sensor_state_layout(
     (the joint-motion readout's, `joint_motion.joint_state_size` if `joints`); with `gauges` (the bridges applied
     in the update) `gauge_readings` (3 N_e: the gauges' reading of the last sample, faults and NaN included) and
     `gauge_strains_true` (3 N_e: the noise-free strains of that sample) and `gauge_frozen` (3 N_e: the stuck
-    channels' frozen readings, `gauge_bridges.bridge_reading`'s memory). The held estimate is `X_C0Cn`'s start to
-    `strains`' end."""
+    channels' frozen readings, `gauge_bridges.bridge_reading`'s memory); with `imu_by_difference` (the IMU's v̇
+    by the difference of two samples' v, `sensor_step`'s `imu_vdot_step`) `imu_arm_samples` (2 (1 + n_q + n_v),
+    `num_positions` = n_q: [t, q, v] of the current sample, then of the previous one, t NaN before a sample). The
+    held estimate is `X_C0Cn`'s start to `strains`' end."""
+    if imu_by_difference and (not imu or num_positions is None):
+        raise ValueError("sensor_state_layout: imu_by_difference needs imu=True and num_positions")
     sizes = {
         "J_WCn": 6 * num_velocities,
         "strains": 3 * num_stations,
@@ -484,6 +556,7 @@ def sensor_state_layout(
         "gauge_readings": 3 * num_stations if gauges else 0,
         "gauge_strains_true": 3 * num_stations if gauges else 0,
         "gauge_frozen": 3 * num_stations if gauges else 0,
+        "imu_arm_samples": 2 * (1 + num_positions + num_velocities) if imu_by_difference else 0,
     }
     out, start = {}, 0
     for name, size in SENSOR_SLOTS:
@@ -502,7 +575,7 @@ def sensor_step(
     mode, saturation, fit_T, reconstruction, sizes, chi2_table, strain_noise, test_consistency, isolation_T,
     isolation_ok, theta_map, series_power, series_coef, series_limit, forms_W, forms_const, integ_W, integ_const,
     arm, mass_per_length, inv_ce, scale, axial_weight, length, reach, motion_W, motion_const, motion_weights,
-    motion_lagrange,
+    motion_lagrange, imu_vdot_step,
     state,
 ):  # fmt: skip
     """The fused sensor's update on arrays, written into `state` (`sensor_state_layout`); returns (status, ratio).
@@ -513,12 +586,18 @@ def sensor_step(
        and estimated; else `strains_in` are the readings.
     1. The flange's pose X_WF and its origin's spatial Jacobian J_F at q: `flange_kinematics` on the chain (fixed,
        kinds, axes, position_index, velocity_index) if `use_chain`, else X_WF_given (3, 4) and J_F_given (6, n_v).
-    2. X_WC0 = X_WF · X_FC0 (X_FC0 as [R | p] (3, 4)); gravity in {C0}, R_WC0ᵀ gravity_W. With `imu_on`, the
-       clamp's motion from the IMU's `imu_readings` [m; ω] (6,) (or, if `v` (n_v,) is not empty, the ideal
-       readings at C0 from (q, v, `vdot`) on the chain: `serial_chain.motion_from_frames`) at `time` (`imu_sample` with
+    2. X_WC0 = X_WF · X_FC0 (X_FC0 as [R | p] (3, 4)); gravity in {C0}, R_WC0ᵀ gravity_W. With `imu_on`, the clamp's
+       motion from the IMU's `imu_readings` [m; ω] (6,) (or, if `v` (n_v,) is not empty, the ideal readings at C0
+       from (q, v, `vdot`) on the chain: `serial_chain.motion_from_frames`) at `time` (`imu_sample` with
        `imu_params`, `imu_knots`, `imu_slopes` and the state's `imu` slot) replaces `motion`; the motion used is
-       written into `clamp_motion`. With `joints_on`, the motion from (q, v) and v̇ the filtered difference of v
-       (`joint_motion.filtered_joint_acceleration` with `joint_params` and the state's `joints` slot).
+       written into `clamp_motion`. With `imu_vdot_step` h > 0 (s: the plant's discrete step, equal to the sample
+       period), `vdot` is not read: the ideal readings processed are the previous sample's, at (q, v) of that sample
+       (the state's `imu_arm_samples`) and v̇ = (v − v_previous) / h, the discrete plant's v̇ of that sample
+       exactly, and `imu_params` must ask for that sample's own motion (`aligned`): the motion of the previous
+       sample, what an IMU readout that is not aligned uses, from a v̇ that needs no port of the plant (zeros at the
+       first sample, as the readout's held motion). With `joints_on`, the motion from (q, v) and v̇ the filtered
+       difference of v (`joint_motion.filtered_joint_acceleration` with `joint_params` and the state's `joints`
+       slot).
     3. `estimate` 1 (`ESTIMATE`): `estimate_one` on the strains (gravity in {C0} from 2., `tare`, the clamp's
        motion (9,) or empty, the constants `mode` ... `motion_weights` in its order, the gate's
        `contact_force`, N or inf); a GENERAL status returns at
@@ -545,6 +624,7 @@ def sensor_step(
     o_imu = o_gated + 1
     o_joints = o_imu + (IMU_STATE_SIZE if imu_on else 0)
     o_readings = o_joints + (joint_state_size(nv) if joints_on else 0)
+    o_arm_samples = o_readings + (3 * n3 if bridge_params.shape[0] > 0 else 0)
     strains = np.empty(n3)
     if bridge_params.shape[0] > 0:  # the gauges' bridges: the reading of the true strains of this sample
         readings = state[o_readings : o_readings + n3]
@@ -568,23 +648,24 @@ def sensor_step(
         X_WF[:, :] = X_WF_given
         J_F[:, :] = J_F_given
     R_WC0 = np.empty((3, 3))
-    for r in range(3):
-        for c in range(3):
-            R_WC0[r, c] = X_WF[r, 0] * X_FC0[0, c] + X_WF[r, 1] * X_FC0[1, c] + X_WF[r, 2] * X_FC0[2, c]
     gravity_C0 = np.empty(3)
+    _clamp_frame(X_WF, X_FC0, gravity_W, R_WC0, gravity_C0)
     for r in range(3):
-        gravity_C0[r] = R_WC0[0, r] * gravity_W[0] + R_WC0[1, r] * gravity_W[1] + R_WC0[2, r] * gravity_W[2]
         state[o_g + r] = gravity_C0[r]
     if imu_on:
         used = np.empty(9)
         readings = imu_readings
-        if v.shape[0] > 0:  # the ideal IMU at C0 from the arm's (q, v, v̇): what Drake's Accelerometer reads
-            readings = np.empty(6)
-            _clamp_motion_C0(w, o, X_WF, q, v, vdot, kinds, position_index, velocity_index, X_FC0, R_WC0, used)
-            for r in range(3):  # m = a − g and ω, in {C0}
-                readings[r] = used[r] - gravity_C0[r]
-                readings[3 + r] = used[3 + r]
-        imu_sample(readings, gravity_C0, time, imu_params, imu_knots, imu_slopes, state[o_imu:], used)
+        if imu_vdot_step > 0.0:  # the previous sample's readings, v̇ by the difference of v
+            _previous_sample_imu(
+                q, v, time, imu_vdot_step, fixed, kinds, axes, position_index, velocity_index, X_FC0, gravity_W,
+                imu_params, imu_knots, imu_slopes, state[o_arm_samples:], state[o_imu:], used,
+            )  # fmt: skip
+        else:
+            if v.shape[0] > 0:  # the ideal IMU at C0 from the arm's (q, v, v̇): what Drake's Accelerometer reads
+                readings = np.empty(6)
+                _clamp_motion_C0(w, o, X_WF, q, v, vdot, kinds, position_index, velocity_index, X_FC0, R_WC0, used)
+                _specific_force(used, gravity_C0, readings)
+            imu_sample(readings, gravity_C0, time, imu_params, imu_knots, imu_slopes, state[o_imu:], used)
     elif joints_on:  # from the joints: v̇ the filtered difference of v, then the chain's motion of C0
         used = np.empty(9)
         accelerations = np.empty(v.shape[0])
@@ -700,6 +781,7 @@ SENSOR_CONSTANTS = (
     ("motion_const", "f1"),
     ("motion_weights", "f2"),
     ("motion_lagrange", "f2"),
+    ("imu_vdot_step", "f0"),
 )
 """`sensor_step`'s arguments that a sensor keeps from call to call, in its order, with their kinds
 (`flat_arguments.pack`): what `sensor_step_flat` reads from the packed buffers."""
@@ -727,5 +809,6 @@ def sensor_step_flat(
         item(floats, spec, 30), view2(floats, spec, 31), view1(floats, spec, 32), view2(floats, spec, 33),
         view1(floats, spec, 34), view1(floats, spec, 35), item(floats, spec, 36), view1(floats, spec, 37),
         view1(floats, spec, 38), item(floats, spec, 39), item(floats, spec, 40), item(floats, spec, 41),
-        view2(floats, spec, 42), view1(floats, spec, 43), view2(floats, spec, 44), view2(floats, spec, 45), state,
+        view2(floats, spec, 42), view1(floats, spec, 43), view2(floats, spec, 44), view2(floats, spec, 45),
+        item(floats, spec, 46), state,
     )  # fmt: skip

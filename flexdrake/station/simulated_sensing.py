@@ -220,6 +220,7 @@ def _add_flexdrake(
         sampled_by_consumer=fused,  # the fused sensor samples the read-out and applies the bridges itself
     )
     readout = motion = joint_motion = None
+    by_difference = False
     if fused and estimator.inertia == "joints":  # the fused sensor differentiates the joints itself
         joint_motion = JointMotionReadout(
             sample_period=estimator.sample_period, filter_time_constant=JOINTS_FILTER_TIME_CONSTANT
@@ -231,6 +232,9 @@ def _add_flexdrake(
             alpha_filter_time_constant=ALPHA_FILTER_TIME_CONSTANT,
             gyro_prefilter_time_constant=GYRO_PREFILTER_TIME_CONSTANT,
         )
+        # Sampled at every plant step, v̇ is the difference of two samples' v: no acceleration port to read.
+        h = plant.time_step()
+        by_difference = not readout.aligned and abs(estimator.sample_period - h) <= 1e-9 * h
     else:
         motion = _add_clamp_motion(
             builder, plant, link_model, control_plant, control_flange, X_FC0, arm, estimator, name=prefix, imu=imu
@@ -252,7 +256,10 @@ def _add_flexdrake(
         fused=fused,
         imu_readout=readout,
         arm_state_port=None if readout is None and joint_motion is None else plant.get_state_output_port(arm),
-        arm_acceleration_port=None if readout is None else plant.get_generalized_acceleration_output_port(arm),
+        arm_acceleration_port=None
+        if readout is None or by_difference
+        else plant.get_generalized_acceleration_output_port(arm),
+        imu_vdot_step=plant.time_step() if by_difference else None,
         joint_motion=joint_motion,
         gauge_bridges=gauge_array.bridges() if fused else None,
     )

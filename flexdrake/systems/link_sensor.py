@@ -36,14 +36,15 @@ instants). Invalid samples keep the last valid X_C0Cn and wrench (composed with 
 i.e. the sources' sample of the previous gauge instant (they are discrete systems): one sample older than the
 strains.
 
-The clamp's motion computed in the update (`imu=`, `joint_motion=`): instead of a `clamp_motion` source, the
-sensor reads the IMU's readings (`imu_readings`; in simulation the arm's [q; v] and v̇ from which it computes the
-ideal readings itself, `imu_from_kinematics`) or the arm's [q; v] (`arm_state`, the joints) at t_k and turns them
-into [a_C0, ω, α] in the same compiled call (`flexdrake.core.imu_readout`, `flexdrake.core.joint_motion`: the
-separate sources' equations, in simulation the IMU's noise too), so that the motion costs no system and no
-crossing of its own (measured in docs/architecture.md). By default the sample of t_k is compensated with the
-motion of t_(k−1), exactly as with the separate sources (`aligned` for the motion of t_k itself). The motion used
-and whether the contact gate held the sample are outputs (`clamp_motion_used`, `held_by_contact`).
+The clamp's motion computed in the update (`imu=`, `joint_motion=`): instead of a `clamp_motion` source, the sensor
+reads the IMU's readings (`imu_readings`; in simulation the arm's [q; v] and v̇ from which it computes the ideal
+readings itself, `imu_from_kinematics`, v̇ from the plant's port or, at a sample period equal to the plant's step,
+from the difference of two samples' v, `imu_vdot_step`) or the arm's [q; v] (`arm_state`, the joints) at t_k and
+turns them into [a_C0, ω, α] in the same compiled call (`flexdrake.core.imu_readout`, `flexdrake.core.joint_motion`:
+the separate sources' equations, in simulation the IMU's noise too), so that the motion costs no system and no
+crossing of its own (measured in docs/architecture.md). By default the sample of t_k is compensated with the motion
+of t_(k−1), exactly as with the separate sources (`aligned` for the motion of t_k itself). The motion used and
+whether the contact gate held the sample are outputs (`clamp_motion_used`, `held_by_contact`).
 
 The gauges' non-idealities in the update (`gauge_bridges=`, the station's simulation): the `strains` input is then
 the noise-free read-out of the instant and the same compiled call takes the bridges' reading of it
@@ -115,10 +116,10 @@ class _SensorUpdate(LeafSystem):
     def __init__(
         self, link, control_plant, flange_frame, X_FC0, config, offset, core, jit_kinematics, sources, shape_s
     ):
-        """`sources`: (imu, imu_from_kinematics, joint_motion, gauge_bridges), as `FlexibleLinkSensor` takes them;
-        `shape_s`: the arc lengths of `shape_C0`."""
+        """`sources`: (imu, imu_from_kinematics, joint_motion, gauge_bridges, imu_vdot_step), as
+        `FlexibleLinkSensor` takes them; `shape_s`: the arc lengths of `shape_C0`."""
         super().__init__()
-        imu, imu_from_kinematics, joint_motion, bridges = sources
+        imu, imu_from_kinematics, joint_motion, bridges, vdot_step = sources
         self._core = core
         self._config = config
         self._plant = control_plant
@@ -127,7 +128,13 @@ class _SensorUpdate(LeafSystem):
         self._world = control_plant.world_frame()
         nv = control_plant.num_velocities()
         self.layout = _packed_kernel.sensor_state_layout(
-            nv, link.num_stations, imu=imu is not None, joints=joint_motion is not None, gauges=bridges is not None
+            nv,
+            link.num_stations,
+            imu=imu is not None,
+            joints=joint_motion is not None,
+            gauges=bridges is not None,
+            imu_by_difference=vdot_step is not None,
+            num_positions=control_plant.num_positions(),
         )
         self._chain = serial_chain_from_plant(control_plant, flange_frame) if jit_kinematics else None
         if (imu_from_kinematics or joint_motion is not None) and self._chain is None:
@@ -146,8 +153,9 @@ class _SensorUpdate(LeafSystem):
         else:
             self._arm_input = self.DeclareVectorInputPort("arm_position", nq)
         self._imu = self._acceleration = None
-        if imu_from_kinematics:
-            self._acceleration = self.DeclareVectorInputPort("arm_acceleration", nv)
+        if imu_from_kinematics:  # v̇ from a port, or by the difference of the samples' v (`imu_vdot_step`)
+            if vdot_step is None:
+                self._acceleration = self.DeclareVectorInputPort("arm_acceleration", nv)
         elif imu is not None:
             self._imu = self.DeclareVectorInputPort("imu_readings", 6)
         self._reads_imu = imu is not None
@@ -160,6 +168,9 @@ class _SensorUpdate(LeafSystem):
             initial[L["imu"]] = imu.initial_state()
         if joint_motion is not None:
             initial[L["joints"]] = joint_motion.initial_state(nv)
+        if vdot_step is not None:  # [t, q, v] of the current and the previous sample: none yet
+            samples = initial[L["imu_arm_samples"]]  # a view
+            samples[0] = samples[len(samples) // 2] = np.nan
         identity = np.concatenate([np.zeros(3), np.eye(3).ravel()])
         initial[L["X_WCn"]] = identity
         initial[L["X_WC0"]] = identity
@@ -213,10 +224,14 @@ class _SensorUpdate(LeafSystem):
             named.update(flat_arguments.empty(CHAIN_SLOTS))
         else:
             named.update(flat_arguments.named(CHAIN_SLOTS, chain.arrays))
-        imu_args = (np.zeros(0), np.zeros(0), np.zeros(0)) if imu is None else (imu.kernel_params(), *lower_half_pwl())
+        # v̇ by difference processes the previous sample and uses its own motion: the readout's, not aligned.
+        params = None if imu is None else (imu if vdot_step is None else dc.replace(imu, aligned=True)).kernel_params()
+        imu_args = (np.zeros(0), np.zeros(0), np.zeros(0)) if imu is None else (params, *lower_half_pwl())
         named.update(zip(("imu_params", "imu_knots", "imu_slopes"), imu_args, strict=True))
-        tail = _STEP_PARAMETERS[_STEP_PARAMETERS.index("tare") : -1]  # estimate_one's constants, in its order
+        # estimate_one's constants, in its order
+        tail = _STEP_PARAMETERS[_STEP_PARAMETERS.index("tare") : _STEP_PARAMETERS.index("imu_vdot_step")]
         named.update(zip(tail, (tare, *constants, *quadrature), strict=True))
+        named["imu_vdot_step"] = 0.0 if vdot_step is None else float(vdot_step)
         self._constants = flat_arguments.pack(_packed_kernel.SENSOR_CONSTANTS, named).arguments()
 
     @property
@@ -321,7 +336,7 @@ class FlexibleLinkSensor(Diagram):
         - arm_position (or arm_state with imu_from_kinematics or joint_motion)
         - clamp_motion (config.inertia "imu" or "joints", without imu or joint_motion)
         - imu_readings (with imu)
-        - arm_acceleration (with imu_from_kinematics)
+        - arm_acceleration (with imu_from_kinematics, without imu_vdot_step)
         output_ports:
         - X_WCn
         - F_Cno_W
@@ -390,6 +405,7 @@ class FlexibleLinkSensor(Diagram):
         imu_from_kinematics: bool = False,
         joint_motion: JointMotionReadout | None = None,
         gauge_bridges: GaugeBridges | None = None,
+        imu_vdot_step: float | None = None,
     ) -> None:
         """Args:
         link: the link and its gauge stations.
@@ -420,6 +436,13 @@ class FlexibleLinkSensor(Diagram):
             gauge_bridges`, e.g. `StrainGaugeArray.bridges()`): `strains` are then the true strains, sampled at
             the gauge instants k · sample_period (`offset` 0), and the readings are outputs (class docstring), the
             same readings as the gauges' own system takes, without its update and output per sample.
+        imu_vdot_step: with `imu_from_kinematics`, a readout that is not `aligned` and a sample period equal to the
+            plant's discrete step h (s), that step: v̇ is then taken as the difference of two samples' v, (v_k −
+            v_(k−1)) / h, which is the discrete plant's v̇ of sample k − 1 exactly (its (v_next − v) / h), and the
+            ideal readings of sample k − 1 are processed at t_k, when the readout uses them (the motion of the
+            previous sample): the same motion as from an `arm_acceleration` input, which is then absent, without
+            the plant's acceleration kinematics it costs (every body's, ~5 µs per sample at N = 20:
+            docs/simulation.md section 3). None: v̇ from `arm_acceleration`.
         """
         super().__init__()
         config = EstimatorConfig() if config is None else config
@@ -459,6 +482,19 @@ class FlexibleLinkSensor(Diagram):
                 f"FlexibleLinkSensor: imu_from_kinematics=True needs an imu readout and jit_kinematics=True (got "
                 f"imu={imu!r}, jit_kinematics={jit_kinematics!r})"
             )
+        if imu_vdot_step is not None and not (
+            imu_from_kinematics
+            and not imu.aligned
+            and isinstance(imu_vdot_step, (int, float))
+            and math.isfinite(imu_vdot_step)
+            and imu_vdot_step > 0
+            and abs(imu_vdot_step - config.sample_period) <= 1e-9 * config.sample_period
+        ):
+            raise ValueError(
+                f"FlexibleLinkSensor: imu_vdot_step={imu_vdot_step!r}; expected the plant's discrete step, equal to "
+                f"config.sample_period={config.sample_period!r} s, with imu_from_kinematics=True (got "
+                f"{imu_from_kinematics!r}) and an imu readout that is not aligned"
+            )
         if gauge_bridges is not None and (
             not isinstance(gauge_bridges, GaugeBridges)
             or gauge_bridges.num_channels != 3 * link.num_stations
@@ -490,7 +526,7 @@ class FlexibleLinkSensor(Diagram):
                 offset,
                 self._core,
                 jit_kinematics,
-                (imu, imu_from_kinematics, joint_motion, gauge_bridges),
+                (imu, imu_from_kinematics, joint_motion, gauge_bridges, imu_vdot_step),
                 self._shape_s,
             ),
         )
@@ -505,7 +541,8 @@ class FlexibleLinkSensor(Diagram):
         arm_port = "arm_state" if imu_from_kinematics or joint_motion is not None else "arm_position"
         builder.ExportInput(update.GetInputPort(arm_port), arm_port)
         if imu_from_kinematics:
-            builder.ExportInput(update.GetInputPort("arm_acceleration"), "arm_acceleration")
+            if imu_vdot_step is None:
+                builder.ExportInput(update.GetInputPort("arm_acceleration"), "arm_acceleration")
         elif imu is not None:
             builder.ExportInput(update.GetInputPort("imu_readings"), "imu_readings")
         elif config.inertia != "none" and joint_motion is None:

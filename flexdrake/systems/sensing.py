@@ -79,7 +79,7 @@ class FlexibleLinkSensing:
 
 def _motion_wiring_problem(
     config, fused, clamp_motion_port, imu_readings_port, imu_readout, arm_position_port, arm_state_port,
-    arm_acceleration_port, joint_motion,
+    arm_acceleration_port, joint_motion, imu_vdot_step=None,
 ) -> str | None:  # fmt: skip
     """The first way these ports and readouts do not fit together, as one line (`AddFlexibleLinkSensing`'s rules
     for where the clamp's motion comes from), or None."""
@@ -91,17 +91,26 @@ def _motion_wiring_problem(
         return f"imu_readout needs config.inertia='imu'; got {inertia!r}"
     if joint_motion is not None and inertia != "joints":
         return f"joint_motion needs config.inertia='joints'; got {inertia!r}"
-    if imu_readout is not None and (imu_readings_port is None) == (arm_acceleration_port is None):
-        return "imu_readout needs exactly one of imu_readings_port (the IMU's readings) or arm_acceleration_port"
-    if imu_readout is None and (imu_readings_port is not None or arm_acceleration_port is not None):
-        return "imu_readings_port and arm_acceleration_port need an imu_readout"
-    if joint_motion is not None and (imu_readings_port is not None or arm_acceleration_port is not None):
-        return "joint_motion takes neither imu_readings_port nor arm_acceleration_port"
-    reads_state = joint_motion is not None or arm_acceleration_port is not None
+    if arm_acceleration_port is not None and imu_vdot_step is not None:
+        return "arm_acceleration_port or imu_vdot_step (v̇ by difference), not both"
+    kinematic = arm_acceleration_port is not None or imu_vdot_step is not None  # the IMU's readings computed
+    if imu_readout is not None and (imu_readings_port is None) == (not kinematic):
+        return (
+            "imu_readout needs exactly one of imu_readings_port (the IMU's readings) or arm_acceleration_port (or "
+            "imu_vdot_step)"
+        )
+    if imu_readout is None and (imu_readings_port is not None or kinematic):
+        return "imu_readings_port, arm_acceleration_port and imu_vdot_step need an imu_readout"
+    if joint_motion is not None and (imu_readings_port is not None or kinematic):
+        return "joint_motion takes none of imu_readings_port, arm_acceleration_port and imu_vdot_step"
+    reads_state = joint_motion is not None or kinematic
     if reads_state and (arm_state_port is None or arm_position_port is not None):
         return "the sensor computing the clamp's motion from the arm reads arm_state_port [q; v], not arm_position_port"
     if not reads_state and (arm_state_port is not None or arm_position_port is None):
-        return "arm_position_port (q) is required, and arm_state_port only with joint_motion or arm_acceleration_port"
+        return (
+            "arm_position_port (q) is required, and arm_state_port only with joint_motion, arm_acceleration_port or "
+            "imu_vdot_step"
+        )
     if in_sensor and clamp_motion_port is not None:
         return "clamp_motion_port is not taken when the fused sensor computes the clamp's motion itself"
     if not in_sensor and (clamp_motion_port is None) != (inertia == "none"):
@@ -133,6 +142,7 @@ def AddFlexibleLinkSensing(
     arm_acceleration_port: OutputPort | None = None,
     joint_motion: JointMotionReadout | None = None,
     gauge_bridges: GaugeBridges | None = None,
+    imu_vdot_step: float | None = None,
 ) -> FlexibleLinkSensing:
     """Adds `FlexibleLinkEstimator` and `FlexibleEndpoint` (and the gravity hold for "model") and connects them;
     or, with `fused`, one `FlexibleLinkSensor`.
@@ -171,6 +181,10 @@ def AddFlexibleLinkSensing(
             `StrainGaugeArray(sampled_by_consumer=True).strains_true_now`) and the sensor applies the gauges'
             non-idealities in its own update (`FlexibleLinkSensor`'s `gauge_bridges`; the readings are its
             `gauge_readings`).
+        imu_vdot_step: in simulation, with `imu_readout` and `arm_state_port`, instead of `arm_acceleration_port`
+            when `config.sample_period` is the plant's discrete step: that step (s), v̇ by the difference of two
+            samples' v (`FlexibleLinkSensor`'s `imu_vdot_step`: the same motion, without the plant's acceleration
+            kinematics).
 
     Raises:
         ValueError: if `flange_frame` is not a frame of the finalised `control_plant`, or the ports' sizes do not
@@ -184,7 +198,8 @@ def AddFlexibleLinkSensing(
             f"AddFlexibleLinkSensing: flange_frame={flange_frame.scoped_name()!r} is not a frame of control_plant "
             "(pass the control plant's own frame object)"
         )
-    reads_state = joint_motion is not None or arm_acceleration_port is not None  # the sensor differentiates/simulates
+    # the sensor differentiates v or simulates the IMU from the arm's state
+    reads_state = joint_motion is not None or arm_acceleration_port is not None or imu_vdot_step is not None
     nq, nv = control_plant.num_positions(), control_plant.num_velocities()
     sizes = [(strains_port, 3 * link.num_stations, "3·N_e strains")]
     if reads_state:
@@ -203,6 +218,7 @@ def AddFlexibleLinkSensing(
         arm_state_port,
         arm_acceleration_port,
         joint_motion,
+        imu_vdot_step,
     ):
         raise ValueError(f"AddFlexibleLinkSensing: {problem}")  # fmt: skip
     for port, size, what in sizes:
@@ -233,9 +249,10 @@ def AddFlexibleLinkSensing(
                 tare_strains=tare_strains,
                 shape_arc_lengths=shape_arc_lengths,
                 imu=imu_readout,
-                imu_from_kinematics=arm_acceleration_port is not None,
+                imu_from_kinematics=arm_acceleration_port is not None or imu_vdot_step is not None,
                 joint_motion=joint_motion,
                 gauge_bridges=gauge_bridges,
+                imu_vdot_step=imu_vdot_step,
             ),
         )
         builder.Connect(strains_port, sensor.get_strains_input_port())

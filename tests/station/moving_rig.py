@@ -19,10 +19,10 @@ PERIOD = 0.002
 """s: the gauges' and the sensors' sample period."""
 
 
-def moving_rig(noise: GaugeNoiseConfig | None = None):
+def moving_rig(noise: GaugeNoiseConfig | None = None, period: float = PERIOD):
     """The UR5e carrying the paper link through a fast joint move under Drake's C++ InverseDynamicsController, the
-    gauges (1 µε white noise unless `noise`), the arm's [q; v] split; returns what the tests wire their sensors
-    to."""
+    gauges (1 µε white noise unless `noise`, sampled every `period` s), the arm's [q; v] split; returns what the
+    tests wire their sensors to."""
     scenario = Scenario()
     link = FlexibleLinkParams.paper_link()
     builder = DiagramBuilder()
@@ -47,18 +47,18 @@ def moving_rig(noise: GaugeNoiseConfig | None = None):
     builder.Connect(controller.get_output_port_control(), plant.get_actuation_input_port(arm))
     noise = GaugeNoiseConfig(white_noise_stddev=1e-6) if noise is None else noise
     gauges = StrainGaugeArray.AddToBuilder(
-        builder=builder, plant=plant, link_model=model, noise=noise, sample_period=PERIOD
+        builder=builder, plant=plant, link_model=model, noise=noise, sample_period=period
     )
     split = builder.AddSystem(Demultiplexer([6, 6]))
     builder.Connect(plant.get_state_output_port(arm), split.get_input_port())
     return builder, plant, arm, model, link, control_plant, X_FC0, gauges, split
 
 
-def run_rig(builder, plant, arm, sensors, duration=0.3, ports=None):
-    """Simulates with a sampler on each sensor (mid-period, of `ports` {name: size}; by default the motion used,
-    the wrench and `valid`); returns {name: {port: (samples, size) array}}."""
+def run_rig(builder, plant, arm, sensors, duration=0.3, ports=None, period=PERIOD):
+    """Simulates with a sampler on each sensor (mid-period of `period`, of `ports` {name: size}; by default the
+    motion used, the wrench and `valid`); returns {name: {port: (samples, size) array}}."""
     ports = {"clamp_motion_used": 9, "F_Cno_W_vector": 6, "valid": 1} if ports is None else ports
-    samplers = sample_outputs(builder, sensors, ports, PERIOD)
+    samplers = sample_outputs(builder, sensors, ports, period)
     simulator = Simulator(builder.Build())
     plant.SetPositions(plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), arm, UR5E_HOME_Q)
     simulator.AdvanceTo(duration)

@@ -7,6 +7,7 @@ estimates, sample by sample."""
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, Multiplexer
 
@@ -14,11 +15,15 @@ from flexdrake.core.estimator_config import EstimatorConfig
 from flexdrake.core.imu_readout import ImuReadout
 from flexdrake.core.joint_motion import JointMotionReadout
 from flexdrake.sim.imu import ImuNoiseConfig, imu_readout
+from flexdrake.sim.models import AddUr5e
+from flexdrake.sim.simulated_link import AddFlexibleLink
+from flexdrake.station.scenario import Scenario
 from flexdrake.station.simulated_sensing import (
     ALPHA_FILTER_TIME_CONSTANT,
     GYRO_PREFILTER_TIME_CONSTANT,
     JOINTS_FILTER_TIME_CONSTANT,
     AddIdealImu,
+    AddSimulatedFlexibleLinkSensing,
 )
 from flexdrake.systems.clamp_motion import ClampMotionFromJoints
 from flexdrake.systems.sensing import AddFlexibleLinkSensing
@@ -58,6 +63,63 @@ def test_the_kinematic_imu_reads_what_drakes_accelerometer_and_gyroscope_read():
     np.testing.assert_allclose(motion[:, :6], np.array(theirs["clamp_motion_used"])[:, :6], rtol=0, atol=1e-9)
     np.testing.assert_allclose(motion[:, 6:], np.array(theirs["clamp_motion_used"])[:, 6:], rtol=0, atol=1e-7)
     np.testing.assert_allclose(ours["F_Cno_W_vector"], theirs["F_Cno_W_vector"], rtol=0, atol=1e-8)
+
+
+@pytest.mark.parametrize("order", ["second", "exact"])
+def test_at_every_plant_step_the_imu_takes_vdot_from_the_difference_of_v_with_the_same_motion(order):
+    """At a sample period equal to the plant's step, v̇ by the difference of two samples' v (`imu_vdot_step`, no
+    acceleration port read) against the plant's v̇ port: the same motion and estimates sample by sample, with the
+    station's MEMS noise (the same draws), through the arm's fast move; also with order "exact", whose samples the
+    kernel hands to the numpy path and then processes again at the same instant."""
+    h = Scenario().plant_config.time_step
+    builder, plant, arm, _, link, control_plant, X_FC0, gauges, _ = moving_rig(period=h)
+    config = EstimatorConfig(sample_period=h, inertia="imu", order=order)
+    readout = imu_readout(
+        ImuNoiseConfig.mems(seed=3), sample_period=h, alpha_filter_time_constant=ALPHA_FILTER_TIME_CONSTANT,
+        gyro_prefilter_time_constant=GYRO_PREFILTER_TIME_CONSTANT,
+    )  # fmt: skip
+    common = dict(
+        builder=builder, link=link, control_plant=control_plant, flange_frame=control_plant.GetFrameByName("flange"),
+        X_FC0=X_FC0, strains_port=gauges.GetOutputPort("strains_now"), config=config, fused=True,
+        imu_readout=readout, arm_position_port=None, arm_state_port=plant.get_state_output_port(arm),
+    )  # fmt: skip
+    port = AddFlexibleLinkSensing(
+        **common, name="port", arm_acceleration_port=plant.get_generalized_acceleration_output_port(arm)
+    ).sensor
+    difference = AddFlexibleLinkSensing(**common, name="difference", imu_vdot_step=h).sensor
+    assert difference.GetInputPort("arm_state") and not difference.HasInputPort("arm_acceleration")
+    runs = run_rig(builder, plant, arm, {"port": port, "difference": difference}, period=h)
+    ours, theirs = runs["difference"], runs["port"]
+    motion = ours["clamp_motion_used"]
+    assert len(motion) == 300 and np.all(ours["valid"] == 1.0)
+    assert np.abs(motion[:, :3] - motion[0, :3]).max() > 1.0  # the clamp really accelerates (m/s²)
+    # Bit for bit today: Drake's discrete v̇ is (v_next − v) / h of the same two doubles. The tolerance admits a v̇
+    # a few ulp off (e.g. v's difference times 1/h): ~1e-15 of the ~10 m/s² motion, through the same filters.
+    np.testing.assert_allclose(motion, theirs["clamp_motion_used"], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(ours["F_Cno_W_vector"], theirs["F_Cno_W_vector"], rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize(("period", "by_difference"), [(0.001, True), (0.002, False)])
+def test_the_simulated_sensing_reads_the_acceleration_port_only_between_samples(period, by_difference):
+    """The station's fused sensing with the IMU takes v̇ by difference when it samples at every plant step (1 ms),
+    and from the plant's port when it samples less often (the difference of its samples' v would span steps)."""
+    builder = DiagramBuilder()
+    scenario = Scenario()
+    plant, _ = AddMultibodyPlant(scenario.plant_config, builder)
+    arm = AddUr5e(plant)
+    model = AddFlexibleLink(plant, scenario.link.load_params(), flange_frame=plant.GetFrameByName("flange", arm),
+                            X_FC0=scenario.link.X_FC0.GetDeterministicValue())  # fmt: skip
+    plant.Finalize()
+    control_plant = MultibodyPlant(0.0)
+    AddUr5e(control_plant)
+    control_plant.Finalize()
+    sensor = AddSimulatedFlexibleLinkSensing(
+        builder=builder, plant=plant, control_plant=control_plant, link_model=model,
+        flange_frame=plant.GetFrameByName("flange", arm), estimator=EstimatorConfig(sample_period=period,
+        inertia="imu"), imu=ImuNoiseConfig.mems(), add_baselines=False, fused=True,
+    ).sensing.sensor  # fmt: skip
+    assert sensor.HasInputPort("arm_acceleration") is not by_difference
+    assert sensor.HasInputPort("arm_state")
 
 
 def test_the_joint_motion_in_the_sensor_equals_clamp_motion_from_joints():
@@ -120,6 +182,11 @@ def test_the_motion_sources_are_refused_when_they_do_not_fit(ur5e, link):
         (dict(arm_position_port=None, arm_state_port=state, config=EstimatorConfig(inertia="imu"), fused=True,
               arm_acceleration_port=q), "need an imu_readout"),
         (dict(arm_position_port=q, config=EstimatorConfig(inertia="imu")), "needs clamp_motion_port"),
+        (dict(arm_position_port=None, arm_state_port=state, config=EstimatorConfig(inertia="imu"), fused=True,
+              imu_readout=ImuReadout(sample_period=0.002), arm_acceleration_port=q, imu_vdot_step=0.002),
+         "arm_acceleration_port or imu_vdot_step"),
+        (dict(arm_position_port=None, arm_state_port=state, config=EstimatorConfig(inertia="joints"), fused=True,
+              joint_motion=joints, imu_vdot_step=0.002), "imu_vdot_step need an imu_readout"),
     ]  # fmt: skip
     for kwargs, match in cases:
         with pytest.raises(ValueError, match=match) as error:

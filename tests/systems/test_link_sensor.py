@@ -2,6 +2,7 @@
 `FlexibleLinkEstimator` + `FlexibleEndpoint` chain on the same inputs, and serves its vector outputs from state."""
 
 import dataclasses as dc
+import math
 
 import numpy as np
 import pytest
@@ -289,6 +290,16 @@ def test_the_sensor_refuses_an_imu_readout_it_cannot_use(ur5e, link):
     with pytest.raises(ValueError, match=r"sample_period=config.sample_period=0.001"):
         FlexibleLinkSensor(link, ur5e, flange_frame=flange, X_FC0=X_FC0, imu=readout,
                            config=EstimatorConfig(inertia="imu", selfweight="model", sample_period=0.001))  # fmt: skip
+    imu = EstimatorConfig(inertia="imu", sample_period=0.002)
+    for kwargs in (
+        dict(imu=readout, imu_from_kinematics=True, imu_vdot_step=0.001),  # not the sample period
+        dict(imu=readout, imu_vdot_step=0.002),  # the IMU's readings given, not computed
+        dict(imu=dc.replace(readout, aligned=True), imu_from_kinematics=True, imu_vdot_step=0.002),  # needs v̇ now
+        dict(imu=readout, imu_from_kinematics=True, imu_vdot_step=math.nan),
+    ):
+        with pytest.raises(ValueError, match=r"^FlexibleLinkSensor: imu_vdot_step=.*expected the plant's") as error:
+            FlexibleLinkSensor(link, ur5e, flange_frame=flange, X_FC0=X_FC0, config=imu, **kwargs)
+        assert "\n" not in str(error.value)
 
 
 @pytest.mark.parametrize("case", ["imu_and_noisy_gauges", "joints_gated", "drake_kinematics"])
