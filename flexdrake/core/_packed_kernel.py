@@ -458,20 +458,24 @@ def _previous_sample_imu(
 ) -> None:  # fmt: skip
     """used (9,) ← the clamp's motion of the previous sample from the ideal IMU's readings of that sample: its (q, v)
     from `samples` ([t, q, v] of the current sample, then of the previous one: `sensor_state_layout`'s
-    `imu_arm_samples`, shifted here at a new sample; a repeat at the same instant keeps them) and v̇ = (v −
-    v_previous) / `step`; zeros (and no sample processed) before there is a previous sample."""
+    `imu_arm_samples`; at a new instant the current record becomes the previous one, and the current one is
+    (re)written at every call, so that a repeat at the same instant after the state changed, e.g. a user's state
+    set between `Simulator.Initialize` and `AdvanceTo`, sees the new one) and v̇ = (v − v_previous) / `step`.
+    Zeros, and no sample processed, when there is no previous sample one step before this one: at the first
+    sample, and at the first one on the grid after an initialisation off it (whose v the plant has not stepped
+    from: the port's v̇ there is not known either)."""
     nq, nv = q.shape[0], v.shape[0]
     width = 1 + nq + nv
-    if time != samples[0]:  # a new sample: the current one becomes the previous
+    if time != samples[0]:  # a new instant: the current record becomes the previous
         for k in range(width):
             samples[width + k] = samples[k]
         samples[0] = time
-        for k in range(nq):
-            samples[1 + k] = q[k]
-        for k in range(nv):
-            samples[1 + nq + k] = v[k]
+    for k in range(nq):
+        samples[1 + k] = q[k]
+    for k in range(nv):
+        samples[1 + nq + k] = v[k]
     previous = samples[width:]
-    if math.isnan(previous[0]):
+    if not abs(time - previous[0] - step) <= 1e-6 * step:  # none, or not one step before (NaN compares False)
         for k in range(9):
             used[k] = 0.0
         return

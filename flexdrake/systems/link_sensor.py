@@ -70,6 +70,7 @@ from pydrake.systems.framework import Context, Diagram, DiagramBuilder, InputPor
 from pydrake.systems.primitives import Demultiplexer
 
 from flexdrake.core import _packed_kernel, flat_arguments
+from flexdrake.core.checks import is_finite_real
 from flexdrake.core.estimator import LinkEstimator
 from flexdrake.core.estimator_config import EstimatorConfig
 from flexdrake.core.gauge_bridges import GaugeBridges
@@ -442,7 +443,9 @@ class FlexibleLinkSensor(Diagram):
             ideal readings of sample k − 1 are processed at t_k, when the readout uses them (the motion of the
             previous sample): the same motion as from an `arm_acceleration` input, which is then absent, without
             the plant's acceleration kinematics it costs (every body's, ~5 µs per sample at N = 20:
-            docs/simulation.md section 3). None: v̇ from `arm_acceleration`.
+            docs/simulation.md section 6). A sample with no sample one step before it has no motion (zeros, as
+            the first sample): after an initialisation off the sample grid, the first sample on it. None: v̇
+            from `arm_acceleration`.
         """
         super().__init__()
         config = EstimatorConfig() if config is None else config
@@ -485,8 +488,7 @@ class FlexibleLinkSensor(Diagram):
         if imu_vdot_step is not None and not (
             imu_from_kinematics
             and not imu.aligned
-            and isinstance(imu_vdot_step, (int, float))
-            and math.isfinite(imu_vdot_step)
+            and is_finite_real(imu_vdot_step)
             and imu_vdot_step > 0
             and abs(imu_vdot_step - config.sample_period) <= 1e-9 * config.sample_period
         ):

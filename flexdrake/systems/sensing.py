@@ -101,8 +101,6 @@ def _motion_wiring_problem(
         )
     if imu_readout is None and (imu_readings_port is not None or kinematic):
         return "imu_readings_port, arm_acceleration_port and imu_vdot_step need an imu_readout"
-    if joint_motion is not None and (imu_readings_port is not None or kinematic):
-        return "joint_motion takes none of imu_readings_port, arm_acceleration_port and imu_vdot_step"
     reads_state = joint_motion is not None or kinematic
     if reads_state and (arm_state_port is None or arm_position_port is not None):
         return "the sensor computing the clamp's motion from the arm reads arm_state_port [q; v], not arm_position_port"

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
+from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, Multiplexer
 
@@ -15,7 +16,7 @@ from flexdrake.core.estimator_config import EstimatorConfig
 from flexdrake.core.imu_readout import ImuReadout
 from flexdrake.core.joint_motion import JointMotionReadout
 from flexdrake.sim.imu import ImuNoiseConfig, imu_readout
-from flexdrake.sim.models import AddUr5e
+from flexdrake.sim.models import UR5E_HOME_Q, AddUr5e
 from flexdrake.sim.simulated_link import AddFlexibleLink
 from flexdrake.station.scenario import Scenario
 from flexdrake.station.simulated_sensing import (
@@ -65,17 +66,16 @@ def test_the_kinematic_imu_reads_what_drakes_accelerometer_and_gyroscope_read():
     np.testing.assert_allclose(ours["F_Cno_W_vector"], theirs["F_Cno_W_vector"], rtol=0, atol=1e-8)
 
 
-@pytest.mark.parametrize("order", ["second", "exact"])
-def test_at_every_plant_step_the_imu_takes_vdot_from_the_difference_of_v_with_the_same_motion(order):
-    """At a sample period equal to the plant's step, v̇ by the difference of two samples' v (`imu_vdot_step`, no
-    acceleration port read) against the plant's v̇ port: the same motion and estimates sample by sample, with the
-    station's MEMS noise (the same draws), through the arm's fast move; also with order "exact", whose samples the
-    kernel hands to the numpy path and then processes again at the same instant."""
+def _vdot_port_and_difference(order="second", noise=None):
+    """The moving rig at 1 kHz (the plant's step h) with two fused sensors simulating the same IMU (the station's
+    MEMS part unless `noise`), one reading the plant's v̇ port, one taking v̇ by difference (`imu_vdot_step`);
+    returns (builder, plant, arm, {"port": sensor, "difference": sensor}, h)."""
     h = Scenario().plant_config.time_step
     builder, plant, arm, _, link, control_plant, X_FC0, gauges, _ = moving_rig(period=h)
     config = EstimatorConfig(sample_period=h, inertia="imu", order=order)
     readout = imu_readout(
-        ImuNoiseConfig.mems(seed=3), sample_period=h, alpha_filter_time_constant=ALPHA_FILTER_TIME_CONSTANT,
+        ImuNoiseConfig.mems(seed=3) if noise is None else noise, sample_period=h,
+        alpha_filter_time_constant=ALPHA_FILTER_TIME_CONSTANT,
         gyro_prefilter_time_constant=GYRO_PREFILTER_TIME_CONSTANT,
     )  # fmt: skip
     common = dict(
@@ -88,7 +88,17 @@ def test_at_every_plant_step_the_imu_takes_vdot_from_the_difference_of_v_with_th
     ).sensor
     difference = AddFlexibleLinkSensing(**common, name="difference", imu_vdot_step=h).sensor
     assert difference.GetInputPort("arm_state") and not difference.HasInputPort("arm_acceleration")
-    runs = run_rig(builder, plant, arm, {"port": port, "difference": difference}, period=h)
+    return builder, plant, arm, {"port": port, "difference": difference}, h
+
+
+@pytest.mark.parametrize("order", ["second", "exact"])
+def test_at_every_plant_step_the_imu_takes_vdot_from_the_difference_of_v_with_the_same_motion(order):
+    """At a sample period equal to the plant's step, v̇ by the difference of two samples' v (`imu_vdot_step`, no
+    acceleration port read) against the plant's v̇ port: the same motion and estimates sample by sample, with the
+    station's MEMS noise (the same draws), through the arm's fast move; also with order "exact", whose samples the
+    kernel hands to the numpy path and then processes again at the same instant."""
+    builder, plant, arm, sensors, h = _vdot_port_and_difference(order)
+    runs = run_rig(builder, plant, arm, sensors, period=h)
     ours, theirs = runs["difference"], runs["port"]
     motion = ours["clamp_motion_used"]
     assert len(motion) == 300 and np.all(ours["valid"] == 1.0)
@@ -97,6 +107,50 @@ def test_at_every_plant_step_the_imu_takes_vdot_from_the_difference_of_v_with_th
     # a few ulp off (e.g. v's difference times 1/h): ~1e-15 of the ~10 m/s² motion, through the same filters.
     np.testing.assert_allclose(motion, theirs["clamp_motion_used"], rtol=0, atol=1e-12)
     np.testing.assert_allclose(ours["F_Cno_W_vector"], theirs["F_Cno_W_vector"], rtol=0, atol=1e-12)
+
+
+def _sampled(simulator, sensors, times):
+    """{name: (len(times), 9) clamp_motion_used} read from `sensors` at `times` (s), advancing `simulator`."""
+    out = {name: [] for name in sensors}
+    for t in times:
+        simulator.AdvanceTo(t)
+        for name, sensor in sensors.items():
+            context = sensor.GetMyContextFromRoot(simulator.get_context())
+            out[name].append(sensor.GetOutputPort("clamp_motion_used").Eval(context).copy())
+    return {name: np.array(v) for name, v in out.items()}
+
+
+def test_a_state_set_after_initialize_is_the_sample_the_imu_takes():
+    """The state set between `Simulator.Initialize` (whose initialisation event already sampled the default state)
+    and `AdvanceTo`: the periodic update at the same instant t = 0 is a repeat, and both sensors take the new state
+    for that sample (the port mode processes it again from the same start; the difference mode rewrites its record)."""
+    builder, plant, arm, sensors, h = _vdot_port_and_difference()
+    simulator = Simulator(builder.Build())
+    simulator.Initialize()  # the sensors sample q = 0, v = 0
+    plant_context = plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
+    plant.SetPositions(plant_context, arm, UR5E_HOME_Q)
+    plant.SetVelocities(plant_context, arm, np.full(6, 0.3))  # rad/s: a moving start, so v̇ and ω matter
+    motion = _sampled(simulator, sensors, (np.arange(60) + 0.5) * h)
+    assert np.abs(motion["port"][1:, 3:6]).max() > 0.1  # ω from the new state's 0.3 rad/s joints
+    np.testing.assert_allclose(motion["difference"], motion["port"], rtol=0, atol=1e-12)  # as in the test above
+
+
+def test_after_a_start_off_the_sample_grid_the_first_grid_sample_has_no_motion():
+    """Initialised at t0 = 13.7 ms, between plant steps: the difference mode has no v̇ for the sample of t0 (the
+    plant has not stepped from it), so the first grid sample (14 ms) has no motion, as a first sample; from the
+    next one on its a_C0 is the port mode's (an ideal IMU: a_C0 = m + g of that sample alone, whatever the filters
+    hold)."""
+    builder, plant, arm, sensors, h = _vdot_port_and_difference(noise=ImuNoiseConfig())
+    simulator = Simulator(builder.Build())
+    context = simulator.get_mutable_context()
+    context.SetTime(0.0137)
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    plant.SetPositions(plant_context, arm, UR5E_HOME_Q)
+    plant.SetVelocities(plant_context, arm, np.full(6, 0.3))  # rad/s: ω and the centripetal a_C0 are not zero
+    motion = _sampled(simulator, sensors, 0.014 + (np.arange(40) + 0.5) * h)
+    np.testing.assert_array_equal(motion["difference"][0], 0.0)
+    assert np.abs(motion["port"][0, 3:6]).max() > 0.1  # the port mode used the sample of t0: ω of 0.3 rad/s joints
+    np.testing.assert_allclose(motion["difference"][1:, :3], motion["port"][1:, :3], rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize(("period", "by_difference"), [(0.001, True), (0.002, False)])
