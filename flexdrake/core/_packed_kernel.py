@@ -235,14 +235,17 @@ def estimate_one(
     series_error = length * math.sqrt(theta2) ** series_power / series_coef
     if series_error > series_limit:
         return GENERAL, ratio, series_error, False
-    # Features [a, a ⊗ a] and the forms: positions and rotation vectors at the stations and the tip.
-    F = M + M * M
+    # Features [a, a_m a_k for m ≤ k] and the forms: positions and rotation vectors at the stations and the tip
+    # (the forms' rows of a ⊗ a folded by symmetry, `estimator.fold_quadratic_rows`).
+    F = M + M * (M + 1) // 2
     features = np.empty(F)
     for m in range(M):
         features[m] = a[m]
+    f = M
     for m in range(M):
-        for k in range(M):
-            features[M + m * M + k] = a[m] * a[k]
+        for k in range(m, M):
+            features[f] = a[m] * a[k]
+            f += 1
     K = forms_W.shape[1]
     y = _feature_map(features, forms_W, forms_const)
     S = K // 6  # evaluation points: stations 0..N-1, then the tip

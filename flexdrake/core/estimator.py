@@ -35,7 +35,7 @@ from flexdrake.core.pose_exact import ExactPose
 from flexdrake.core.pose_series import SeriesPose
 from flexdrake.core.wrench import EndpointWrenchSolver
 
-__all__ = ["ORDERS", "SELFWEIGHT_MODES", "LinkEstimate", "LinkEstimator", "LinkShape"]
+__all__ = ["ORDERS", "SELFWEIGHT_MODES", "LinkEstimate", "LinkEstimator", "LinkShape", "fold_quadratic_rows"]
 
 _CHUNK = 2048  # samples per internal batch
 _DEFAULTS = EstimatorConfig()  # flexdrake's one set of defaults
@@ -115,6 +115,22 @@ def held_by_contact(F_Cno_C0: np.ndarray, threshold: float | None) -> np.ndarray
     if threshold is None:
         return np.zeros(F.shape[:-1], dtype=bool) if F.ndim > 1 else False
     return np.hypot(F[..., 4], F[..., 5]) > threshold
+
+
+def fold_quadratic_rows(W: np.ndarray, M: int) -> np.ndarray:
+    """The rows of a series form W over the features [a (M), a ⊗ a (M²)] folded by a_m a_k = a_k a_m: rows [a (M),
+    then a_m a_k for m ≤ k in row-major order (M (M + 1) / 2)], the off-diagonal pairs' two rows summed; so that
+    the compiled kernel reads 54 rows instead of 90 for M = 9 (the same products to round-off)."""
+    W = np.asarray(W, dtype=float)
+    if W.shape[0] != M + M * M:
+        raise ValueError(f"fold_quadratic_rows: W has {W.shape[0]} rows; expected M + M² = {M + M * M}")
+    rows = [W[:M]]
+    quadratic = W[M:].reshape(M, M, *W.shape[1:])
+    for m in range(M):
+        rows.append(quadratic[m, m][np.newaxis])
+        if m + 1 < M:
+            rows.append(quadratic[m, m + 1 :] + quadratic[m + 1 :, m])
+    return np.ascontiguousarray(np.concatenate(rows))
 
 
 def _check_choice(name: str, value: str, choices: tuple[str, ...]) -> str:
@@ -368,9 +384,9 @@ class LinkEstimator:
             2.0 if self.order == "first" else 3.0,
             6.0 if self.order == "first" else 24.0,
             np.inf if self.series_error_limit is None else self.series_error_limit,
-            forms._W,
+            fold_quadratic_rows(forms._W, M),
             forms.const,
-            np.zeros((M + M * M, 0)) if integrals is None else integrals._W,
+            np.zeros((M + M * (M + 1) // 2, 0)) if integrals is None else fold_quadratic_rows(integrals._W, M),
             np.zeros(0) if integrals is None else integrals.const,
             self.wrench_solver._arm.ravel().copy(),
             self.link.mass_per_length,
@@ -401,7 +417,7 @@ class LinkEstimator:
                     if m != j:
                         lagrange[:, j] *= (pose.s_eval - points[m]) / (points[j] - points[m])
             self._kernel_motion = (
-                np.ascontiguousarray(forms._W[:, columns]),
+                fold_quadratic_rows(forms._W[:, columns], self.fit.num_coefficients),
                 np.ascontiguousarray(forms.const[columns]),
                 np.ascontiguousarray(W),
                 lagrange,

@@ -16,7 +16,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from flexdrake.core import _packed_kernel
-from flexdrake.core.estimator import LinkEstimator
+from flexdrake.core.estimator import LinkEstimator, fold_quadratic_rows
 from flexdrake.core.params import FlexibleLinkParams
 from flexdrake.core.rod import RodLoad, solve_rod
 
@@ -209,3 +209,20 @@ def test_what_the_kernel_hands_back(link):
     assert status(strains, np.array([0.0, np.nan, 0.0])) == _packed_kernel.INVALID
     assert status(strains, motion=np.r_[np.zeros(4), np.nan, np.zeros(4)]) == _packed_kernel.INVALID
     assert estimator.estimate_packed(strains, gravity_C0=G, clamp_motion=np.r_[np.zeros(8), np.inf])[0] is None
+
+
+@pytest.mark.parametrize("M", [3, 9])
+def test_the_folded_forms_give_the_products_of_the_full_features(rng, M):
+    """`fold_quadratic_rows` (the kernel's forms over [a, a_m a_k for m ≤ k]) against the full [a, a ⊗ a] features
+    times the unfolded form: the same numbers, to the round-off of summing the two rows of a pair first (1e-14
+    relative to the products' size)."""
+    W = rng.normal(size=(M + M * M, 7))
+    a = rng.normal(size=M)
+    full = np.concatenate([a, np.outer(a, a).ravel()])
+    folded = np.concatenate([a, [a[m] * a[k] for m in range(M) for k in range(m, M)]])
+    W_folded = fold_quadratic_rows(W, M)
+    assert W_folded.shape == (M + M * (M + 1) // 2, 7) and W_folded.flags.c_contiguous
+    scale = np.abs(full) @ np.abs(W)
+    np.testing.assert_array_less(np.abs(folded @ W_folded - full @ W), 1e-14 * scale + 1e-300)
+    with pytest.raises(ValueError, match=r"^fold_quadratic_rows: W has 5 rows; expected M \+ M² = 12$"):
+        fold_quadratic_rows(np.zeros((5, 2)), 3)
