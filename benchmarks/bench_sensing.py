@@ -11,7 +11,10 @@ estimate: what the three systems cost with no arithmetic at all (their Python ca
 caches).
 Cases run interleaved, `--repeats` times each. Each run is timed in slices of `--slice` simulated seconds; a case's
 cost is the sum over slices of the best time of that slice over the repeats (the same part of the same motion in
-every case, each slice from its least disturbed run: robust to other load on a shared machine).
+every case, each slice from its least disturbed run: robust to other load on a shared machine). The time is the
+simulating thread's CPU time (`time.thread_time`, `--clock cpu`, the default: time the thread waits for a core taken
+by another tenant is not counted; the simulation is single-threaded) or the wall time (`--clock wall`); both are
+kept in the JSON (`us_per_step` by the chosen clock, `us_per_step_cpu`, `us_per_step_wall`).
 
 The fused rows are `FlexibleLinkSensor` (one Python update per gauge sample, one compiled call with the arm's
 kinematics jitted; the gauges' non-idealities applied in the same update, `gauge_bridges`) fed by the gauges'
@@ -20,7 +23,7 @@ vector ports the reference controller reads (`X_WCn_vector`, `F_Cno_W_vector`, `
 of its state);
 "main job's settings" is 500 Hz, selfweight "model", the axial prior, 1 µε gauge noise.
 
-Reported: wall time per simulated step of each case, the increments, and the ratio (case − plant) / plant. The last
+Reported: time per simulated step of each case, the increments, and the ratio (case − plant) / plant. The last
 row is what the four stand-in readers cost by themselves (the same ZeroOrderHolds on C++ constant sources of the
 fused rows' port sizes, in the same interleaved runs). They stand for the consumer, not the chain: a controller
 reads the ports in its own update (the main job's does) and adds no such systems. So each fused row is also given
@@ -225,15 +228,17 @@ def build(case: Case, link: FlexibleLinkParams, duration: float, num_segments: i
     return Built(diagram, context, control_plant)
 
 
-def run(built: Built, duration: float, slice_duration: float) -> list[float]:
-    """Wall time of each slice of one simulation of `duration` (s)."""
+def run(built: Built, duration: float, slice_duration: float) -> dict[str, list[float]]:
+    """{"wall": ..., "cpu": ...}: the wall time and this thread's CPU time of each slice of one simulation of
+    `duration` (s)."""
     simulator = Simulator(built.diagram, built.context.Clone())
     simulator.Initialize()
-    times = []
+    times: dict[str, list[float]] = {"wall": [], "cpu": []}
     for k in range(1, math.ceil(duration / slice_duration - 1e-9) + 1):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.thread_time()
         simulator.AdvanceTo(min(k * slice_duration, duration))
-        times.append(time.perf_counter() - start)
+        times["cpu"].append(time.thread_time() - start_cpu)
+        times["wall"].append(time.perf_counter() - start)
     return times
 
 
@@ -290,12 +295,18 @@ def numba_first_call() -> dict:
 
 def measure(num_segments: int, link: FlexibleLinkParams, args: argparse.Namespace) -> list[dict]:
     built = [build(case, link, args.duration, num_segments) for case in CASES]
-    runs: list[list[list[float]]] = [[] for _ in CASES]  # [case][repeat][slice]
+    timed: list[list[dict[str, list[float]]]] = [[] for _ in CASES]  # [case][repeat]{clock: [slice]}
     for _ in range(args.repeats):
         for k, b in enumerate(built):
-            runs[k].append(run(b, args.duration, args.slice))
+            timed[k].append(run(b, args.duration, args.slice))
     steps = round(args.duration / TIME_STEP)
-    per_step = [float(np.min(r, axis=0).sum()) / steps * 1e6 for r in runs]  # µs
+
+    def best_per_step(clock: str) -> list[float]:  # µs: per case, the sum over slices of each slice's best
+        return [float(np.min([r[clock] for r in t], axis=0).sum()) / steps * 1e6 for t in timed]
+
+    by_clock = {clock: best_per_step(clock) for clock in ("cpu", "wall")}
+    per_step = by_clock[args.clock]
+    runs = [[r[args.clock] for r in t] for t in timed]
     plant_cost = per_step[0]
     readers_cost = next(per_step[k] for k, c in enumerate(CASES) if c.stage == -1) - plant_cost
     rows, cases = [], []
@@ -325,6 +336,8 @@ def measure(num_segments: int, link: FlexibleLinkParams, args: argparse.Namespac
                 "null_core": case.null_core,
                 "inertia": case.inertia,
                 "us_per_step": per_step[k],
+                "us_per_step_cpu": by_clock["cpu"][k],
+                "us_per_step_wall": by_clock["wall"][k],
                 "us_per_step_runs": [sum(r) / steps * 1e6 for r in runs[k]],
                 "overhead_ratio": ratio,
                 "net_of_readers_ratio": net,
@@ -335,7 +348,7 @@ def measure(num_segments: int, link: FlexibleLinkParams, args: argparse.Namespac
         )
     print_table(
         f"Sensing cost per 1 ms step, UR5e + {PLACEMENT[num_segments]} N={num_segments} link ({args.repeats} runs "
-        f"of {args.duration} s interleaved, best per {args.slice} s slice)",
+        f"of {args.duration} s interleaved, best per {args.slice} s slice, {args.clock} time)",
         ["case", "µs/step", "increment µs", "vs plant", "net of readers", "target", ""],
         rows,
     )
@@ -347,6 +360,9 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5, help="runs per case, interleaved; the best counts")
     parser.add_argument("--duration", type=float, default=2.0, help="simulated seconds per run")
     parser.add_argument("--slice", type=float, default=0.1, help="simulated seconds per timed slice")
+    parser.add_argument(
+        "--clock", choices=("cpu", "wall"), default="cpu", help="the simulating thread's CPU time or the wall time"
+    )
     args = parser.parse_args()
     link = FlexibleLinkParams.paper_link()
     numba_times = numba_first_call()
@@ -388,6 +404,7 @@ def main() -> None:
             "duration": args.duration,
             "repeats": args.repeats,
             "slice": args.slice,
+            "clock": args.clock,
             "numba": numba_times,
             "cases": cases,
             "targets": [
