@@ -14,7 +14,8 @@ cost is the sum over slices of the best time of that slice over the repeats (the
 every case, each slice from its least disturbed run: robust to other load on a shared machine). The time is the
 simulating thread's CPU time (`time.thread_time`, `--clock cpu`, the default: time the thread waits for a core taken
 by another tenant is not counted; the simulation is single-threaded) or the wall time (`--clock wall`); both are
-kept in the JSON (`us_per_step` by the chosen clock, `us_per_step_cpu`, `us_per_step_wall`).
+kept in the JSON (`us_per_step` and `us_per_step_runs`, each repeat's sum, by the chosen clock; `us_per_step_cpu`,
+`us_per_step_wall`).
 
 The fused rows are `FlexibleLinkSensor` (one Python update per gauge sample, one compiled call with the arm's
 kinematics jitted; the gauges' non-idealities applied in the same update, `gauge_bridges`) fed by the gauges'

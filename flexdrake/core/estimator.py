@@ -291,7 +291,7 @@ class LinkEstimator:
         self._no_gravity = np.zeros(3)
         self._no_motion = np.zeros(0)
         self._no_motion_constants = (
-            np.zeros((M + M * M, 0)),
+            np.zeros((M + M * (M + 1) // 2, 0)),  # the folded forms' rows (`fold_quadratic_rows`)
             np.zeros(0),
             np.zeros((self.num_stations, 0)),
             np.zeros((0, 0)),
@@ -398,11 +398,12 @@ class LinkEstimator:
         )
 
     def _kernel_motion_constants(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The body-force quadrature for `_packed_kernel.estimate_one` (built on the first sample with a motion):
-        the position forms at D + 1 Chebyshev points of [0, L], (M + M², 3 (D + 1)) and (3 (D + 1),), the numpy
-        path's weights (N_e, K) at its nodes (`_motion_quadrature`) and the Lagrange matrix (K, D + 1) from the
-        points to the nodes. The series' positions are polynomials of degree D = 2 max(sizes) + 1 in s, so the
-        interpolation is exact (to 1e-15 m on the paper link) and costs (D + 1)·3 form columns instead of 3 K."""
+        """The body-force quadrature for `_packed_kernel.estimate_one` (built on the first sample with a motion): the
+        position forms at D + 1 Chebyshev points of [0, L], folded (`fold_quadratic_rows`: (M + M (M + 1) / 2, 3
+        (D + 1))) and (3 (D + 1),), the numpy path's weights (N_e, K) at its nodes (`_motion_quadrature`) and
+        the Lagrange matrix (K, D + 1) from the points to the nodes. The series' positions are polynomials of
+        degree D = 2 max(sizes) + 1 in s, so the interpolation is exact (to 1e-15 m on the paper link) and costs
+        (D + 1)·3 form columns instead of 3 K."""
         if self._kernel_motion is None:
             pose, W = self._motion_quadrature()
             degree = 2 * max(self.fit.sizes) + 1

@@ -444,8 +444,9 @@ class FlexibleLinkSensor(Diagram):
             previous sample): the same motion as from an `arm_acceleration` input, which is then absent, without
             the plant's acceleration kinematics it costs (every body's, ~5 µs per sample at N = 20:
             docs/simulation.md section 6). A sample with no sample one step before it has no motion (zeros, as
-            the first sample): after an initialisation off the sample grid, the first sample on it. None: v̇
-            from `arm_acceleration`.
+            the first sample): after an initialisation off the sample grid, the first sample on it. A state
+            changed by the user between two samples is taken as the plant's step (that sample's v̇ is the change
+            over h). None: v̇ from `arm_acceleration`.
         """
         super().__init__()
         config = EstimatorConfig() if config is None else config
