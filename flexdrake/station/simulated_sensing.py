@@ -307,7 +307,10 @@ def AddSimulatedFlexibleLinkSensing(
         add_flexdrake: add the gauges and flexdrake's sensing (False: the baselines alone, e.g. for a baseline run
             that should not pay for flexdrake's chain).
         imu: the IMU's noise and bias (`flexdrake.sim.imu.ImuNoiseConfig`), read with `estimator.inertia` "imu";
-            an ideal IMU if None.
+            an ideal IMU if None. With `fused`, the sensor simulates the IMU itself from the arm's q, v and v̇
+            (`FlexibleLinkSensor(imu_from_kinematics=True)`): v̇ from the plant's generalized-acceleration port, or,
+            when the sample period is the plant's step, as the difference of two samples' v (`imu_vdot_step`, the
+            same motion without the port's acceleration kinematics).
 
     The estimator is told the gauges' full scale (`gauges.saturation_limit`), as a laboratory knows its
     amplifier's range, so that over-range readings are dropped rather than taken at face value.
