@@ -161,8 +161,11 @@ def main() -> None:
     )
     args = parser.parse_args()
     period = args.sample_period
-    if not (period > 0 and abs(period / LOG_PERIOD - round(period / LOG_PERIOD)) < 1e-9):
-        parser.error(f"--sample-period={period!r}; expected a positive multiple of the plant's 0.001 s step")
+    from flexdrake.station.scenario import Scenario
+
+    step = Scenario().plant_config.time_step  # the scenes' plant step (the scenario checks the same at load)
+    if not (period > 0 and abs(period / step - round(period / step)) < 1e-9):
+        parser.error(f"--sample-period={period!r}; expected a positive multiple of the plant's {step!r} s step")
     scenes, configs = args.scenes.split(","), args.configs.split(",")
     seeds = [int(s) for s in args.seeds.split(",")]
     started = time.perf_counter()
