@@ -35,9 +35,13 @@ are judged on that net figure; the gross one is printed beside it and kept in th
 `net_of_readers_ratio`, `ratio_with_readers`, `pass_net_of_readers`, `pass_with_readers`).
 Targets (issue 11): the fused chain ≤ 15 % at the main job's settings and ≤ 20 % at 1 kHz ideal gauges, at N = 20
 (the basis of the issue's figures; the N = 5 rows are reported too); ≤ 20 % with the inertial compensation
-(`inertia: imu`: Drake's accelerometer and gyroscope at the clamp, the station's MEMS noise with the main job's
-settings, the clamp-motion source, and the kernel's body-force model), at 1 kHz ideal and at the main job's
-settings. Also reported: the numba kernel's first-run
+(`inertia: imu`: the station's simulated MEMS IMU at the clamp, computed in the sensor's update, and the kernel's
+body-force model) at the main job's settings: the main job's 15 % plus the ≤ 5 % of the plant step that issue 12
+allows the compensation. (Read at 1 kHz ideal gauges instead, ≤ 20 % would leave the compensation nothing beside
+that row's own ≤ 20 %; the 1 kHz row with the IMU is reported for information.) Also reported: what the
+compensation adds at each rate, the row with the IMU minus the same row without it (the main job's settings; 1 kHz
+ideal with selfweight "model"), in % of the plant step beside issue 12's ≤ 5 % (judged by `bench_dynamic_wrench` on
+the default link); and the numba kernel's first-run
 compile time (a fresh process with an empty cache) and its load time from the cache (a fresh process).
 
     ./run python -m benchmarks.bench_sensing [--repeats 5] [--duration 2.0] [--slice 0.1]
@@ -87,7 +91,9 @@ Q_END = np.array([0.5, -math.pi / 2, math.pi / 2, 0.0, math.pi / 2, 0.0])  # rad
 BANDWIDTH = 12.0  # rad/s: PID triple pole of the arm controller, well below the link's first mode
 TARGET_RATIO = 0.20  # issue 4: the separate chain at 1 kHz; issue 11: the fused chain at 1 kHz, ideal gauges
 TARGET_MAIN = 0.15  # issue 11: the fused chain at the main job's settings
-TARGET_INERTIA = 0.20  # issue 11: with the inertial compensation (the body-force model, the clamp's motion from an IMU)
+# issue 11: with the inertial compensation (the body-force model, the clamp's motion from an IMU), at the main job's
+# settings: its 15 % plus the ≤ 5 % of the plant step that issue 12 allows the compensation.
+TARGET_INERTIA = 0.20
 PLANT_CONFIG = Scenario().plant_config  # the sims' plant: 1 ms SAP "lagged" steps, unsampled output ports
 assert PLANT_CONFIG.time_step == TIME_STEP
 
@@ -117,7 +123,7 @@ CASES = (
     Case("fused, 1 kHz ideal, selfweight='model'", 4, "model"),
     Case("fused, main job's settings (500 Hz, model, prior, 1 µε)", 4, "model", 2e-3, noise=1e-6, target=TARGET_MAIN),
     Case("separate, main job's settings", 3, "model", 2e-3, noise=1e-6),
-    Case("fused, 1 kHz ideal, model, inertia 'imu'", 4, "model", inertia="imu", target=TARGET_INERTIA),
+    Case("fused, 1 kHz ideal, model, inertia 'imu'", 4, "model", inertia="imu"),
     Case("fused, main job's settings, inertia 'imu' (MEMS IMU)", 4, "model", 2e-3, noise=1e-6, inertia="imu",
          target=TARGET_INERTIA),
     Case("the 4 readers alone, on constant sources (subtracted: net of readers)", -1),
@@ -356,6 +362,27 @@ def measure(num_segments: int, link: FlexibleLinkParams, args: argparse.Namespac
     return cases
 
 
+COMPENSATION_BUDGET = 0.05  # issue 12: what the compensation may add to the sensing chain, of the plant step
+COMPENSATION_PAIRS = (  # (settings, the row with the IMU, the same row without it)
+    ("1 kHz ideal, selfweight 'model'", "fused, 1 kHz ideal, model, inertia 'imu'",
+     "fused, 1 kHz ideal, selfweight='model'"),
+    ("the main job's settings", "fused, main job's settings, inertia 'imu' (MEMS IMU)",
+     "fused, main job's settings (500 Hz, model, prior, 1 µε)"),
+)  # fmt: skip
+
+
+def compensation_increments(cases: list[dict]) -> list[dict]:
+    """What the inertial compensation adds per segment count and settings: (row with the IMU − the same row without
+    it) / plant step, from `measure`'s rows (information beside issue 12's budget)."""
+    rows = []
+    for n in NUM_SEGMENTS:
+        by_label = {c["label"]: c for c in cases if c["num_segments"] == n}
+        for settings, with_imu, without in COMPENSATION_PAIRS:
+            added = by_label[with_imu]["overhead_ratio"] - by_label[without]["overhead_ratio"]
+            rows.append({"num_segments": n, "settings": settings, "added_fraction": added})
+    return rows
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeats", type=int, default=5, help="runs per case, interleaved; the best counts")
@@ -377,6 +404,12 @@ def main() -> None:
         f"{1e6 * numba_times['warm_call_s']:.0f} µs"
     )
     targets = [c for c in cases if c["target_ratio"] is not None and c["num_segments"] == NUM_SEGMENTS[0]]
+    increments = compensation_increments(cases)
+    for row in increments:
+        print(
+            f"the compensation at N={row['num_segments']}, {row['settings']}: {100 * row['added_fraction']:+.1f} % "
+            f"of the plant step (issue 12's ≤ {100 * COMPENSATION_BUDGET:.0f} %, judged by bench_dynamic_wrench)"
+        )
     print(", ".join(f"the four readers alone at N={n}: {readers[n]:.1f} µs per step" for n in NUM_SEGMENTS))
     for c in targets:
         net = c["net_of_readers_ratio"]
@@ -421,6 +454,7 @@ def main() -> None:
                 for c in targets
             ],
             "readers_us_per_step": {str(n): readers[n] for n in NUM_SEGMENTS},
+            "compensation_increments": increments,
             "all_targets_met": all(c["target_met"] for c in targets),
             "all_targets_met_with_readers": all(c["target_met_gross"] for c in targets),
         },

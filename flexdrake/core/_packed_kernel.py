@@ -44,9 +44,11 @@ __all__ = [
     "OK",
     "SENSOR_CONSTANTS",
     "estimate_one",
+    "read_plant_state",
     "sensor_state_layout",
     "sensor_step",
     "sensor_step_flat",
+    "sensor_step_from_plant_state",
 ]
 
 OK, GENERAL, INVALID = 0, 1, 2
@@ -818,4 +820,36 @@ def sensor_step_flat(
         view1(floats, spec, 38), item(floats, spec, 39), item(floats, spec, 40), item(floats, spec, 41),
         view2(floats, spec, 42), view1(floats, spec, 43), view2(floats, spec, 44), view2(floats, spec, 45),
         item(floats, spec, 46), state,
+    )  # fmt: skip
+
+
+@numba.njit(cache=True)
+def read_plant_state(x, readout, q_index, v_index, strains, q, v) -> None:
+    """The gauges' noise-free strains and the arm's (q, v) from a simulation plant's state x (n_x,): strains
+    (3 N_e,) ← readout (3 N_e, n_x) · x (the simulated gauges' read-out, `FlexibleLinkModel.strain_readout`),
+    q ← x[q_index], v ← x[v_index] (v_index empty: v is not read)."""
+    for j in range(readout.shape[0]):
+        total = 0.0
+        for k in range(readout.shape[1]):
+            total += readout[j, k] * x[k]
+        strains[j] = total
+    for k in range(q_index.shape[0]):
+        q[k] = x[q_index[k]]
+    for k in range(v_index.shape[0]):
+        v[k] = x[v_index[k]]
+
+
+@numba.njit(cache=True)
+def sensor_step_from_plant_state(
+    x, readout, q_index, v_index, strains, q, v, motion, X_WF_given, J_F_given, imu_readings, vdot, time,
+    bridge_noise, estimate, given_packed, given_valid, given_ratio, floats, ints, flags, spec, state,
+):  # fmt: skip
+    """`sensor_step_flat` on the strains and (q, v) read from the plant's state x in the same call
+    (`read_plant_state`, into the caller's buffers `strains`, `q`, `v`, which then hold them for a numpy path):
+    a simulated sensor that reads one input, the plant's state, instead of the gauges' read-out and the arm's
+    state."""
+    read_plant_state(x, readout, q_index, v_index, strains, q, v)
+    return sensor_step_flat(
+        q, strains, motion, X_WF_given, J_F_given, imu_readings, v, vdot, time, bridge_noise, estimate, given_packed,
+        given_valid, given_ratio, floats, ints, flags, spec, state,
     )  # fmt: skip

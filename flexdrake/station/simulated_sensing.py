@@ -8,9 +8,10 @@ arm-only control plant, and adds
                                         ──q──> RigidLinkBaseline ──X_WC0──> WristForceTorqueBaseline
                                                    plant reaction_forces ──────^
 
-With `fused=True` the gauges are their noise-free read-out alone (`StrainGaugeArray(sampled_by_consumer=True)`,
-C++) and the one `FlexibleLinkSensor` samples it with q and applies the gauges' non-idealities in its own update
-(its `gauge_readings` are then the gauge readings: `SimulatedFlexibleLinkSensing.strains` in either case).
+With `fused=True` no gauge system is built: the one `FlexibleLinkSensor` reads the plant's state (one input,
+`PlantStateReadout`), takes the gauges' noise-free strains K_ε x and the arm's q (and v) out of it and applies the
+gauges' non-idealities in its own update (its `gauge_readings` are then the gauge readings:
+`SimulatedFlexibleLinkSensing.strains` in either case).
 
 The estimators see the gauge readings and q only, as they would in a laboratory; the baselines are what a user
 without flexdrake would have (straight-link kinematics, a wrist force/torque sensor at {C0}).
@@ -34,9 +35,10 @@ from flexdrake.core.estimator_config import EstimatorConfig
 from flexdrake.core.joint_motion import JointMotionReadout
 from flexdrake.sim.imu import ImuNoise, ImuNoiseConfig, imu_readout
 from flexdrake.sim.simulated_link import FlexibleLinkModel
-from flexdrake.sim.strain_gauges import GaugeNoiseConfig, StrainGaugeArray
+from flexdrake.sim.strain_gauges import GaugeNoiseConfig, StrainGaugeArray, gauge_bridges
 from flexdrake.systems.baselines import RigidLinkBaseline, WristForceTorqueBaseline
 from flexdrake.systems.clamp_motion import ClampMotionFromImu, ClampMotionFromJoints
+from flexdrake.systems.link_sensor import PlantStateReadout
 from flexdrake.systems.sensing import AddFlexibleLinkSensing, FlexibleLinkSensing
 
 __all__ = [
@@ -63,7 +65,8 @@ class SimulatedFlexibleLinkSensing:
 
     gauges: StrainGaugeArray | None
     """The virtual gauges: plant state → `strains` (with non-idealities), `strains_true` (None with
-    add_flexdrake=False)."""
+    add_flexdrake=False, and with the fused sensor, which reads the plant's state and takes the gauges' readings
+    in its own update: `strains` and `strains_true` below are then its ports)."""
     arm_position: Demultiplexer | None
     """Splits the arm instance's state [q; v]; output 0 is q (the estimator's and baselines' `arm_position`). None
     where nothing reads q alone (the fused sensor reading [q; v] for its clamp motion, no baselines): every system
@@ -77,8 +80,8 @@ class SimulatedFlexibleLinkSensing:
     """Wrist force/torque sensor at {C0} moved to the straight link's endpoint (with add_baselines=True)."""
     strains: OutputPort | None = None
     """The gauge readings as the hardware delivers them, held from each sample (3·N_e): the gauges' `strains`, or
-    with the fused sensor its `gauge_readings` (it takes the readings itself: `gauges` is then the noise-free
-    read-out alone). None with add_flexdrake=False."""
+    with the fused sensor its `gauge_readings` (it takes the readings itself: `gauges` is then None). None with
+    add_flexdrake=False."""
     strains_true: OutputPort | None = None
     """The same samples without non-idealities (the gauges' `strains_true`, or the fused sensor's
     `gauge_strains_true`); None with add_flexdrake=False."""
@@ -210,15 +213,19 @@ def _add_flexdrake(
     prefix: str,
     imu: ImuNoiseConfig | None = None,
 ) -> tuple[StrainGaugeArray, FlexibleLinkSensing]:
-    """The gauges, the clamp-motion source and flexdrake's sensing, wired (`AddSimulatedFlexibleLinkSensing`)."""
-    gauge_array = StrainGaugeArray.AddToBuilder(
-        builder=builder,
-        plant=plant,
-        link_model=link_model,
-        noise=gauges,
-        sample_period=estimator.sample_period,
-        sampled_by_consumer=fused,  # the fused sensor samples the read-out and applies the bridges itself
-    )
+    """The gauges, the clamp-motion source and flexdrake's sensing, wired (`AddSimulatedFlexibleLinkSensing`). The
+    fused sensor reads the plant's state itself (strains, q and v out of it: `PlantStateReadout`) and applies the
+    gauges' non-idealities in its update: no gauge system then (returned as None)."""
+    gauge_array = plant_readout = None
+    if fused:
+        strain_readout = link_model.strain_readout(plant)
+        plant_readout = PlantStateReadout.for_model_instance(plant, arm, strain_readout)
+        bridges = gauge_bridges(GaugeNoiseConfig() if gauges is None else gauges, len(strain_readout),
+                                estimator.sample_period)  # fmt: skip
+    else:
+        gauge_array = StrainGaugeArray.AddToBuilder(
+            builder=builder, plant=plant, link_model=link_model, noise=gauges, sample_period=estimator.sample_period
+        )
     readout = motion = joint_motion = None
     by_difference = False
     if fused and estimator.inertia == "joints":  # the fused sensor differentiates the joints itself
@@ -246,8 +253,8 @@ def _add_flexdrake(
         flange_frame=control_flange,
         X_FC0=X_FC0,
         # The fused sensor reads the gauges at its own (the gauges') instants: strains and q of one plant state.
-        strains_port=gauge_array.GetOutputPort("strains_true_now" if fused else "strains"),
-        arm_position_port=None if readout is not None or joint_motion is not None else arm_q(),
+        strains_port=None if fused else gauge_array.GetOutputPort("strains"),
+        arm_position_port=None if fused else arm_q(),
         config=estimator,
         saturation_limit=None if gauges is None else gauges.saturation_limit,
         shape_arc_lengths=shape_arc_lengths,
@@ -255,13 +262,15 @@ def _add_flexdrake(
         name=prefix,
         fused=fused,
         imu_readout=readout,
-        arm_state_port=None if readout is None and joint_motion is None else plant.get_state_output_port(arm),
+        arm_state_port=None,
         arm_acceleration_port=None
         if readout is None or by_difference
         else plant.get_generalized_acceleration_output_port(arm),
         imu_vdot_step=plant.time_step() if by_difference else None,
         joint_motion=joint_motion,
-        gauge_bridges=gauge_array.bridges() if fused else None,
+        gauge_bridges=bridges if fused else None,
+        plant_state_port=plant.get_state_output_port() if fused else None,
+        plant_state_readout=plant_readout,
     )
     if isinstance(motion, ClampMotionFromImu):  # the IMU's a_C0 = m + g_C0 with the estimator's own gravity
         builder.Connect(sensing.gravity_C0_port(), motion.GetInputPort("gravity_C0"))

@@ -86,7 +86,7 @@ _STEP_PARAMETERS = tuple(
 )
 """`sensor_step`'s parameter names, in order (the sensor's constants are packed by name)."""
 
-__all__ = ["FlexibleLinkSensor"]
+__all__ = ["FlexibleLinkSensor", "PlantStateReadout"]
 
 _VECTOR_PORTS = {  # output port name: the state vector's slot (`sensor_state_layout`)
     "X_WCn_vector": "X_WCn",
@@ -111,16 +111,61 @@ def _pose(vector: np.ndarray) -> RigidTransform:
     return RigidTransform(RotationMatrix.MakeUnchecked(vector[3:12].reshape(3, 3)), vector[:3])
 
 
+@dc.dataclass(frozen=True, eq=False)
+class PlantStateReadout:
+    """How a simulated `FlexibleLinkSensor` reads the gauges and the arm from the simulation plant's state
+    x = [q; v] (n_x) in one input, instead of the gauges' read-out and the arm's state as two.
+
+    `strain_readout` (3·N_e, n_x): K_ε with the noise-free strains ε = K_ε x (`FlexibleLinkModel.strain_readout`,
+    what `StrainGaugeArray`'s C++ read-out computes); `arm_positions` (n_q,) and `arm_velocities` (n_v,): the
+    indices in x of the control plant's q and v, in its order (`for_model_instance`)."""
+
+    strain_readout: np.ndarray
+    arm_positions: np.ndarray
+    arm_velocities: np.ndarray
+
+    @staticmethod
+    def for_model_instance(plant: MultibodyPlant, arm, strain_readout: np.ndarray) -> PlantStateReadout:
+        """The readout of the finalised `plant`'s state for the arm model instance `arm` (whose q and v are the
+        control plant's, in `plant.GetPositions(context, arm)`'s order) and the gauges' `strain_readout`."""
+        nq = plant.num_positions()
+        positions = plant.GetPositionsFromArray(arm, np.arange(nq, dtype=float))
+        velocities = nq + plant.GetVelocitiesFromArray(arm, np.arange(plant.num_velocities(), dtype=float))
+        return PlantStateReadout(
+            np.array(strain_readout, dtype=float), positions.astype(np.int64), velocities.astype(np.int64)
+        )
+
+    def problem(self, num_channels: int, nq: int, nv: int) -> str | None:
+        """The first way this readout does not fit a sensor of `num_channels` strains and an arm of (nq, nv), as
+        one line, or None."""
+        K = np.asarray(self.strain_readout)
+        if K.ndim != 2 or K.shape[0] != num_channels or K.shape[1] < nq + nv or not np.all(np.isfinite(K)):
+            return f"strain_readout has shape {K.shape}; expected finite (3·N_e = {num_channels}, n_x ≥ {nq + nv})"
+        for name, index, size in (
+            ("arm_positions", self.arm_positions, nq),
+            ("arm_velocities", self.arm_velocities, nv),
+        ):
+            index = np.asarray(index)
+            if (
+                index.shape != (size,)
+                or index.dtype.kind not in "iu"
+                or np.any(index < 0)
+                or np.any(index >= K.shape[1])
+            ):
+                return f"{name}={index!r}; expected {size} indices in [0, n_x = {K.shape[1]})"
+        return None
+
+
 class _SensorUpdate(LeafSystem):
     """The sensor's one update per gauge sample and its state vector (`FlexibleLinkSensor`)."""
 
     def __init__(
         self, link, control_plant, flange_frame, X_FC0, config, offset, core, jit_kinematics, sources, shape_s
     ):
-        """`sources`: (imu, imu_from_kinematics, joint_motion, gauge_bridges, imu_vdot_step), as
-        `FlexibleLinkSensor` takes them; `shape_s`: the arc lengths of `shape_C0`."""
+        """`sources`: (imu, imu_from_kinematics, joint_motion, gauge_bridges, imu_vdot_step, plant_state_readout),
+        as `FlexibleLinkSensor` takes them; `shape_s`: the arc lengths of `shape_C0`."""
         super().__init__()
-        imu, imu_from_kinematics, joint_motion, bridges, vdot_step = sources
+        imu, imu_from_kinematics, joint_motion, bridges, vdot_step, plant_readout = sources
         self._core = core
         self._config = config
         self._plant = control_plant
@@ -144,15 +189,29 @@ class _SensorUpdate(LeafSystem):
                 "flange_frame to be a serial chain of revolute, prismatic and weld joints"
             )
         self._model = config.selfweight == "model"
-        self._strains = self.DeclareVectorInputPort("strains", 3 * link.num_stations)
         nq = control_plant.num_positions()
         self._nq = nq
         # A sensor that computes the clamp's motion itself reads [q; v] in one port (one read per sample).
         self._reads_state = imu_from_kinematics or joint_motion is not None
-        if self._reads_state:
-            self._arm_input = self.DeclareVectorInputPort("arm_state", nq + nv)
+        self._plant_readout = plant_readout
+        self._strains = self._arm_input = self._plant_state = None
+        if plant_readout is not None:  # one read: the plant's state, the strains and (q, v) taken from it
+            K = np.ascontiguousarray(plant_readout.strain_readout, dtype=float)
+            self._plant_state = self.DeclareVectorInputPort("plant_state", K.shape[1])
+            velocities = plant_readout.arm_velocities if self._reads_state else np.zeros(0)
+            self._readout_args = (
+                K,
+                np.ascontiguousarray(plant_readout.arm_positions, dtype=np.int64),
+                np.ascontiguousarray(velocities, dtype=np.int64),
+            )
+            # the kernel's outputs, read back by the numpy path and Drake's kinematics
+            self._read = (np.zeros(K.shape[0]), np.zeros(nq), np.zeros(nv if self._reads_state else 0))
         else:
-            self._arm_input = self.DeclareVectorInputPort("arm_position", nq)
+            self._strains = self.DeclareVectorInputPort("strains", 3 * link.num_stations)
+            if self._reads_state:
+                self._arm_input = self.DeclareVectorInputPort("arm_state", nq + nv)
+            else:
+                self._arm_input = self.DeclareVectorInputPort("arm_position", nq)
         self._imu = self._acceleration = None
         if imu_from_kinematics:  # v̇ from a port, or by the difference of the samples' v (`imu_vdot_step`)
             if vdot_step is None:
@@ -240,18 +299,24 @@ class _SensorUpdate(LeafSystem):
         return self._chain is not None
 
     def _update(self, context: Context, state: State) -> None:
-        arm = self._arm_input.Eval(context)
-        if self._reads_state:
-            q, v = arm[: self._nq], arm[self._nq :]
-        else:
-            q, v = arm, self._no_velocity
+        x = None
+        if self._plant_state is None:
+            arm = self._arm_input.Eval(context)
+            if self._reads_state:
+                q, v = arm[: self._nq], arm[self._nq :]
+            else:
+                q, v = arm, self._no_velocity
+        else:  # the kernel reads the strains and (q, v) out of x into these buffers
+            x = self._plant_state.Eval(context)
+            strains, q, v = self._read
+            if self._chain is None:  # Drake's kinematics need q first
+                _packed_kernel.read_plant_state(x, *self._readout_args, strains, q, v)
         if self._chain is None:  # Drake's kinematics (not a serial chain of revolute and prismatic joints)
             self._plant.SetPositions(self._plant_context, q)
             self._X_WF[:] = self._flange.CalcPoseInWorld(self._plant_context).GetAsMatrix34()
             self._J_F[:] = self._plant.CalcJacobianSpatialVelocity(
                 self._plant_context, JacobianWrtVariable.kV, self._flange, np.zeros(3), self._world, self._world
             )
-        strains = self._strains.Eval(context)
         out = state.get_mutable_discrete_state().get_mutable_value()  # the leaf's one group: `self._state`
         motion = self._core._no_motion if self._motion is None else self._motion.Eval(context)
         readings = self._no_readings if self._imu is None else self._imu.Eval(context)
@@ -259,11 +324,20 @@ class _SensorUpdate(LeafSystem):
         t = context.get_time()
         noise = self._no_noise if self._bridges is None else self._bridges.noise_at(t)
         # The per-sample call written out (not through `_call`: one Python frame and argument tuple fewer).
-        status, _ = _packed_kernel.sensor_step_flat(
-            q, strains, motion, self._X_WF, self._J_F, readings, v, vdot, t, noise, self._step, self._no_packed,
-            False, 0.0, *self._constants, out,
-        )  # fmt: skip
+        if x is None:
+            strains = self._strains.Eval(context)
+            status, _ = _packed_kernel.sensor_step_flat(
+                q, strains, motion, self._X_WF, self._J_F, readings, v, vdot, t, noise, self._step, self._no_packed,
+                False, 0.0, *self._constants, out,
+            )  # fmt: skip
+        else:
+            status, _ = _packed_kernel.sensor_step_from_plant_state(
+                x, *self._readout_args, strains, q, v, motion, self._X_WF, self._J_F, readings, vdot, t, noise,
+                self._step, self._no_packed, False, 0.0, *self._constants, out,
+            )  # fmt: skip
         if status == _packed_kernel.GENERAL:  # the numpy path, then the same composition
+            if x is not None:  # the kernel's buffers are rewritten at the next sample
+                strains, q, v = strains.copy(), q.copy(), v.copy()
             args = (q, strains, motion, readings, v, vdot, t, noise)
             L = self.layout
             used = out[L["clamp_motion"]].copy() if self._moves else None
@@ -333,8 +407,9 @@ class FlexibleLinkSensor(Diagram):
 
         name: FlexibleLinkSensor
         input_ports:
-        - strains
-        - arm_position (or arm_state with imu_from_kinematics or joint_motion)
+        - strains (without plant_state_readout)
+        - arm_position (or arm_state with imu_from_kinematics or joint_motion; without plant_state_readout)
+        - plant_state (with plant_state_readout, instead of strains and arm_position or arm_state)
         - clamp_motion (config.inertia "imu" or "joints", without imu or joint_motion)
         - imu_readings (with imu)
         - arm_acceleration (with imu_from_kinematics, without imu_vdot_step)
@@ -382,6 +457,10 @@ class FlexibleLinkSensor(Diagram):
     - `imu_readings` (with `imu`): the IMU's [m; ω] (6) at the update's instant, turned into the motion in the
       update; the estimate uses the previous sample's motion, as with a `clamp_motion` source sampled at the
       same instants, unless the readout is `aligned`.
+    - With `plant_state_readout` (in simulation), `plant_state` is the simulation plant's state x (n_x), from which
+      the update takes the gauges' noise-free strains K_ε x and the arm's q (and v) itself: one input read per
+      sample instead of two, and no read-out or state-splitting system in the diagram (`PlantStateReadout`; the
+      station's wiring, `AddSimulatedFlexibleLinkSensing`).
     - With `gauge_bridges`, `strains` are the noise-free strains of the instant (e.g. `StrainGaugeArray(
       sampled_by_consumer=True).strains_true_now`) and the update takes the gauges' reading of them itself:
       `gauge_readings` (3·N_e) the reading of the last sample, as the hardware would deliver it (faults and NaN
@@ -407,6 +486,7 @@ class FlexibleLinkSensor(Diagram):
         joint_motion: JointMotionReadout | None = None,
         gauge_bridges: GaugeBridges | None = None,
         imu_vdot_step: float | None = None,
+        plant_state_readout: PlantStateReadout | None = None,
     ) -> None:
         """Args:
         link: the link and its gauge stations.
@@ -447,6 +527,10 @@ class FlexibleLinkSensor(Diagram):
             the first sample): after an initialisation off the sample grid, the first sample on it. A state
             changed by the user between two samples is taken as the plant's step (that sample's v̇ is the change
             over h). None: v̇ from `arm_acceleration`.
+        plant_state_readout: in simulation, a `plant_state` input (the simulation plant's state x) instead of
+            `strains` and `arm_position` / `arm_state`: the strains are the readout's K_ε x (the noise-free
+            read-out, as `StrainGaugeArray(sampled_by_consumer=True).strains_true_now` computes it, so usually with
+            `gauge_bridges`) and q (and v) the readout's entries of x, taken in the update's compiled call.
         """
         super().__init__()
         config = EstimatorConfig() if config is None else config
@@ -509,6 +593,14 @@ class FlexibleLinkSensor(Diagram):
                 f"{3 * link.num_stations} channels with sample_period=config.sample_period={config.sample_period!r} "
                 f"and offset=0 (got {offset!r}): the gauges sample at k · sample_period"
             )
+        if plant_state_readout is not None:
+            if not isinstance(plant_state_readout, PlantStateReadout):
+                raise ValueError(
+                    f"FlexibleLinkSensor: plant_state_readout={plant_state_readout!r}; expected a PlantStateReadout"
+                )
+            nq, nv = control_plant.num_positions(), control_plant.num_velocities()
+            if problem := plant_state_readout.problem(3 * link.num_stations, nq, nv):
+                raise ValueError(f"FlexibleLinkSensor: plant_state_readout.{problem}")
         link.validate()
         self._link = link
         self._config = config
@@ -529,7 +621,7 @@ class FlexibleLinkSensor(Diagram):
                 offset,
                 self._core,
                 jit_kinematics,
-                (imu, imu_from_kinematics, joint_motion, gauge_bridges, imu_vdot_step),
+                (imu, imu_from_kinematics, joint_motion, gauge_bridges, imu_vdot_step, plant_state_readout),
                 self._shape_s,
             ),
         )
@@ -540,9 +632,12 @@ class FlexibleLinkSensor(Diagram):
             "split", Demultiplexer([layout[name].stop - layout[name].start for name in names])
         )
         builder.Connect(update.GetOutputPort("state"), split.get_input_port())
-        builder.ExportInput(update.GetInputPort("strains"), "strains")
-        arm_port = "arm_state" if imu_from_kinematics or joint_motion is not None else "arm_position"
-        builder.ExportInput(update.GetInputPort(arm_port), arm_port)
+        if plant_state_readout is not None:
+            builder.ExportInput(update.GetInputPort("plant_state"), "plant_state")
+        else:
+            builder.ExportInput(update.GetInputPort("strains"), "strains")
+            arm_port = "arm_state" if imu_from_kinematics or joint_motion is not None else "arm_position"
+            builder.ExportInput(update.GetInputPort(arm_port), arm_port)
         if imu_from_kinematics:
             if imu_vdot_step is None:
                 builder.ExportInput(update.GetInputPort("arm_acceleration"), "arm_acceleration")
@@ -595,3 +690,8 @@ class FlexibleLinkSensor(Diagram):
     def get_arm_state_input_port(self) -> InputPort:
         """[q; v] of the control plant, for a sensor with `imu_from_kinematics` or `joint_motion`."""
         return self.GetInputPort("arm_state")
+
+    def get_plant_state_input_port(self) -> InputPort:
+        """The simulation plant's state, for a sensor with `plant_state_readout` (instead of `strains` and the
+        arm's ports)."""
+        return self.GetInputPort("plant_state")

@@ -36,7 +36,7 @@ from flexdrake.core.params import FlexibleLinkParams
 from flexdrake.systems.dynamic_link_estimator import DynamicLinkEstimator
 from flexdrake.systems.endpoint import FlexibleEndpoint
 from flexdrake.systems.link_estimator import FlexibleLinkEstimator
-from flexdrake.systems.link_sensor import FlexibleLinkSensor
+from flexdrake.systems.link_sensor import FlexibleLinkSensor, PlantStateReadout
 from flexdrake.systems.primitives import InitializedZeroOrderHold
 
 __all__ = ["AddFlexibleLinkSensing", "FlexibleLinkSensing"]
@@ -79,10 +79,11 @@ class FlexibleLinkSensing:
 
 def _motion_wiring_problem(
     config, fused, clamp_motion_port, imu_readings_port, imu_readout, arm_position_port, arm_state_port,
-    arm_acceleration_port, joint_motion, imu_vdot_step=None,
+    arm_acceleration_port, joint_motion, imu_vdot_step=None, arm_from_plant_state=False,
 ) -> str | None:  # fmt: skip
     """The first way these ports and readouts do not fit together, as one line (`AddFlexibleLinkSensing`'s rules
-    for where the clamp's motion comes from), or None."""
+    for where the clamp's motion comes from), or None. `arm_from_plant_state`: the sensor reads the arm from the
+    plant's state (`plant_state_readout`), so neither arm port is taken."""
     inertia = config.inertia
     in_sensor = imu_readout is not None or joint_motion is not None
     if in_sensor and not fused:
@@ -102,9 +103,12 @@ def _motion_wiring_problem(
     if imu_readout is None and (imu_readings_port is not None or kinematic):
         return "imu_readings_port, arm_acceleration_port and imu_vdot_step need an imu_readout"
     reads_state = joint_motion is not None or kinematic
-    if reads_state and (arm_state_port is None or arm_position_port is not None):
+    if arm_from_plant_state:
+        if arm_state_port is not None or arm_position_port is not None:
+            return "arm_position_port and arm_state_port are not taken: the sensor reads the arm from plant_state_port"
+    elif reads_state and (arm_state_port is None or arm_position_port is not None):
         return "the sensor computing the clamp's motion from the arm reads arm_state_port [q; v], not arm_position_port"
-    if not reads_state and (arm_state_port is not None or arm_position_port is None):
+    elif not reads_state and (arm_state_port is not None or arm_position_port is None):
         return (
             "arm_position_port (q) is required, and arm_state_port only with joint_motion, arm_acceleration_port or "
             "imu_vdot_step"
@@ -125,7 +129,7 @@ def AddFlexibleLinkSensing(
     control_plant: MultibodyPlant,
     flange_frame: Frame,
     X_FC0: RigidTransform,
-    strains_port: OutputPort,
+    strains_port: OutputPort | None,
     arm_position_port: OutputPort | None,
     config: EstimatorConfig | None = None,
     saturation_limit: float | None = None,
@@ -141,6 +145,8 @@ def AddFlexibleLinkSensing(
     joint_motion: JointMotionReadout | None = None,
     gauge_bridges: GaugeBridges | None = None,
     imu_vdot_step: float | None = None,
+    plant_state_port: OutputPort | None = None,
+    plant_state_readout: PlantStateReadout | None = None,
 ) -> FlexibleLinkSensing:
     """Adds `FlexibleLinkEstimator` and `FlexibleEndpoint` (and the gravity hold for "model") and connects them;
     or, with `fused`, one `FlexibleLinkSensor`.
@@ -183,6 +189,10 @@ def AddFlexibleLinkSensing(
             when `config.sample_period` is the plant's discrete step: that step (s), v̇ by the difference of two
             samples' v (`FlexibleLinkSensor`'s `imu_vdot_step`: the same motion, without the plant's acceleration
             kinematics).
+        plant_state_port, plant_state_readout: in simulation, with `fused`: the simulation plant's state and how
+            the sensor reads the gauges' noise-free strains and the arm's q (and v) out of it
+            (`FlexibleLinkSensor`'s `plant_state_readout`: one input read per sample), instead of `strains_port`,
+            `arm_position_port` and `arm_state_port`, which are then None.
 
     Raises:
         ValueError: if `flange_frame` is not a frame of the finalised `control_plant`, or the ports' sizes do not
@@ -199,13 +209,32 @@ def AddFlexibleLinkSensing(
     # the sensor differentiates v or simulates the IMU from the arm's state
     reads_state = joint_motion is not None or arm_acceleration_port is not None or imu_vdot_step is not None
     nq, nv = control_plant.num_positions(), control_plant.num_velocities()
-    sizes = [(strains_port, 3 * link.num_stations, "3·N_e strains")]
-    if reads_state:
-        sizes.append((arm_state_port, nq + nv, "control_plant's [q; v]"))
-        if arm_acceleration_port is not None:
-            sizes.append((arm_acceleration_port, nv, "control_plant's v̇"))
+    from_plant_state = plant_state_readout is not None
+    if (plant_state_port is None) == from_plant_state:
+        raise ValueError(
+            "AddFlexibleLinkSensing: plant_state_port and plant_state_readout go together (got "
+            f"plant_state_port {'given' if plant_state_port is not None else 'None'}, plant_state_readout "
+            f"{'given' if from_plant_state else 'None'})"
+        )
+    if from_plant_state and (not fused or strains_port is not None):
+        raise ValueError(
+            f"AddFlexibleLinkSensing: plant_state_readout needs fused=True (got {fused!r}) and takes no strains_port "
+            "(the sensor reads the strains from plant_state_port)"
+        )
+    if not from_plant_state and strains_port is None:
+        raise ValueError("AddFlexibleLinkSensing: strains_port is None; expected the gauges' strains (3·N_e)")
+    sizes = []
+    if from_plant_state:
+        n_x = np.shape(plant_state_readout.strain_readout)[-1]
+        sizes.append((plant_state_port, n_x, f"the plant state of plant_state_readout (n_x = {n_x})"))
     else:
-        sizes.append((arm_position_port, nq, "control_plant's q"))
+        sizes.append((strains_port, 3 * link.num_stations, "3·N_e strains"))
+        if reads_state:
+            sizes.append((arm_state_port, nq + nv, "control_plant's [q; v]"))
+        else:
+            sizes.append((arm_position_port, nq, "control_plant's q"))
+    if arm_acceleration_port is not None:
+        sizes.append((arm_acceleration_port, nv, "control_plant's v̇"))
     if problem := _motion_wiring_problem(
         config,
         fused,
@@ -217,6 +246,7 @@ def AddFlexibleLinkSensing(
         arm_acceleration_port,
         joint_motion,
         imu_vdot_step,
+        from_plant_state,
     ):
         raise ValueError(f"AddFlexibleLinkSensing: {problem}")  # fmt: skip
     for port, size, what in sizes:
@@ -251,13 +281,17 @@ def AddFlexibleLinkSensing(
                 joint_motion=joint_motion,
                 gauge_bridges=gauge_bridges,
                 imu_vdot_step=imu_vdot_step,
+                plant_state_readout=plant_state_readout,
             ),
         )
-        builder.Connect(strains_port, sensor.get_strains_input_port())
-        if reads_state:
-            builder.Connect(arm_state_port, sensor.get_arm_state_input_port())
+        if from_plant_state:
+            builder.Connect(plant_state_port, sensor.get_plant_state_input_port())
         else:
-            builder.Connect(arm_position_port, sensor.get_arm_position_input_port())
+            builder.Connect(strains_port, sensor.get_strains_input_port())
+            if reads_state:
+                builder.Connect(arm_state_port, sensor.get_arm_state_input_port())
+            else:
+                builder.Connect(arm_position_port, sensor.get_arm_position_input_port())
         if clamp_motion_port is not None:
             builder.Connect(clamp_motion_port, sensor.GetInputPort("clamp_motion"))
         if imu_readings_port is not None:

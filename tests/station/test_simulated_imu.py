@@ -173,7 +173,8 @@ def test_the_simulated_sensing_reads_the_acceleration_port_only_between_samples(
         inertia="imu"), imu=ImuNoiseConfig.mems(), add_baselines=False, fused=True,
     ).sensing.sensor  # fmt: skip
     assert sensor.HasInputPort("arm_acceleration") is not by_difference
-    assert sensor.HasInputPort("arm_state")
+    # the arm's [q; v] and the strains from the plant's state, one input
+    assert sensor.HasInputPort("plant_state") and not sensor.HasInputPort("arm_state")
 
 
 def test_the_joint_motion_in_the_sensor_equals_clamp_motion_from_joints():
