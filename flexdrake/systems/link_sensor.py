@@ -65,7 +65,7 @@ from pydrake.common.value import AbstractValue, Value
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import Frame, JacobianWrtVariable
+from pydrake.multibody.tree import Frame, JacobianWrtVariable, ModelInstanceIndex
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder, InputPort, LeafSystem, State
 from pydrake.systems.primitives import Demultiplexer
 
@@ -125,7 +125,9 @@ class PlantStateReadout:
     arm_velocities: np.ndarray
 
     @staticmethod
-    def for_model_instance(plant: MultibodyPlant, arm, strain_readout: np.ndarray) -> PlantStateReadout:
+    def for_model_instance(
+        plant: MultibodyPlant, arm: ModelInstanceIndex, strain_readout: np.ndarray
+    ) -> PlantStateReadout:
         """The readout of the finalised `plant`'s state for the arm model instance `arm` (whose q and v are the
         control plant's, in `plant.GetPositions(context, arm)`'s order) and the gauges' `strain_readout`."""
         nq = plant.num_positions()
@@ -146,13 +148,13 @@ class PlantStateReadout:
             ("arm_velocities", self.arm_velocities, nv),
         ):
             index = np.asarray(index)
-            if (
-                index.shape != (size,)
-                or index.dtype.kind not in "iu"
-                or np.any(index < 0)
-                or np.any(index >= K.shape[1])
-            ):
-                return f"{name}={index!r}; expected {size} indices in [0, n_x = {K.shape[1]})"
+            integers = index.dtype.kind in "iu"
+            if index.shape != (size,) or not integers or np.any(index < 0) or np.any(index >= K.shape[1]):
+                found = f"[{index.min()}, {index.max()}]" if index.size and index.dtype.kind in "iuf" else "none"
+                return (
+                    f"{name} has shape {index.shape}, dtype {index.dtype} and values in {found}; expected {size} "
+                    f"integer indices in [0, n_x = {K.shape[1]})"
+                )
         return None
 
 
@@ -193,7 +195,6 @@ class _SensorUpdate(LeafSystem):
         self._nq = nq
         # A sensor that computes the clamp's motion itself reads [q; v] in one port (one read per sample).
         self._reads_state = imu_from_kinematics or joint_motion is not None
-        self._plant_readout = plant_readout
         self._strains = self._arm_input = self._plant_state = None
         if plant_readout is not None:  # one read: the plant's state, the strains and (q, v) taken from it
             K = np.ascontiguousarray(plant_readout.strain_readout, dtype=float)

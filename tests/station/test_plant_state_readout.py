@@ -162,9 +162,13 @@ def test_a_readout_that_does_not_fit_is_a_one_line_error():
     bad = {
         "strain_readout has shape": dc.replace(good, strain_readout=good.strain_readout[:-1]),
         "strain_readout has shape .*finite": dc.replace(good, strain_readout=good.strain_readout * np.nan),
-        "arm_positions=.*expected 6 indices": dc.replace(good, arm_positions=good.arm_positions[:5]),
-        "arm_velocities=.*in \\[0, n_x": dc.replace(good, arm_velocities=good.arm_velocities + n_x),
-        "arm_positions=.*indices": dc.replace(good, arm_positions=good.arm_positions.astype(float)),
+        "arm_positions has shape \\(5,\\).*expected 6 integer indices": dc.replace(
+            good, arm_positions=good.arm_positions[:5]
+        ),
+        "arm_velocities has shape \\(6,\\).*in \\[0, n_x": dc.replace(good, arm_velocities=good.arm_velocities + n_x),
+        "arm_positions has shape \\(6,\\), dtype float64": dc.replace(
+            good, arm_positions=good.arm_positions.astype(float)
+        ),
     }
     for message, readout in bad.items():
         with pytest.raises(ValueError, match=f"^FlexibleLinkSensor: plant_state_readout.{message}") as error:
