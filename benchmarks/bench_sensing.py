@@ -18,8 +18,9 @@ kept in the JSON (`us_per_step` and `us_per_step_runs`, each repeat's sum, by th
 `us_per_step_wall`).
 
 The fused rows are `FlexibleLinkSensor` (one Python update per gauge sample, one compiled call with the arm's
-kinematics jitted; the gauges' non-idealities applied in the same update, `gauge_bridges`) fed by the gauges'
-noise-free read-out (`StrainGaugeArray(sampled_by_consumer=True)`, C++), as the station wires it, read through the
+kinematics jitted; the gauges' non-idealities applied in the same update, `gauge_bridges`) reading the plant's
+state in one input (`PlantStateReadout`: the gauges' noise-free read-out K_ε x and the arm's q, v taken in its
+compiled call), as the station wires it, read through the
 vector ports the reference controller reads (`X_WCn_vector`, `F_Cno_W_vector`, `J_WCn_vector`, `valid`: C++ slices
 of its state);
 "main job's settings" is 500 Hz, selfweight "model", the axial prior, 1 µε gauge noise.
@@ -266,14 +267,16 @@ plant.Finalize()
 link = FlexibleLinkParams.paper_link()
 strains = paper_load_solution(link, 1.357).strains().ravel()
 start = time.perf_counter()
-from flexdrake.systems.link_sensor import FlexibleLinkSensor
+from flexdrake.systems.link_sensor import FlexibleLinkSensor, PlantStateReadout
 imported = time.perf_counter()
+# as the station wires it: the plant's state in one input (here the arm's [q; v], a read-out K giving the strains)
+x = np.concatenate([UR5E_HOME_Q, np.zeros(6)])
+readout = PlantStateReadout(np.outer(strains, x) / (x @ x), np.arange(6), 6 + np.arange(6))
 builder = DiagramBuilder()
 sensor = builder.AddSystem(FlexibleLinkSensor(link, plant, flange_frame=plant.GetFrameByName("flange"),
-    X_FC0=RigidTransform(RotationMatrix.MakeYRotation(-np.pi / 2)), config=EstimatorConfig(selfweight="model")))
-builder.Connect(builder.AddSystem(ConstantVectorSource(strains)).get_output_port(), sensor.get_strains_input_port())
-builder.Connect(builder.AddSystem(ConstantVectorSource(UR5E_HOME_Q)).get_output_port(),
-                sensor.get_arm_position_input_port())
+    X_FC0=RigidTransform(RotationMatrix.MakeYRotation(-np.pi / 2)), config=EstimatorConfig(selfweight="model"),
+    plant_state_readout=readout))
+builder.Connect(builder.AddSystem(ConstantVectorSource(x)).get_output_port(), sensor.get_plant_state_input_port())
 diagram = builder.Build()
 ready = time.perf_counter()
 diagram.ExecuteInitializationEvents(diagram.CreateDefaultContext())  # the sensor's first update
@@ -287,7 +290,8 @@ print((imported - start) + (first - ready), time.perf_counter() - second_start)
 
 def numba_first_call() -> dict:
     """The fused sensor's first update in a fresh process (importing its module and the compiled kernels' first
-    call: `sensor_step`, `estimate_one`, `flange_kinematics`): with an empty numba cache (compilation) and with the
+    call, as the station's sensor makes it: `sensor_step_from_plant_state`, `sensor_step`, `estimate_one`,
+    `flange_kinematics`): with an empty numba cache (compilation) and with the
     cache that the first run left (loading), against a second update (s)."""
     out = {}
     with tempfile.TemporaryDirectory() as cache:

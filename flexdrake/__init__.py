@@ -45,6 +45,7 @@ _LAZY: dict[str, str] = {
     "FlexibleLinkEstimator": "flexdrake.systems.link_estimator",
     "FlexibleEndpoint": "flexdrake.systems.endpoint",
     "FlexibleLinkSensor": "flexdrake.systems.link_sensor",
+    "PlantStateReadout": "flexdrake.systems.link_sensor",
     "ClampMotionFromJoints": "flexdrake.systems.clamp_motion",
     "ClampMotionFromImu": "flexdrake.systems.clamp_motion",
     "AddFlexibleLinkSensing": "flexdrake.systems.sensing",

@@ -31,8 +31,9 @@ configured, a Python system applies the non-idealities: its `strains_now` output
 current sample, and its periodic update stores that same value (one evaluation per sample when both happen at the
 sample instant: the output is cached). The non-idealities themselves are `flexdrake.core.gauge_bridges`
 (`gauge_bridges` builds the model from a `GaugeNoiseConfig`), which the fused sensor also runs compiled inside its
-own update: the station's fused wiring builds the array `sampled_by_consumer` (the C++ read-out alone) and no
-Python system of the gauges runs at all.
+own update: a fused sensor can read the array built `sampled_by_consumer` (the C++ read-out alone), or, as the
+station's fused wiring does, the plant's state itself (`systems.link_sensor.PlantStateReadout`, with this module's
+read-out matrix K_ε): no system of the gauges runs at all then.
 """
 
 # No `from __future__ import annotations`: yaml_load_typed reads the dataclass field types at run time.
@@ -301,8 +302,9 @@ class StrainGaugeArray(Diagram):
     With `sampled_by_consumer`, the array is the noise-free read-out alone, its one output `strains_true_now`
     (ε = K_ε x now, C++): the sampling and the non-idealities are the consumer's, which reads it at the gauge
     instants and applies `bridges` itself (the fused sensor: `FlexibleLinkSensor(gauge_bridges=...)`, whose
-    `gauge_readings` and `gauge_strains_true` are then what `strains` and `strains_true` would be). This is the
-    station's wiring of the fused sensor: the gauges then cost no system per sample of their own.
+    `gauge_readings` and `gauge_strains_true` are then what `strains` and `strains_true` would be): the gauges then
+    cost no Python per sample of their own. (The station's fused wiring goes one step further and builds no gauge
+    system: its sensor reads the plant's state and computes K_ε x itself, `PlantStateReadout`.)
 
     A diagram (see the module docstring): with ideal gauges it runs no Python code per step.
     """

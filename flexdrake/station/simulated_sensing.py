@@ -212,7 +212,7 @@ def _add_flexdrake(
     fused: bool,
     prefix: str,
     imu: ImuNoiseConfig | None = None,
-) -> tuple[StrainGaugeArray, FlexibleLinkSensing]:
+) -> tuple[StrainGaugeArray | None, FlexibleLinkSensing]:
     """The gauges, the clamp-motion source and flexdrake's sensing, wired (`AddSimulatedFlexibleLinkSensing`). The
     fused sensor reads the plant's state itself (strains, q and v out of it: `PlantStateReadout`) and applies the
     gauges' non-idealities in its update: no gauge system then (returned as None)."""

@@ -141,19 +141,23 @@ class PlantStateReadout:
         """The first way this readout does not fit a sensor of `num_channels` strains and an arm of (nq, nv), as
         one line, or None."""
         K = np.asarray(self.strain_readout)
-        if K.ndim != 2 or K.shape[0] != num_channels or K.shape[1] < nq + nv or not np.all(np.isfinite(K)):
-            return f"strain_readout has shape {K.shape}; expected finite (3·N_e = {num_channels}, n_x ≥ {nq + nv})"
+        if K.ndim != 2 or K.shape[0] != num_channels or K.shape[1] < nq + nv or K.dtype.kind not in "iuf":
+            return (
+                f"strain_readout has shape {K.shape} and dtype {K.dtype}; expected real numbers of shape "
+                f"(3·N_e = {num_channels}, n_x ≥ {nq + nv})"
+            )
+        if not np.all(np.isfinite(K)):
+            return f"strain_readout has {np.count_nonzero(~np.isfinite(K))} non-finite entries; expected finite ones"
         for name, index, size in (
             ("arm_positions", self.arm_positions, nq),
             ("arm_velocities", self.arm_velocities, nv),
         ):
             index = np.asarray(index)
-            integers = index.dtype.kind in "iu"
-            if index.shape != (size,) or not integers or np.any(index < 0) or np.any(index >= K.shape[1]):
-                found = f"[{index.min()}, {index.max()}]" if index.size and index.dtype.kind in "iuf" else "none"
+            if index.dtype.kind not in "iu" or index.shape != (size,):
+                return f"{name} has shape {index.shape} and dtype {index.dtype}; expected {size} integer indices"
+            if size and (index.min() < 0 or index.max() >= K.shape[1]):
                 return (
-                    f"{name} has shape {index.shape}, dtype {index.dtype} and values in {found}; expected {size} "
-                    f"integer indices in [0, n_x = {K.shape[1]})"
+                    f"{name} has values in [{index.min()}, {index.max()}]; expected indices in [0, n_x = {K.shape[1]})"
                 )
         return None
 
@@ -197,13 +201,14 @@ class _SensorUpdate(LeafSystem):
         self._reads_state = imu_from_kinematics or joint_motion is not None
         self._strains = self._arm_input = self._plant_state = None
         if plant_readout is not None:  # one read: the plant's state, the strains and (q, v) taken from it
-            K = np.ascontiguousarray(plant_readout.strain_readout, dtype=float)
+            # private copies (the caller's arrays may change; the kernel indexes x with these unchecked)
+            K = np.array(plant_readout.strain_readout, dtype=float, order="C")
             self._plant_state = self.DeclareVectorInputPort("plant_state", K.shape[1])
             velocities = plant_readout.arm_velocities if self._reads_state else np.zeros(0)
             self._readout_args = (
                 K,
-                np.ascontiguousarray(plant_readout.arm_positions, dtype=np.int64),
-                np.ascontiguousarray(velocities, dtype=np.int64),
+                np.array(plant_readout.arm_positions, dtype=np.int64),
+                np.array(velocities, dtype=np.int64),
             )
             # the kernel's outputs, read back by the numpy path and Drake's kinematics
             self._read = (np.zeros(K.shape[0]), np.zeros(nq), np.zeros(nv if self._reads_state else 0))

@@ -216,17 +216,26 @@ def AddFlexibleLinkSensing(
             f"plant_state_port {'given' if plant_state_port is not None else 'None'}, plant_state_readout "
             f"{'given' if from_plant_state else 'None'})"
         )
-    if from_plant_state and (not fused or strains_port is not None):
-        raise ValueError(
-            f"AddFlexibleLinkSensing: plant_state_readout needs fused=True (got {fused!r}) and takes no strains_port "
-            "(the sensor reads the strains from plant_state_port)"
-        )
-    if not from_plant_state and strains_port is None:
+    if from_plant_state:
+        if not fused:
+            raise ValueError(f"AddFlexibleLinkSensing: plant_state_readout needs fused=True; got fused={fused!r}")
+        if strains_port is not None:
+            raise ValueError(
+                "AddFlexibleLinkSensing: strains_port is given with plant_state_readout; expected None (the sensor "
+                "reads the strains from plant_state_port)"
+            )
+        if not isinstance(plant_state_readout, PlantStateReadout):
+            raise ValueError(
+                f"AddFlexibleLinkSensing: plant_state_readout={plant_state_readout!r}; expected a PlantStateReadout"
+            )
+        if problem := plant_state_readout.problem(3 * link.num_stations, nq, nv):
+            raise ValueError(f"AddFlexibleLinkSensing: plant_state_readout.{problem}")
+    elif strains_port is None:
         raise ValueError("AddFlexibleLinkSensing: strains_port is None; expected the gauges' strains (3·N_e)")
     sizes = []
     if from_plant_state:
-        n_x = np.shape(plant_state_readout.strain_readout)[-1]
-        sizes.append((plant_state_port, n_x, f"the plant state of plant_state_readout (n_x = {n_x})"))
+        n_x = np.shape(plant_state_readout.strain_readout)[1]
+        sizes.append((plant_state_port, n_x, f"the n_x = {n_x} columns of plant_state_readout.strain_readout"))
     else:
         sizes.append((strains_port, 3 * link.num_stations, "3·N_e strains"))
         if reads_state:

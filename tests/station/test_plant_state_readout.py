@@ -60,7 +60,7 @@ def _rig_with_two_sensors(case: str):
         sources = dict(arm_acceleration_port=plant.get_generalized_acceleration_output_port(arm))
     elif case == "joints":
         config = dc.replace(config, inertia="joints", inertia_contact_force=2.0)
-    elif case == "exact":
+    elif case in ("exact", "exact_without_bridges"):  # every sample through the numpy path
         config = dc.replace(config, order="exact")
         reads_state = False
     else:
@@ -89,16 +89,21 @@ def _rig_with_two_sensors(case: str):
         sensors[name] = AddFlexibleLinkSensing(
             builder=builder, link=link, control_plant=control_plant, X_FC0=X_FC0, config=config, fused=True,
             flange_frame=control_plant.GetFrameByName("flange"), name=name,
-            gauge_bridges=gauge_bridges(NOISE, 3 * link.num_stations, period), **wiring, **sources,
+            gauge_bridges=None if case == "exact_without_bridges" else gauge_bridges(NOISE, 3 * link.num_stations,
+                                                                                        period),
+            **wiring, **sources,
         ).sensor  # fmt: skip
     return builder, plant, arm, sensors, period
 
 
-@pytest.mark.parametrize("case", ["static", "imu_by_difference", "imu_port", "joints", "exact"])
+@pytest.mark.parametrize(
+    "case", ["static", "imu_by_difference", "imu_port", "joints", "exact", "exact_without_bridges"]
+)
 def test_one_read_of_the_plant_state_gives_the_sensor_the_same_samples(case):
     """The whole state vector (estimate, composition, J_WCn, the gauges' readings, the motion and its filters)
     of the sensor reading the plant's state against the one reading the two ports, at every sample of the move;
-    "exact" takes the numpy path at every sample."""
+    "exact" takes the numpy path at every sample, also without the bridges (the read-out's strains estimated as
+    they are)."""
     builder, plant, arm, sensors, period = _rig_with_two_sensors(case)
     size = sensors["ports"].GetOutputPort("state").size()
     assert sensors["plant_state"].GetOutputPort("state").size() == size
@@ -158,42 +163,77 @@ def test_a_readout_that_does_not_fit_is_a_one_line_error():
     builder, plant, arm, model, link, control_plant, X_FC0, gauges, split = moving_rig()
     good = PlantStateReadout.for_model_instance(plant, arm, model.strain_readout(plant))
     flange = control_plant.GetFrameByName("flange")
-    n_x = good.strain_readout.shape[1]
+    K = good.strain_readout
+    n_x = K.shape[1]
     bad = {
-        "strain_readout has shape": dc.replace(good, strain_readout=good.strain_readout[:-1]),
-        "strain_readout has shape .*finite": dc.replace(good, strain_readout=good.strain_readout * np.nan),
-        "arm_positions has shape \\(5,\\).*expected 6 integer indices": dc.replace(
+        r"strain_readout has shape \(11, \d+\) and dtype float64; expected real": dc.replace(
+            good, strain_readout=K[:-1]
+        ),
+        rf"strain_readout has {K.size} non-finite entries": dc.replace(good, strain_readout=K * np.nan),
+        "strain_readout has .* dtype complex128; expected real": dc.replace(good, strain_readout=K + 0j),
+        "strain_readout has .* dtype <U1": dc.replace(good, strain_readout=np.full(K.shape, "a")),
+        r"arm_positions has shape \(5,\) and dtype int64; expected 6 integer indices": dc.replace(
             good, arm_positions=good.arm_positions[:5]
         ),
-        "arm_velocities has shape \\(6,\\).*in \\[0, n_x": dc.replace(good, arm_velocities=good.arm_velocities + n_x),
-        "arm_positions has shape \\(6,\\), dtype float64": dc.replace(
+        r"arm_velocities has values in .*; expected indices in \[0, n_x": dc.replace(
+            good, arm_velocities=good.arm_velocities + n_x
+        ),
+        r"arm_positions has shape \(6,\) and dtype float64": dc.replace(
             good, arm_positions=good.arm_positions.astype(float)
         ),
+        r"arm_positions has shape \(6,\) and dtype bool": dc.replace(good, arm_positions=np.ones(6, dtype=bool)),
     }
+    common = dict(builder=builder, link=link, control_plant=control_plant, flange_frame=flange, X_FC0=X_FC0)
+    state = plant.get_state_output_port()
     for message, readout in bad.items():
         with pytest.raises(ValueError, match=f"^FlexibleLinkSensor: plant_state_readout.{message}") as error:
             FlexibleLinkSensor(link, control_plant, flange_frame=flange, X_FC0=X_FC0, plant_state_readout=readout)
         assert "\n" not in str(error.value)
-    with pytest.raises(ValueError, match="expected a PlantStateReadout"):
+        with pytest.raises(ValueError, match=f"^AddFlexibleLinkSensing: plant_state_readout.{message}") as error:
+            AddFlexibleLinkSensing(**common, strains_port=None, arm_position_port=None, plant_state_port=state,
+                                   plant_state_readout=readout, fused=True)  # fmt: skip
+        assert "\n" not in str(error.value)
+    with pytest.raises(ValueError, match=r"^FlexibleLinkSensor: plant_state_readout='x'; expected a PlantStateReadout"):
         FlexibleLinkSensor(link, control_plant, flange_frame=flange, X_FC0=X_FC0, plant_state_readout="x")
-    common = dict(builder=builder, link=link, control_plant=control_plant, flange_frame=flange, X_FC0=X_FC0)
-    state = plant.get_state_output_port()
     for kwargs, message in (
         (dict(strains_port=None, arm_position_port=None, plant_state_port=state), "go together"),
         (dict(strains_port=None, arm_position_port=None, plant_state_readout=good), "go together"),
         (dict(strains_port=None, arm_position_port=None, plant_state_port=state, plant_state_readout=good),
-         "needs fused=True"),
+         "needs fused=True; got fused=False"),
         (dict(strains_port=gauges.GetOutputPort("strains"), arm_position_port=None, plant_state_port=state,
-              plant_state_readout=good, fused=True), "takes no strains_port"),
+              plant_state_readout=good, fused=True), "strains_port is given with plant_state_readout; expected None"),
+        (dict(strains_port=None, arm_position_port=None, plant_state_port=state, plant_state_readout="x",
+              fused=True), "plant_state_readout='x'; expected a PlantStateReadout"),
         (dict(strains_port=None, arm_position_port=split.get_output_port(0), plant_state_port=state,
               plant_state_readout=good, fused=True), "reads the arm from plant_state_port"),
         (dict(strains_port=None, arm_position_port=None, plant_state_port=split.get_output_port(0),
-              plant_state_readout=good, fused=True), "expected the plant state"),
+              plant_state_readout=good, fused=True), rf"has size 6; expected the n_x = {n_x} columns"),
         (dict(strains_port=None, arm_position_port=split.get_output_port(0)), "strains_port is None"),
     ):  # fmt: skip
         with pytest.raises(ValueError, match=f"^AddFlexibleLinkSensing: .*{message}") as error:
             AddFlexibleLinkSensing(**common, **kwargs)
         assert "\n" not in str(error.value)
+
+
+def test_the_sensor_keeps_its_own_copy_of_the_readout():
+    """The caller's arrays changed after construction (to values the kernel, which indexes x with them unchecked,
+    must never see) change nothing: the same samples as a sensor built from an untouched readout."""
+    builder, plant, arm, model, link, control_plant, X_FC0, _, _ = moving_rig()
+    sensors, readouts = {}, {}
+    for name in ("changed", "untouched"):
+        readouts[name] = PlantStateReadout.for_model_instance(plant, arm, model.strain_readout(plant))
+        sensors[name] = builder.AddNamedSystem(
+            name,
+            FlexibleLinkSensor(link, control_plant, flange_frame=control_plant.GetFrameByName("flange"), X_FC0=X_FC0,
+                               config=EstimatorConfig(sample_period=0.002), plant_state_readout=readouts[name]),
+        )  # fmt: skip
+        builder.Connect(plant.get_state_output_port(), sensors[name].get_plant_state_input_port())
+    readouts["changed"].arm_positions[:] = 10**9
+    readouts["changed"].strain_readout[:] = np.nan
+    runs = run_rig(builder, plant, arm, sensors, ports={"X_WCn_vector": 12, "F_Cno_W_vector": 6, "valid": 1})
+    assert np.all(runs["changed"]["valid"] == 1.0)
+    for port in ("X_WCn_vector", "F_Cno_W_vector"):
+        np.testing.assert_array_equal(runs["changed"][port], runs["untouched"][port])
 
 
 def test_drakes_kinematics_read_q_from_the_plant_state_too():
