@@ -1,4 +1,5 @@
-"""A moving-arm rig for the fused sensor's tests: the UR5e carrying the paper link through a fast joint move."""
+"""A moving-arm rig for the fused sensor's tests: the UR5e carrying the paper link through a fast joint move; and
+the default scenario's arm and link with the station's sensing, for tests of its wiring."""
 
 import numpy as np
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
@@ -8,11 +9,14 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
+from flexdrake.core.estimator_config import EstimatorConfig
 from flexdrake.core.params import FlexibleLinkParams
+from flexdrake.sim.imu import ImuNoiseConfig
 from flexdrake.sim.models import UR5E_HOME_Q, AddUr5e
 from flexdrake.sim.simulated_link import AddFlexibleLink
 from flexdrake.sim.strain_gauges import GaugeNoiseConfig, StrainGaugeArray
 from flexdrake.station.scenario import Scenario
+from flexdrake.station.simulated_sensing import AddSimulatedFlexibleLinkSensing, SimulatedFlexibleLinkSensing
 from tests.sampling import sample_outputs
 
 PERIOD = 0.002
@@ -63,3 +67,24 @@ def run_rig(builder, plant, arm, sensors, duration=0.3, ports=None, period=PERIO
     plant.SetPositions(plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), arm, UR5E_HOME_Q)
     simulator.AdvanceTo(duration)
     return {name: {k: np.array(v) for k, v in sampler.samples.items()} for name, sampler in samplers.items()}
+
+
+def station_sensing(
+    builder: DiagramBuilder, *, sample_period: float, inertia: str, fused: bool = True
+) -> SimulatedFlexibleLinkSensing:
+    """The default scenario's plant (UR5e + its link) in `builder` with the station's sensing
+    (`AddSimulatedFlexibleLinkSensing`: no baselines, the MEMS IMU, `EstimatorConfig(sample_period, inertia)`)."""
+    scenario = Scenario()
+    plant, _ = AddMultibodyPlant(scenario.plant_config, builder)
+    arm = AddUr5e(plant)
+    model = AddFlexibleLink(plant, scenario.link.load_params(), flange_frame=plant.GetFrameByName("flange", arm),
+                            X_FC0=scenario.link.X_FC0.GetDeterministicValue())  # fmt: skip
+    plant.Finalize()
+    control_plant = MultibodyPlant(0.0)
+    AddUr5e(control_plant)
+    control_plant.Finalize()
+    return AddSimulatedFlexibleLinkSensing(
+        builder=builder, plant=plant, control_plant=control_plant, link_model=model,
+        flange_frame=plant.GetFrameByName("flange", arm), add_baselines=False, fused=fused,
+        estimator=EstimatorConfig(sample_period=sample_period, inertia=inertia), imu=ImuNoiseConfig.mems(),
+    )  # fmt: skip

@@ -12,17 +12,15 @@ from pydrake.systems.framework import DiagramBuilder
 from flexdrake.core.estimator_config import EstimatorConfig
 from flexdrake.core.joint_motion import JointMotionReadout
 from flexdrake.sim.imu import ImuNoiseConfig, imu_readout
-from flexdrake.sim.models import AddUr5e
 from flexdrake.sim.strain_gauges import GaugeNoiseConfig, StrainGaugeArray, gauge_bridges
 from flexdrake.station.scenario import Scenario
 from flexdrake.station.simulated_sensing import (
     ALPHA_FILTER_TIME_CONSTANT,
     GYRO_PREFILTER_TIME_CONSTANT,
-    AddSimulatedFlexibleLinkSensing,
 )
 from flexdrake.systems.link_sensor import FlexibleLinkSensor, PlantStateReadout
 from flexdrake.systems.sensing import AddFlexibleLinkSensing
-from tests.station.moving_rig import moving_rig, run_rig
+from tests.station.moving_rig import moving_rig, run_rig, station_sensing
 
 NOISE = GaugeNoiseConfig(white_noise_stddev=1e-6, bias=2e-6, quantization_step=1e-7, seed=4)
 
@@ -124,10 +122,9 @@ def test_one_read_of_the_plant_state_gives_the_sensor_the_same_samples(case):
 def test_the_station_reads_the_plant_state_once_and_builds_no_gauge_system():
     """`AddSimulatedFlexibleLinkSensing(fused=True)`: the sensor's inputs are the plant's state alone (and the v̇
     port with the IMU at 500 Hz); no `StrainGaugeArray` (nor q split) is built; the separate chain keeps both."""
-    scenario = Scenario()
     for fused, inertia in ((True, "imu"), (True, "none"), (False, "none")):
         builder = DiagramBuilder()
-        parts = _station_parts(builder, scenario, fused=fused, inertia=inertia)
+        parts = station_sensing(builder, sample_period=0.002, inertia=inertia, fused=fused)
         names = [system.get_name() for system in builder.GetSystems()]
         if fused:
             sensor = parts.sensing.sensor
@@ -137,26 +134,6 @@ def test_the_station_reads_the_plant_state_once_and_builds_no_gauge_system():
             assert parts.arm_position is None
         else:
             assert parts.gauges is not None and parts.arm_position is not None
-
-
-def _station_parts(builder, scenario, *, fused, inertia):
-    from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
-
-    from flexdrake.sim.simulated_link import AddFlexibleLink
-
-    plant, _ = AddMultibodyPlant(scenario.plant_config, builder)
-    arm = AddUr5e(plant)
-    model = AddFlexibleLink(plant, scenario.link.load_params(), flange_frame=plant.GetFrameByName("flange", arm),
-                            X_FC0=scenario.link.X_FC0.GetDeterministicValue())  # fmt: skip
-    plant.Finalize()
-    control_plant = MultibodyPlant(0.0)
-    AddUr5e(control_plant)
-    control_plant.Finalize()
-    return AddSimulatedFlexibleLinkSensing(
-        builder=builder, plant=plant, control_plant=control_plant, link_model=model,
-        flange_frame=plant.GetFrameByName("flange", arm), add_baselines=False, fused=fused,
-        estimator=EstimatorConfig(sample_period=0.002, inertia=inertia), imu=ImuNoiseConfig.mems(),
-    )  # fmt: skip
 
 
 def test_a_readout_that_does_not_fit_is_a_one_line_error():

@@ -7,7 +7,6 @@ estimates, sample by sample."""
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform
-from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, Multiplexer
@@ -16,19 +15,17 @@ from flexdrake.core.estimator_config import EstimatorConfig
 from flexdrake.core.imu_readout import ImuReadout
 from flexdrake.core.joint_motion import JointMotionReadout
 from flexdrake.sim.imu import ImuNoiseConfig, imu_readout
-from flexdrake.sim.models import UR5E_HOME_Q, AddUr5e
-from flexdrake.sim.simulated_link import AddFlexibleLink
+from flexdrake.sim.models import UR5E_HOME_Q
 from flexdrake.station.scenario import Scenario
 from flexdrake.station.simulated_sensing import (
     ALPHA_FILTER_TIME_CONSTANT,
     GYRO_PREFILTER_TIME_CONSTANT,
     JOINTS_FILTER_TIME_CONSTANT,
     AddIdealImu,
-    AddSimulatedFlexibleLinkSensing,
 )
 from flexdrake.systems.clamp_motion import ClampMotionFromJoints
 from flexdrake.systems.sensing import AddFlexibleLinkSensing
-from tests.station.moving_rig import PERIOD, moving_rig, run_rig
+from tests.station.moving_rig import PERIOD, moving_rig, run_rig, station_sensing
 
 
 def test_the_kinematic_imu_reads_what_drakes_accelerometer_and_gyroscope_read():
@@ -157,21 +154,7 @@ def test_after_a_start_off_the_sample_grid_the_first_grid_sample_has_no_motion()
 def test_the_simulated_sensing_reads_the_acceleration_port_only_between_samples(period, by_difference):
     """The station's fused sensing with the IMU takes v̇ by difference when it samples at every plant step (1 ms),
     and from the plant's port when it samples less often (the difference of its samples' v would span steps)."""
-    builder = DiagramBuilder()
-    scenario = Scenario()
-    plant, _ = AddMultibodyPlant(scenario.plant_config, builder)
-    arm = AddUr5e(plant)
-    model = AddFlexibleLink(plant, scenario.link.load_params(), flange_frame=plant.GetFrameByName("flange", arm),
-                            X_FC0=scenario.link.X_FC0.GetDeterministicValue())  # fmt: skip
-    plant.Finalize()
-    control_plant = MultibodyPlant(0.0)
-    AddUr5e(control_plant)
-    control_plant.Finalize()
-    sensor = AddSimulatedFlexibleLinkSensing(
-        builder=builder, plant=plant, control_plant=control_plant, link_model=model,
-        flange_frame=plant.GetFrameByName("flange", arm), estimator=EstimatorConfig(sample_period=period,
-        inertia="imu"), imu=ImuNoiseConfig.mems(), add_baselines=False, fused=True,
-    ).sensing.sensor  # fmt: skip
+    sensor = station_sensing(DiagramBuilder(), sample_period=period, inertia="imu").sensing.sensor
     assert sensor.HasInputPort("arm_acceleration") is not by_difference
     # the arm's [q; v] and the strains from the plant's state, one input
     assert sensor.HasInputPort("plant_state") and not sensor.HasInputPort("arm_state")
