@@ -31,12 +31,9 @@ from flexdrake.station import simulated_sensing
 from flexdrake.systems.link_sensor import FlexibleLinkSensor
 from flexdrake.systems.sensing import AddFlexibleLinkSensing
 
-ROWS = (
-    "fused, 1 kHz ideal, selfweight='model'",
-    "fused, main job's settings (500 Hz, model, prior, 1 µε)",
-    "fused, 1 kHz ideal, model, inertia 'imu'",
-    "fused, main job's settings, inertia 'imu' (MEMS IMU)",
-)
+ROWS = tuple(c.label for c in bench_sensing.CASES if c.stage == 4 and c.selfweight == "model")
+"""`bench_sensing`'s fused rows with the self-weight model: 1 kHz ideal and the main job's settings, each without
+and with the IMU."""
 PLANT_ROW = "plant + controller"
 ARM = "ur5e"  # bench_sensing's arm model instance (`AddUr5e`)
 

@@ -216,7 +216,7 @@ def _add_flexdrake(
     """The gauges, the clamp-motion source and flexdrake's sensing, wired (`AddSimulatedFlexibleLinkSensing`). The
     fused sensor reads the plant's state itself (strains, q and v out of it: `PlantStateReadout`) and applies the
     gauges' non-idealities in its update: no gauge system then (returned as None)."""
-    gauge_array = plant_readout = None
+    gauge_array = plant_readout = bridges = None
     if fused:
         strain_readout = link_model.strain_readout(plant)
         plant_readout = PlantStateReadout.for_model_instance(plant, arm, strain_readout)
@@ -268,7 +268,7 @@ def _add_flexdrake(
         else plant.get_generalized_acceleration_output_port(arm),
         imu_vdot_step=plant.time_step() if by_difference else None,
         joint_motion=joint_motion,
-        gauge_bridges=bridges if fused else None,
+        gauge_bridges=bridges,
         plant_state_port=plant.get_state_output_port() if fused else None,
         plant_state_readout=plant_readout,
     )

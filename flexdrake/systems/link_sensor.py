@@ -137,6 +137,15 @@ class PlantStateReadout:
             np.array(strain_readout, dtype=float), positions.astype(np.int64), velocities.astype(np.int64)
         )
 
+    @staticmethod
+    def check(readout: object, owner: str, num_channels: int, nq: int, nv: int) -> None:
+        """Raises a one-line ValueError, prefixed by `owner`, unless `readout` is a `PlantStateReadout` that fits a
+        sensor of `num_channels` strains and an arm of (nq, nv) (`problem`)."""
+        if not isinstance(readout, PlantStateReadout):
+            raise ValueError(f"{owner}: plant_state_readout={readout!r}; expected a PlantStateReadout")
+        if problem := readout.problem(num_channels, nq, nv):
+            raise ValueError(f"{owner}: plant_state_readout.{problem}")
+
     def problem(self, num_channels: int, nq: int, nv: int) -> str | None:
         """The first way this readout does not fit a sensor of `num_channels` strains and an arm of (nq, nv), as
         one line, or None."""
@@ -600,13 +609,10 @@ class FlexibleLinkSensor(Diagram):
                 f"and offset=0 (got {offset!r}): the gauges sample at k · sample_period"
             )
         if plant_state_readout is not None:
-            if not isinstance(plant_state_readout, PlantStateReadout):
-                raise ValueError(
-                    f"FlexibleLinkSensor: plant_state_readout={plant_state_readout!r}; expected a PlantStateReadout"
-                )
-            nq, nv = control_plant.num_positions(), control_plant.num_velocities()
-            if problem := plant_state_readout.problem(3 * link.num_stations, nq, nv):
-                raise ValueError(f"FlexibleLinkSensor: plant_state_readout.{problem}")
+            PlantStateReadout.check(
+                plant_state_readout, "FlexibleLinkSensor", 3 * link.num_stations, control_plant.num_positions(),
+                control_plant.num_velocities(),
+            )  # fmt: skip
         link.validate()
         self._link = link
         self._config = config

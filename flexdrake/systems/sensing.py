@@ -224,12 +224,7 @@ def AddFlexibleLinkSensing(
                 "AddFlexibleLinkSensing: strains_port is given with plant_state_readout; expected None (the sensor "
                 "reads the strains from plant_state_port)"
             )
-        if not isinstance(plant_state_readout, PlantStateReadout):
-            raise ValueError(
-                f"AddFlexibleLinkSensing: plant_state_readout={plant_state_readout!r}; expected a PlantStateReadout"
-            )
-        if problem := plant_state_readout.problem(3 * link.num_stations, nq, nv):
-            raise ValueError(f"AddFlexibleLinkSensing: plant_state_readout.{problem}")
+        PlantStateReadout.check(plant_state_readout, "AddFlexibleLinkSensing", 3 * link.num_stations, nq, nv)
     elif strains_port is None:
         raise ValueError("AddFlexibleLinkSensing: strains_port is None; expected the gauges' strains (3·N_e)")
     sizes = []

@@ -111,10 +111,11 @@ def test_one_read_of_the_plant_state_gives_the_sensor_the_same_samples(case):
     assert len(ours["state"]) == round(0.3 / period) and np.all(ours["valid"] == 1.0)
     layout = sensors["ports"].state_layout
     assert np.ptp(ours["state"][:, layout["X_WCn"]][:, :3], axis=0).max() > 0.1  # the tip moves (m)
-    # The strains K_ε x are summed in another order than Drake's MatrixGain (Eigen): ~1e-16 of ~1e-4 strains,
-    # which the quantised gauges' reading keeps or moves by one quantum at a rounding boundary (never in these
-    # runs, so the readings are equal); the estimate, motion and J_WCn then agree to round-off (m, N, rad).
-    np.testing.assert_allclose(ours["state"], theirs["state"], rtol=0, atol=1e-10)
+    # Equal bit for bit today (K_ε's rows have few non-zeros). The strains K_ε x may be summed in another order
+    # than Drake's MatrixGain (Eigen): ~1e-16 of ~1e-4 strains, which the quantised gauges' reading keeps (or moves
+    # by one quantum at a rounding boundary: never in these runs, so the readings are compared exactly); without
+    # the bridges the fit scales that round-off by its conditioning (~1e3): well below 1e-12 in m, N and rad.
+    np.testing.assert_allclose(ours["state"], theirs["state"], rtol=0, atol=1e-12)
     readings = layout["gauge_readings"]
     np.testing.assert_array_equal(ours["state"][:, readings], theirs["state"][:, readings])
 
