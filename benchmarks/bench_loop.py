@@ -18,9 +18,12 @@ Cases, interleaved in one process (the machine is shared: ratios, not absolute t
   job, Python or not. `speed_vs_replay` is each case's speed against it.
 
 Each is timed over the same simulated span (`--duration`, from t = 0; default the whole schedule); the best of
-`--repeats` counts. Target: the flexdrake run ≥ 30 % of the bare plant's speed (simulated s per wall s).
+`--repeats` counts. Two clocks over the same runs: the simulating thread's CPU time (`time.thread_time`, `--clock
+cpu`, the default: the time the thread waits for a core another tenant of the shared machine holds is not counted;
+the simulation is single-threaded) and the wall time (`--clock wall`); the JSON keeps both. Target: the flexdrake
+run ≥ 30 % of the bare plant's speed (simulated s per s of the chosen clock).
 
-    ./run python -m benchmarks.bench_loop [--repeats 3] [--duration S]
+    ./run python -m benchmarks.bench_loop [--repeats 3] [--duration S] [--clock cpu|wall]
 """
 
 from __future__ import annotations
@@ -139,19 +142,23 @@ def controlled(scenario, sensing: str, q_rest: np.ndarray):
     return simulator, control_plant  # the control plant kept alive with the simulator
 
 
-def timed(make, duration: float) -> float:
+def timed(make, duration: float) -> dict[str, float]:
+    """{"cpu": the simulating thread's CPU time, "wall": the wall time} (s) of simulating `duration` from t = 0."""
     built = make()
     simulator = built[0] if isinstance(built, tuple) else built
     simulator.Initialize()
-    start = time.perf_counter()
+    start, start_cpu = time.perf_counter(), time.thread_time()
     simulator.AdvanceTo(duration)
-    return time.perf_counter() - start
+    return {"cpu": time.thread_time() - start_cpu, "wall": time.perf_counter() - start}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--duration", type=float, default=None, help="simulated s (default: the whole schedule)")
+    parser.add_argument(
+        "--clock", choices=("cpu", "wall"), default="cpu", help="the simulating thread's CPU time or the wall time"
+    )
     args = parser.parse_args()
     scenario = hybrid_force_run.with_contact_schedule(load_scenario(data=hybrid_force_run.DEFAULT_SCENARIO))
     duration = scenario.duration if args.duration is None else args.duration
@@ -172,26 +179,32 @@ def main() -> None:
         ),
     }
     replay = next(k for k in cases if "replayed" in k)
-    times: dict[str, list[float]] = {k: [] for k in cases}
+    times: dict[str, dict[str, list[float]]] = {k: {"cpu": [], "wall": []} for k in cases}
     for _ in range(args.repeats):
         for label, make in cases.items():
-            times[label].append(timed(make, duration))
-    best = {k: min(v) for k, v in times.items()}
-    bare = best[next(iter(cases))]
+            for clock, seconds in timed(make, duration).items():
+                times[label][clock].append(seconds)
+    best = {clock: {k: min(v[clock]) for k, v in times.items()} for clock in ("cpu", "wall")}
+    bare = {clock: b[next(iter(cases))] for clock, b in best.items()}
     rows, out = [], []
-    for label, t in best.items():
-        ratio = bare / t
+    for label in cases:
+        t = best[args.clock][label]
+        ratio = bare[args.clock] / t
         target = TARGET if label == "flexdrake run (main job)" else None
         verdict = "" if target is None else ("pass" if ratio >= target else "FAIL")
-        rows.append([label, duration / t, f"{100 * ratio:.1f} %", f"{100 * best[replay] / t:.1f} %",
-                     "" if target is None else "≥ 30 %", verdict])  # fmt: skip
-        out.append({"label": label, "real_time_factor": duration / t, "wall_s": times[label], "speed_vs_bare": ratio,
-                    "speed_vs_replay": best[replay] / t, "target": target,
+        rows.append([label, duration / t, f"{100 * ratio:.1f} %", f"{100 * bare['wall'] / best['wall'][label]:.1f} %",
+                     f"{100 * best[args.clock][replay] / t:.1f} %", "" if target is None else "≥ 30 %",
+                     verdict])  # fmt: skip
+        out.append({"label": label, "real_time_factor": duration / t,
+                    "real_time_factor_wall": duration / best["wall"][label], "cpu_s": times[label]["cpu"],
+                    "wall_s": times[label]["wall"], "speed_vs_bare": ratio,
+                    "speed_vs_bare_wall": bare["wall"] / best["wall"][label],
+                    "speed_vs_replay": best[args.clock][replay] / t, "target": target,
                     "target_met": None if target is None else bool(ratio >= target)})  # fmt: skip
     print_table(
         f"Main job vs its bare plant ({scenario.link.joint_placement} N={scenario.link.num_segments}, {duration:g} s "
-        f"simulated, best of {args.repeats} interleaved)",
-        ["case", "× real time", "speed vs bare", "vs C++ replay", "target", ""],
+        f"simulated, best of {args.repeats} interleaved, {args.clock} time)",
+        ["case", f"simulated s per {args.clock} s", "speed vs bare", "(wall time)", "vs C++ replay", "target", ""],
         rows,
     )
     print(
@@ -208,6 +221,7 @@ def main() -> None:
             "cpu_count": os.cpu_count(),
             "duration": duration,
             "repeats": args.repeats,
+            "clock": args.clock,
             "cases": out,
             "replay_contact": contact,
             "target_met": next(c["target_met"] for c in out if c["target"] is not None),
