@@ -77,6 +77,10 @@ def _suite_folder(
                 scenario["name"] = f"{scene}__{config}__{seed}"
                 scenario["random_seed"] = seed
                 scenario["estimator"] = {**BASE, **CONFIGS[config], "sample_period": sample_period}
+                # The modal observer's separate IMU chain samples Drake's Accelerometer at instants; the fused
+                # sensor of the static ones the station's default mean (`ImuNoiseConfig.accelerometer_sampling`).
+                sampling = "instant" if CONFIGS[config]["dynamics"] == "modal" else "mean"
+                scenario["imu"] = {**scenario.get("imu", {}), "accelerometer_sampling": sampling}
                 entry["scenario"] = scenario
                 (folder / f"{scenario['name']}.yaml").write_text(yaml.safe_dump(entry, sort_keys=False))
                 names.append(scenario["name"])

@@ -10,6 +10,9 @@ Cases, interleaved in one process (the machine is shared: ratios, not absolute t
 - "baseline run": the same with the rigid-link + wrist-sensor baseline (for information);
 - "flexdrake run, inertia none" (information): the flexdrake run without the IMU chain and the body-force model's
   motion terms (the main job's estimator compensates the link's inertia with the IMU by default);
+- "flexdrake run, instant accelerometer" (information): the flexdrake run with the IMU's accelerometer sampled at
+  instants (`imu.accelerometer_sampling: instant`: the plant's v̇ port read at every gauge sample) instead of the
+  default mean over each sample period (the difference of the samples' v);
 - "the main job's plant work, C++ only" (information): the main job's scene (table, probe, contact) driven through
   the flexdrake run's own motion by C++ systems alone: its logged joint torques as feed-forward plus the same
   `PidController` tracking its logged joint states (`TrajectorySource`s, first-order holds of the 4 ms log), no
@@ -164,6 +167,7 @@ def main() -> None:
     duration = scenario.duration if args.duration is None else args.duration
     q_rest, _ = hybrid_force_run.rest_state(scenario)
     at_rest = dc.replace(scenario, estimator=dc.replace(scenario.estimator, inertia="none"))  # the IMU's cost
+    instant = dc.replace(scenario, imu=dc.replace(scenario.imu, accelerometer_sampling="instant"))  # the v̇ port
     log, _ = hybrid_force_run.simulate(scenario, "flexdrake", quiet=True)  # the run the replay follows
     contact = replay_contact(scenario, q_rest, log)
     cases = {
@@ -174,6 +178,9 @@ def main() -> None:
         "flexdrake run (main job)": lambda: controlled(scenario, "flexdrake", q_rest),
         "baseline run (main job)": lambda: controlled(scenario, "baseline", q_rest),
         "flexdrake run, inertia none (no IMU; information)": lambda: controlled(at_rest, "flexdrake", q_rest),
+        "flexdrake run, instant accelerometer (the plant's v̇ port; information)": lambda: controlled(
+            instant, "flexdrake", q_rest
+        ),
         "the main job's plant work, C++ only (its motion and contacts replayed; information)": lambda: bare_plant(
             scenario, q_rest, scene=True, replay=log
         ),

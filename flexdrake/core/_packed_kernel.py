@@ -599,12 +599,13 @@ def sensor_step(
        motion from the IMU's `imu_readings` [m; ω] (6,) (or, if `v` (n_v,) is not empty, the ideal readings at C0
        from (q, v, `vdot`) on the chain: `serial_chain.motion_from_frames`) at `time` (`imu_sample` with
        `imu_params`, `imu_knots`, `imu_slopes` and the state's `imu` slot) replaces `motion`; the motion used is
-       written into `clamp_motion`. With `imu_vdot_step` h > 0 (s: the plant's discrete step, equal to the sample
-       period), `vdot` is not read: the ideal readings processed are the previous sample's, at (q, v) of that sample
-       (the state's `imu_arm_samples`) and v̇ = (v − v_previous) / h, the discrete plant's v̇ of that sample
-       exactly, and `imu_params` must ask for that sample's own motion (`aligned`): the motion of the previous
-       sample, what an IMU readout that is not aligned uses, from a v̇ that needs no port of the plant (zeros at the
-       first sample, as the readout's held motion). With `joints_on`, the motion from (q, v) and v̇ the filtered
+       written into `clamp_motion`. With `imu_vdot_step` T > 0 (s: the sample period, a whole number m of the plant's
+       discrete steps), `vdot` is not read: the ideal readings processed are the previous sample's, at (q, v) of
+       that sample (the state's `imu_arm_samples`) and v̇ = (v − v_previous) / T, the mean of the discrete plant's
+       v̇ over the m steps from that sample (at m = 1 its v̇ exactly; a mean accelerometer's at m > 1), and
+       `imu_params` must ask for that sample's own motion (`aligned`): the motion of the previous sample, what an
+       IMU readout that is not aligned uses, from a v̇ that needs no port of the plant (zeros at the first sample,
+       as the readout's held motion). With `joints_on`, the motion from (q, v) and v̇ the filtered
        difference of v (`joint_motion.filtered_joint_acceleration` with `joint_params` and the state's `joints`
        slot).
     3. `estimate` 1 (`ESTIMATE`): `estimate_one` on the strains (gravity in {C0} from 2., `tare`, the clamp's

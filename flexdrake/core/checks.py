@@ -7,7 +7,7 @@ import numbers
 
 import numpy as np
 
-__all__ = ["is_finite_real", "is_real"]
+__all__ = ["is_finite_real", "is_real", "plant_steps_per_sample"]
 
 
 def is_real(value: object) -> bool:
@@ -18,3 +18,11 @@ def is_real(value: object) -> bool:
 def is_finite_real(value: object) -> bool:
     """Whether `value` is a real number (see `is_real`) and finite."""
     return is_real(value) and math.isfinite(value)  # type: ignore[arg-type]
+
+
+def plant_steps_per_sample(sample_period: float, plant_step: float) -> int | None:
+    """m if `sample_period` (s) is m ≥ 1 whole steps of `plant_step` (s) (to 1e-9 of a step), else None."""
+    if not plant_step > 0:
+        return None
+    m = round(sample_period / plant_step)
+    return m if m >= 1 and abs(sample_period - m * plant_step) <= 1e-9 * plant_step else None

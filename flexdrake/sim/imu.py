@@ -46,6 +46,19 @@ uniform load q·b on the link, q·L·|b| = 0.4 kg × 4.4 mg ≈ 0.02 N; its nois
 per sample. The gyroscope's noise enters through α, the filtered difference of ω (`ClampMotionFromImu`), which
 amplifies it: this, not the accelerometer, is the IMU's main contribution to the wrench's noise. Its bias enters
 only the centripetal term ω × (ω × p), quadratically (and α not at all): negligible.
+
+**Sampling.** A discrete plant's acceleration is constant over each of its steps h. Drake's `Accelerometer` reads
+the step that starts at its instant (`accelerometer_sampling: instant`). A real accelerometer delivering a sample
+every T does not read one instant of a faster signal: its output filter averages over its period (a delta-velocity
+output integrates exactly), and the noise above, σ = N·√(1/(2T)), is that of a white noise averaged over T (a
+boxcar's noise bandwidth is 1/(2T)). With `accelerometer_sampling: mean` (the default) a sample taken at t_k is
+the mean over [t_k, t_k + T]: at a period of m plant steps the mean of their m accelerations, the difference of
+the arm's velocities over the period divided by T, evaluated at the sample's pose and velocity (first order in T);
+at T = h the two are the same. The fused sensor reads it at t_k + T, when its own update uses that sample
+(`flexdrake.core.imu_readout`: it compensates a sample with the motion of the previous one), so the mean needs no
+read of the plant's acceleration port (measured: docs/simulation.md section 6). The gyroscope's ω is the value
+at the instant in both (the pre-filter and α's filtered difference smooth it). The separate C++ chain
+(`ImuNoise` after Drake's systems) samples instants only.
 """
 
 # No `from __future__ import annotations`: yaml_load_typed reads the dataclass field types at run time.
@@ -65,7 +78,7 @@ from pydrake.systems.primitives import (
     WrapToSystem,
 )
 
-from flexdrake.core.checks import is_finite_real, is_real
+from flexdrake.core.checks import is_finite_real, is_real, plant_steps_per_sample
 from flexdrake.core.imu_readout import (
     MRG32K3A_A12,
     MRG32K3A_A13,
@@ -81,11 +94,14 @@ from flexdrake.core.imu_readout import (
 )
 
 __all__ = [
+    "ACCELEROMETER_SAMPLINGS",
     "G0",
     "ImuNoise",
     "ImuNoiseConfig",
+    "accelerometer_sampling_problem",
     "imu_noise_problem",
     "imu_readout",
+    "is_noise_free",
     "mrg32k3a_start_states",
     "pwl_normal_stddev",
 ]
@@ -95,6 +111,8 @@ G0 = 9.80665
 """Standard gravity (m/s²): 1 g, the unit of accelerometer data sheets."""
 _DEG = math.pi / 180.0
 _AXES = ("accelerometer", "gyroscope")
+ACCELEROMETER_SAMPLINGS = ("mean", "instant")
+"""`ImuNoiseConfig.accelerometer_sampling`'s values."""
 
 
 @dc.dataclass
@@ -116,6 +134,12 @@ class ImuNoiseConfig:
     """N_g, the gyroscope's white-noise density (rad/s/√Hz), per sample σ = N_g·√(1/(2T))."""
     gyroscope_bias: _FloatOrList = 0.0
     """Constant offset of the gyroscope's reading (rad/s)."""
+    accelerometer_sampling: str = "mean"
+    """What one accelerometer sample is, over the plant's steps (module docstring, "Sampling"): "mean" (the
+    default), the mean specific force over the sample period that starts at the sample's instant, as an IMU whose
+    output filter averages over its period delivers it (the band the noise's σ assumes); "instant", the value at
+    the sample's instant, Drake's `Accelerometer` (the plant's step that starts there). The same at a sample
+    period equal to the plant's step; "mean" is simulated in the fused sensor only."""
 
     @staticmethod
     def mems(seed: int = 0) -> "ImuNoiseConfig":
@@ -203,7 +227,42 @@ def imu_noise_problem(config: object, where: str = "ImuNoiseConfig") -> str | No
             result = _per_axis(where, key, getattr(config, key), non_negative=non_negative)
             if isinstance(result, str):
                 return result
+    if config.accelerometer_sampling not in ACCELEROMETER_SAMPLINGS:
+        return (
+            f"{where}.accelerometer_sampling={config.accelerometer_sampling!r}; expected one of "
+            f"{ACCELEROMETER_SAMPLINGS}"
+        )
     return None
+
+
+def accelerometer_sampling_problem(
+    config: ImuNoiseConfig, *, sample_period: float, plant_step: float, fused: bool, where: str = "imu"
+) -> str | None:
+    """Why `config.accelerometer_sampling` cannot be simulated at this sample period on a plant stepping every
+    `plant_step` s, by the fused sensor (`fused`) or the separate C++ chain (Drake's `Accelerometer`: instants), as
+    one line, or None. "mean" needs whole plant steps per sample; at more than one the separate chain cannot
+    average (at one, the mean is the instant)."""
+    if config.accelerometer_sampling != "mean":
+        return None
+    m = plant_steps_per_sample(sample_period, plant_step)
+    if m is None:
+        return (
+            f"{where}.accelerometer_sampling='mean' at sample_period={sample_period!r} s; expected a whole number of "
+            f"the plant's time_step={plant_step!r} s (or accelerometer_sampling: instant)"
+        )
+    if m > 1 and not fused:
+        return (
+            f"{where}.accelerometer_sampling='mean' at sample_period={sample_period!r} s ({m} plant steps) with the "
+            "separate IMU chain (Drake's Accelerometer, e.g. estimator.dynamics: modal), which samples instants; "
+            "expected accelerometer_sampling: instant there, or the fused sensor (estimator.dynamics: static)"
+        )
+    return None
+
+
+def is_noise_free(config: ImuNoiseConfig) -> bool:
+    """True if `config` adds no bias and no noise (an ideal IMU however it samples)."""
+    ideal = ImuNoiseConfig(seed=config.seed, accelerometer_sampling=config.accelerometer_sampling)
+    return config == ideal
 
 
 class ImuNoise(Diagram):

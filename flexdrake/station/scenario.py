@@ -27,7 +27,7 @@ from flexdrake.core.checks import is_finite_real
 from flexdrake.core.estimator_config import EstimatorConfig
 from flexdrake.core.params import FlexibleLinkParams
 from flexdrake.core.resources import resolve_path
-from flexdrake.sim.imu import ImuNoiseConfig, imu_noise_problem
+from flexdrake.sim.imu import ImuNoiseConfig, accelerometer_sampling_problem, imu_noise_problem
 from flexdrake.sim.loads import LoadStep
 from flexdrake.sim.simulated_link import NODE_JOINTS
 from flexdrake.sim.strain_gauges import GaugeNoiseConfig
@@ -219,7 +219,11 @@ class Scenario:
     """The IMU at the clamp (read with `estimator.inertia: imu`): noise and bias per axis of Drake's ideal
     accelerometer and gyroscope. Default: a mid-range MEMS part (`ImuNoiseConfig.mems`, its numbers justified in
     `flexdrake.sim.imu`); all zeros for an ideal IMU. The station sets its `seed` from `random_seed` (a nonzero
-    `imu.seed` that differs from `random_seed` is an error)."""
+    `imu.seed` that differs from `random_seed` is an error). `accelerometer_sampling`: "mean" (the default: each
+    sample the mean over its period, as an averaging output filter gives it; simulated in the fused sensor,
+    `estimator.dynamics: static`) or "instant" (Drake's `Accelerometer` at the sample's instant; what the
+    separate IMU chain of `estimator.dynamics: modal` reads, so set it there unless the sample period is the
+    plant's step)."""
     controller: HybridControllerGains = dc.field(default_factory=HybridControllerGains)
     contour: ContourFollowingConfig = dc.field(default_factory=ContourFollowingConfig)
     """Contour following (the reference controller turns its task frame onto the estimated surface normal)."""
@@ -301,6 +305,13 @@ class Scenario:
         self.estimator.validate("Scenario: estimator")
         if (problem := imu_noise_problem(self.imu, "Scenario: imu")) is not None:
             raise ValueError(problem)
+        if self.estimator.inertia == "imu":  # the station's sensing is fused for a static estimator
+            problem = accelerometer_sampling_problem(
+                self.imu, sample_period=self.estimator.sample_period, plant_step=self.plant_config.time_step,
+                fused=self.estimator.dynamics == "static", where="Scenario: imu",
+            )  # fmt: skip
+            if problem is not None:
+                raise ValueError(problem)
         if self.imu.seed not in (0, self.random_seed):
             raise ValueError(
                 f"Scenario: imu.seed={self.imu.seed!r}; expected 0 or random_seed={self.random_seed!r}, which seeds "

@@ -31,9 +31,16 @@ from pydrake.systems.framework import DiagramBuilder, OutputPort
 from pydrake.systems.primitives import Demultiplexer, LinearSystem
 from pydrake.systems.sensors import Accelerometer, Gyroscope
 
+from flexdrake.core.checks import plant_steps_per_sample
 from flexdrake.core.estimator_config import EstimatorConfig
 from flexdrake.core.joint_motion import JointMotionReadout
-from flexdrake.sim.imu import ImuNoise, ImuNoiseConfig, imu_readout
+from flexdrake.sim.imu import (
+    ImuNoise,
+    ImuNoiseConfig,
+    accelerometer_sampling_problem,
+    imu_readout,
+    is_noise_free,
+)
 from flexdrake.sim.simulated_link import FlexibleLinkModel
 from flexdrake.sim.strain_gauges import GaugeNoiseConfig, StrainGaugeArray, gauge_bridges
 from flexdrake.systems.baselines import RigidLinkBaseline, WristForceTorqueBaseline
@@ -154,7 +161,7 @@ def _add_clamp_motion(
             f"{name}_clamp_motion",
             ClampMotionFromImu(sample_period=estimator.sample_period, filter_time_constant=ALPHA_FILTER_TIME_CONSTANT),
         )
-        if imu is not None and imu != ImuNoiseConfig(seed=imu.seed):  # an ideal IMU needs no noise system
+        if imu is not None and not is_noise_free(imu):  # an ideal IMU needs no noise system
             noise = builder.AddNamedSystem(f"{name}_imu_noise", ImuNoise(imu, sample_period=estimator.sample_period))
             builder.Connect(specific_force, noise.GetInputPort("specific_force_true"))
             builder.Connect(angular_velocity, noise.GetInputPort("angular_velocity_true"))
@@ -239,9 +246,11 @@ def _add_flexdrake(
             alpha_filter_time_constant=ALPHA_FILTER_TIME_CONSTANT,
             gyro_prefilter_time_constant=GYRO_PREFILTER_TIME_CONSTANT,
         )
-        # Sampled at every plant step, v̇ is the difference of two samples' v: no acceleration port to read.
-        h = plant.time_step()
-        by_difference = not readout.aligned and abs(estimator.sample_period - h) <= 1e-9 * h
+        # v̇ as the difference of two samples' v, no acceleration port to read: the plant's v̇ itself when sampled at
+        # every plant step, the mean accelerometer's (`ImuNoiseConfig.accelerometer_sampling`) at any whole number.
+        m = plant_steps_per_sample(estimator.sample_period, plant.time_step())
+        mean = imu is not None and imu.accelerometer_sampling == "mean"
+        by_difference = not readout.aligned and m is not None and (m == 1 or mean)
     else:
         motion = _add_clamp_motion(
             builder, plant, link_model, control_plant, control_flange, X_FC0, arm, estimator, name=prefix, imu=imu
@@ -316,20 +325,30 @@ def AddSimulatedFlexibleLinkSensing(
         add_flexdrake: add the gauges and flexdrake's sensing (False: the baselines alone, e.g. for a baseline run
             that should not pay for flexdrake's chain).
         imu: the IMU's noise and bias (`flexdrake.sim.imu.ImuNoiseConfig`), read with `estimator.inertia` "imu";
-            an ideal IMU if None. With `fused`, the sensor simulates the IMU itself from the arm's q, v and v̇
-            (`FlexibleLinkSensor(imu_from_kinematics=True)`): v̇ from the plant's generalized-acceleration port, or,
-            when the sample period is the plant's step, as the difference of two samples' v (`imu_vdot_step`, the
-            same motion without the port's acceleration kinematics).
+            an ideal IMU if None (its accelerometer sampling "mean"). With `fused`, the sensor simulates the IMU
+            itself from the arm's q, v and v̇ (`FlexibleLinkSensor(imu_from_kinematics=True)`): v̇ as the difference
+            of two samples' v (`imu_vdot_step`, no acceleration port read) when the sample period is the plant's
+            step (the plant's v̇ itself) or, with `imu.accelerometer_sampling` "mean", any whole number of its steps
+            (their mean); else, "instant", from the plant's generalized-acceleration port. The separate systems
+            (not `fused`) sample Drake's `Accelerometer` at instants: "mean" over more than one plant step is
+            refused there.
 
     The estimator is told the gauges' full scale (`gauges.saturation_limit`), as a laboratory knows its
     amplifier's range, so that over-range readings are dropped rather than taken at face value.
 
     Raises:
-        ValueError: if the plants, instances or frames do not fit together (the message names which).
+        ValueError: if the plants, instances or frames do not fit together, or the IMU's accelerometer sampling
+            cannot be simulated here (the message names which).
     """
     estimator = EstimatorConfig() if estimator is None else estimator
     if not plant.is_finalized() or not control_plant.is_finalized():
         raise ValueError("AddSimulatedFlexibleLinkSensing: plant and control_plant must both be finalised")
+    if add_flexdrake and estimator.inertia == "imu" and imu is not None:
+        problem = accelerometer_sampling_problem(
+            imu, sample_period=estimator.sample_period, plant_step=plant.time_step(), fused=fused
+        )
+        if problem is not None:
+            raise ValueError(f"AddSimulatedFlexibleLinkSensing: {problem}")
     arm = flange_frame.model_instance()
     arm_name = plant.GetModelInstanceName(arm)
     if not control_plant.HasFrameNamed(flange_frame.name()):

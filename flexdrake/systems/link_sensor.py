@@ -38,13 +38,14 @@ strains.
 
 The clamp's motion computed in the update (`imu=`, `joint_motion=`): instead of a `clamp_motion` source, the sensor
 reads the IMU's readings (`imu_readings`; in simulation the arm's [q; v] and v̇ from which it computes the ideal
-readings itself, `imu_from_kinematics`, v̇ from the plant's port or, at a sample period equal to the plant's step,
-from the difference of two samples' v, `imu_vdot_step`) or the arm's [q; v] (`arm_state`, the joints) at t_k and
-turns them into [a_C0, ω, α] in the same compiled call (`flexdrake.core.imu_readout`, `flexdrake.core.joint_motion`:
-the separate sources' equations, in simulation the IMU's noise too), so that the motion costs no system and no
-crossing of its own (measured in docs/architecture.md). By default the sample of t_k is compensated with the motion
-of t_(k−1), exactly as with the separate sources (`aligned` for the motion of t_k itself). The motion used and
-whether the contact gate held the sample are outputs (`clamp_motion_used`, `held_by_contact`).
+readings itself, `imu_from_kinematics`, v̇ from the plant's port or, at a sample period of whole plant steps, from the
+difference of two samples' v, `imu_vdot_step`: the plant's v̇ at one step per sample, their mean at more) or the arm's
+[q; v] (`arm_state`, the joints) at t_k and turns them into [a_C0, ω, α] in the same compiled call
+(`flexdrake.core.imu_readout`, `flexdrake.core.joint_motion`: the separate sources' equations, in simulation the IMU's
+noise too), so that the motion costs no system and no crossing of its own (measured in docs/architecture.md). By default
+the sample of t_k is compensated with the motion of t_(k−1), exactly as with the separate sources (`aligned` for the
+motion of t_k itself). The motion used and whether the contact gate held the sample are outputs (`clamp_motion_used`,
+`held_by_contact`).
 
 The gauges' non-idealities in the update (`gauge_bridges=`, the station's simulation): the `strains` input is then
 the noise-free read-out of the instant and the same compiled call takes the bridges' reading of it
@@ -70,7 +71,7 @@ from pydrake.systems.framework import Context, Diagram, DiagramBuilder, InputPor
 from pydrake.systems.primitives import Demultiplexer
 
 from flexdrake.core import _packed_kernel, flat_arguments
-from flexdrake.core.checks import is_finite_real
+from flexdrake.core.checks import is_finite_real, plant_steps_per_sample
 from flexdrake.core.estimator import LinkEstimator
 from flexdrake.core.estimator_config import EstimatorConfig
 from flexdrake.core.gauge_bridges import GaugeBridges
@@ -306,7 +307,8 @@ class _SensorUpdate(LeafSystem):
         # estimate_one's constants, in its order
         tail = _STEP_PARAMETERS[_STEP_PARAMETERS.index("tare") : _STEP_PARAMETERS.index("imu_vdot_step")]
         named.update(zip(tail, (tare, *constants, *quadrature), strict=True))
-        named["imu_vdot_step"] = 0.0 if vdot_step is None else float(vdot_step)
+        # The kernel's v̇ = (v_k − v_(k−1)) / T over the sample period T (m whole plant steps: their mean v̇).
+        named["imu_vdot_step"] = 0.0 if vdot_step is None else float(config.sample_period)
         self._constants = flat_arguments.pack(_packed_kernel.SENSOR_CONSTANTS, named).arguments()
 
     @property
@@ -532,16 +534,19 @@ class FlexibleLinkSensor(Diagram):
             gauge_bridges`, e.g. `StrainGaugeArray.bridges()`): `strains` are then the true strains, sampled at
             the gauge instants k · sample_period (`offset` 0), and the readings are outputs (class docstring), the
             same readings as the gauges' own system takes, without its update and output per sample.
-        imu_vdot_step: with `imu_from_kinematics`, a readout that is not `aligned` and a sample period equal to the
-            plant's discrete step h (s), that step: v̇ is then taken as the difference of two samples' v, (v_k −
-            v_(k−1)) / h, which is the discrete plant's v̇ of sample k − 1 exactly (its (v_next − v) / h), and the
-            ideal readings of sample k − 1 are processed at t_k, when the readout uses them (the motion of the
-            previous sample): the same motion as from an `arm_acceleration` input, which is then absent, without
-            the plant's acceleration kinematics it costs (every body's, ~5 µs per sample at N = 20:
-            docs/simulation.md section 6). A sample with no sample one step before it has no motion (zeros, as
-            the first sample): after an initialisation off the sample grid, the first sample on it. A state
-            changed by the user between two samples is taken as the plant's step (that sample's v̇ is the change
-            over h). None: v̇ from `arm_acceleration`.
+        imu_vdot_step: with `imu_from_kinematics`, a readout that is not `aligned` and a sample period T that is a
+            whole number m of the plant's discrete step h (s), that step: v̇ is then taken as the difference of two
+            samples' v, (v_k − v_(k−1)) / T, the mean of the discrete plant's v̇ over the m steps from t_(k−1) (at
+            m = 1 its v̇ of sample k − 1 exactly, (v_next − v) / h), and the ideal readings of sample k − 1 are
+            processed at t_k, when the readout uses them (the motion of the previous sample), at that sample's
+            (q, v). At m = 1 the same motion as from an `arm_acceleration` input; at m > 1 a mean accelerometer's
+            (`flexdrake.sim.imu.ImuNoiseConfig.accelerometer_sampling` "mean"; the port gives the step that starts
+            at t_(k−1) instead). Either way without the plant's acceleration kinematics (every body's, ~5 µs per
+            sample at N = 20: docs/simulation.md section 6); the `arm_acceleration` input is then absent. A sample
+            with no sample one period before it has no motion (zeros, as the first sample): after an
+            initialisation off the sample grid, the first sample on it. A state changed by the user between two
+            samples is taken as the plant's motion (that sample's v̇ is the change over T). None: v̇ from
+            `arm_acceleration`.
         plant_state_readout: in simulation, a `plant_state` input (the simulation plant's state x) instead of
             `strains` and `arm_position` / `arm_state`: the strains are the readout's K_ε x (the noise-free
             read-out, as `StrainGaugeArray(sampled_by_consumer=True).strains_true_now` computes it, so usually with
@@ -590,12 +595,12 @@ class FlexibleLinkSensor(Diagram):
             and not imu.aligned
             and is_finite_real(imu_vdot_step)
             and imu_vdot_step > 0
-            and abs(imu_vdot_step - config.sample_period) <= 1e-9 * config.sample_period
+            and plant_steps_per_sample(config.sample_period, imu_vdot_step) is not None
         ):
             raise ValueError(
-                f"FlexibleLinkSensor: imu_vdot_step={imu_vdot_step!r}; expected the plant's discrete step, equal to "
-                f"config.sample_period={config.sample_period!r} s, with imu_from_kinematics=True (got "
-                f"{imu_from_kinematics!r}) and an imu readout that is not aligned"
+                f"FlexibleLinkSensor: imu_vdot_step={imu_vdot_step!r}; expected the plant's discrete step, of which "
+                f"config.sample_period={config.sample_period!r} s is a whole number, with imu_from_kinematics=True "
+                f"(got {imu_from_kinematics!r}) and an imu readout that is not aligned"
             )
         if gauge_bridges is not None and (
             not isinstance(gauge_bridges, GaugeBridges)

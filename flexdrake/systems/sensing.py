@@ -186,9 +186,9 @@ def AddFlexibleLinkSensing(
             non-idealities in its own update (`FlexibleLinkSensor`'s `gauge_bridges`; the readings are its
             `gauge_readings`).
         imu_vdot_step: in simulation, with `imu_readout` and `arm_state_port`, instead of `arm_acceleration_port`
-            when `config.sample_period` is the plant's discrete step: that step (s), v̇ by the difference of two
-            samples' v (`FlexibleLinkSensor`'s `imu_vdot_step`: the same motion, without the plant's acceleration
-            kinematics).
+            when `config.sample_period` is a whole number of the plant's discrete step: that step (s), v̇ by the
+            difference of two samples' v (`FlexibleLinkSensor`'s `imu_vdot_step`: at one step per sample the same
+            motion, at more a mean accelerometer's, without the plant's acceleration kinematics).
         plant_state_port, plant_state_readout: in simulation, with `fused`: the simulation plant's state and how
             the sensor reads the gauges' noise-free strains and the arm's q (and v) out of it
             (`FlexibleLinkSensor`'s `plant_state_readout`: one input read per sample), instead of `strains_port`,

@@ -70,10 +70,16 @@ def run_rig(builder, plant, arm, sensors, duration=0.3, ports=None, period=PERIO
 
 
 def station_sensing(
-    builder: DiagramBuilder, *, sample_period: float, inertia: str, fused: bool = True
+    builder: DiagramBuilder,
+    *,
+    sample_period: float,
+    inertia: str,
+    fused: bool = True,
+    imu: ImuNoiseConfig | None = None,
 ) -> SimulatedFlexibleLinkSensing:
     """The default scenario's plant (UR5e + its link) in `builder` with the station's sensing
-    (`AddSimulatedFlexibleLinkSensing`: no baselines, the MEMS IMU, `EstimatorConfig(sample_period, inertia)`)."""
+    (`AddSimulatedFlexibleLinkSensing`: no baselines, `imu` or the MEMS IMU, `EstimatorConfig(sample_period,
+    inertia)`)."""
     scenario = Scenario()
     plant, _ = AddMultibodyPlant(scenario.plant_config, builder)
     arm = AddUr5e(plant)
@@ -86,5 +92,6 @@ def station_sensing(
     return AddSimulatedFlexibleLinkSensing(
         builder=builder, plant=plant, control_plant=control_plant, link_model=model,
         flange_frame=plant.GetFrameByName("flange", arm), add_baselines=False, fused=fused,
-        estimator=EstimatorConfig(sample_period=sample_period, inertia=inertia), imu=ImuNoiseConfig.mems(),
+        estimator=EstimatorConfig(sample_period=sample_period, inertia=inertia),
+        imu=ImuNoiseConfig.mems() if imu is None else imu,
     )  # fmt: skip

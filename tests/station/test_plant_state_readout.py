@@ -122,15 +122,22 @@ def test_one_read_of_the_plant_state_gives_the_sensor_the_same_samples(case):
 
 def test_the_station_reads_the_plant_state_once_and_builds_no_gauge_system():
     """`AddSimulatedFlexibleLinkSensing(fused=True)`: the sensor's inputs are the plant's state alone (and the v̇
-    port with the IMU at 500 Hz); no `StrainGaugeArray` (nor q split) is built; the separate chain keeps both."""
-    for fused, inertia in ((True, "imu"), (True, "none"), (False, "none")):
+    port with an instant accelerometer at 500 Hz); no `StrainGaugeArray` (nor q split) is built; the separate chain
+    keeps both."""
+    instant = dc.replace(ImuNoiseConfig.mems(), accelerometer_sampling="instant")
+    for fused, inertia, imu in (
+        (True, "imu", None),
+        (True, "imu", instant),
+        (True, "none", None),
+        (False, "none", None),
+    ):
         builder = DiagramBuilder()
-        parts = station_sensing(builder, sample_period=0.002, inertia=inertia, fused=fused)
+        parts = station_sensing(builder, sample_period=0.002, inertia=inertia, fused=fused, imu=imu)
         names = [system.get_name() for system in builder.GetSystems()]
         if fused:
             sensor = parts.sensing.sensor
             inputs = sorted(sensor.get_input_port(i).get_name() for i in range(sensor.num_input_ports()))
-            assert inputs == (["arm_acceleration", "plant_state"] if inertia == "imu" else ["plant_state"])
+            assert inputs == (["arm_acceleration", "plant_state"] if imu is instant else ["plant_state"])
             assert parts.gauges is None and not any(name.endswith("_gauges") for name in names)
             assert parts.arm_position is None
         else:

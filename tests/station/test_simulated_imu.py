@@ -4,6 +4,8 @@ and the plant's v̇) against Drake's `Accelerometer` and `Gyroscope` at C0 on th
 station's MEMS noise on both; the joint readout against `ClampMotionFromJoints`. The same motion, so the same
 estimates, sample by sample."""
 
+import dataclasses as dc
+
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform
@@ -16,7 +18,7 @@ from flexdrake.core.imu_readout import ImuReadout
 from flexdrake.core.joint_motion import JointMotionReadout
 from flexdrake.sim.imu import ImuNoiseConfig, imu_readout
 from flexdrake.sim.models import UR5E_HOME_Q
-from flexdrake.station.scenario import Scenario
+from flexdrake.station.scenario import Scenario, load_scenario
 from flexdrake.station.simulated_sensing import (
     ALPHA_FILTER_TIME_CONSTANT,
     GYRO_PREFILTER_TIME_CONSTANT,
@@ -25,6 +27,7 @@ from flexdrake.station.simulated_sensing import (
 )
 from flexdrake.systems.clamp_motion import ClampMotionFromJoints
 from flexdrake.systems.sensing import AddFlexibleLinkSensing
+from tests.sampling import MidPeriodSampler
 from tests.station.moving_rig import PERIOD, moving_rig, run_rig, station_sensing
 
 
@@ -150,11 +153,66 @@ def test_after_a_start_off_the_sample_grid_the_first_grid_sample_has_no_motion()
     np.testing.assert_allclose(motion["difference"][1:, :3], motion["port"][1:, :3], rtol=0, atol=1e-12)
 
 
-@pytest.mark.parametrize(("period", "by_difference"), [(0.001, True), (0.002, False)])
-def test_the_simulated_sensing_reads_the_acceleration_port_only_between_samples(period, by_difference):
-    """The station's fused sensing with the IMU takes v̇ by difference when it samples at every plant step (1 ms),
-    and from the plant's port when it samples less often (the difference of its samples' v would span steps)."""
-    sensor = station_sensing(DiagramBuilder(), sample_period=period, inertia="imu").sensing.sensor
+def test_the_mean_accelerometer_reads_the_mean_of_the_plant_steps_over_its_period():
+    """At 500 Hz on the 1 kHz plant, v̇ by difference (`imu_vdot_step`, the station's `accelerometer_sampling:
+    mean`): the motion used at t_k is the ideal IMU's sample of t_(k−1), the clamp's acceleration at that sample's
+    (q, v) with the mean of the plant's two steps' v̇ over [t_(k−1), t_k]; against Drake's kinematics
+    (`CalcSpatialAccelerationsFromVdot` on the control plant, shifted to C0) on the plant's own states, recorded at
+    every step. It differs from the instant (the port's v̇ of the step at t_(k−1) alone) by what the second step
+    adds."""
+    h = Scenario().plant_config.time_step
+    builder, plant, arm, _, link, control_plant, X_FC0, gauges, _ = moving_rig(period=2 * h)
+    config = EstimatorConfig(sample_period=2 * h, inertia="imu")
+    readout = imu_readout(
+        ImuNoiseConfig(), sample_period=2 * h, alpha_filter_time_constant=ALPHA_FILTER_TIME_CONSTANT,
+        gyro_prefilter_time_constant=GYRO_PREFILTER_TIME_CONSTANT,
+    )  # fmt: skip
+    flange = control_plant.GetFrameByName("flange")
+    sensor = AddFlexibleLinkSensing(
+        builder=builder, link=link, control_plant=control_plant, flange_frame=flange, X_FC0=X_FC0,
+        strains_port=gauges.GetOutputPort("strains_now"), config=config, fused=True, imu_readout=readout,
+        arm_position_port=None, arm_state_port=plant.get_state_output_port(arm), imu_vdot_step=h, name="mean",
+    ).sensor  # fmt: skip
+    states = builder.AddSystem(MidPeriodSampler({"x": 12}, h))  # x(t_(j+1)) recorded at (j + 1/2) h
+    builder.Connect(plant.get_state_output_port(arm), states.inputs["x"])
+    runs = run_rig(builder, plant, arm, {"mean": sensor}, period=2 * h)
+    used = runs["mean"]["clamp_motion_used"][:, :3]  # a_C0 in {C0} used at t_k (the ideal IMU: m + g_C0 exactly)
+    x = np.vstack([np.concatenate([UR5E_HOME_Q, np.zeros(6)]), np.array(states.samples["x"])])  # x[j] = x(j h)
+    context = control_plant.CreateDefaultContext()
+    body = flange.body()
+    p_BC0 = (flange.GetFixedPoseInBodyFrame() @ X_FC0).translation()
+
+    def a_C0(state, vdot):
+        control_plant.SetPositions(context, state[:6])
+        control_plant.SetVelocities(context, state[6:])
+        A_WB = control_plant.CalcSpatialAccelerationsFromVdot(context, vdot)[body.index()]
+        X_WB = body.EvalPoseInWorld(context)
+        w_WB = body.EvalSpatialVelocityInWorld(context).rotational()
+        R_WC0 = X_WB.rotation() @ (flange.GetFixedPoseInBodyFrame() @ X_FC0).rotation()
+        return R_WC0.inverse() @ A_WB.Shift(X_WB.rotation() @ p_BC0, w_WB).translational()
+
+    k = np.arange(2, len(used))  # the sample of t_(k−1) = 2 (k−1) h, its window up to t_k (t_0's needs x(−h))
+    mean = np.array([a_C0(x[2 * j - 2], (x[2 * j, 6:] - x[2 * j - 2, 6:]) / (2 * h)) for j in k])
+    first_step = np.array([a_C0(x[2 * j - 2], (x[2 * j - 1, 6:] - x[2 * j - 2, 6:]) / h) for j in k])
+    assert np.abs(mean).max() > 1.0  # m/s²: the clamp really accelerates
+    # Drake's kinematics against the compiled chain (1e-12 on their own, tests/core/test_serial_chain.py), the same
+    # v̇ to round-off (a difference of v over 2 ms: ~1e-15 / 2e-3 rad/s²).
+    np.testing.assert_allclose(used[k], mean, rtol=0, atol=1e-9)
+    assert np.abs(first_step - mean).max() > 1e-3  # the second step is in the sample: not the instant
+
+
+@pytest.mark.parametrize(
+    ("period", "sampling", "by_difference"),
+    [(0.001, "mean", True), (0.001, "instant", True), (0.002, "mean", True), (0.002, "instant", False)],
+)
+def test_the_simulated_sensing_reads_the_acceleration_port_only_for_an_instant_between_samples(
+    period, sampling, by_difference
+):
+    """The station's fused sensing with the IMU takes v̇ by difference when it samples at every plant step (1 ms:
+    the plant's v̇ itself) and for the mean accelerometer at any whole number of steps, and from the plant's port
+    for an instant between steps (the difference of its samples' v spans two steps)."""
+    imu = dc.replace(ImuNoiseConfig.mems(), accelerometer_sampling=sampling)
+    sensor = station_sensing(DiagramBuilder(), sample_period=period, inertia="imu", imu=imu).sensing.sensor
     assert sensor.HasInputPort("arm_acceleration") is not by_difference
     # the arm's [q; v] and the strains from the plant's state, one input
     assert sensor.HasInputPort("plant_state") and not sensor.HasInputPort("arm_state")
@@ -230,3 +288,28 @@ def test_the_motion_sources_are_refused_when_they_do_not_fit(ur5e, link):
         with pytest.raises(ValueError, match=match) as error:
             AddFlexibleLinkSensing(**common, **kwargs)
         assert "\n" not in str(error.value) and str(error.value).startswith("AddFlexibleLinkSensing: ")
+
+
+def test_a_mean_accelerometer_is_refused_where_the_separate_chain_samples_instants():
+    """The separate systems' IMU chain (Drake's `Accelerometer`) samples instants: "mean" over two plant steps is
+    refused there, at construction and in a scenario (the modal observer's sensing), with one line naming the key;
+    at one plant step per sample the two are the same sample and both are taken."""
+    for period, fused, refused in ((0.002, False, True), (0.001, False, False), (0.002, True, False)):
+        builder = DiagramBuilder()
+        if refused:
+            with pytest.raises(
+                ValueError, match=r"^AddSimulatedFlexibleLinkSensing: imu.accelerometer_sampling='mean'"
+            ):
+                station_sensing(builder, sample_period=period, inertia="imu", fused=fused)
+        else:
+            station_sensing(builder, sample_period=period, inertia="imu", fused=fused)
+    instant = dc.replace(ImuNoiseConfig.mems(), accelerometer_sampling="instant")
+    station_sensing(DiagramBuilder(), sample_period=0.002, inertia="imu", fused=False, imu=instant)
+    modal = "estimator: {dynamics: modal, inertia: imu, sample_period: 0.002}\n"
+    with pytest.raises(ValueError, match=r"^Scenario: imu.accelerometer_sampling='mean' at sample_period=0.002 s \(2"):
+        load_scenario(data=modal)
+    assert (
+        load_scenario(data=modal + "imu: {accelerometer_sampling: instant}\n").imu.accelerometer_sampling == "instant"
+    )
+    with pytest.raises(ValueError, match=r"^Scenario: imu.accelerometer_sampling='average'; expected one of"):
+        load_scenario(data="imu: {accelerometer_sampling: average}\n")

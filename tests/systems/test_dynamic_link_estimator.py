@@ -131,6 +131,8 @@ def test_station_contact_scenes(scene):
     raw["scenario"]["estimator"] = {"order": "second", "selfweight": "model", "sample_period": 0.002,
                                     "axial_force_prior": 5.0, "strain_noise": 1.0e-6, "dynamics": "modal",
                                     "inertia": "imu"}  # fmt: skip
+    # The modal observer's IMU is the separate chain (Drake's Accelerometer, at instants), as in the suite's c.
+    raw["scenario"]["imu"] = {**raw["scenario"].get("imu", {}), "accelerometer_sampling": "instant"}
     import tempfile
     from pathlib import Path
 

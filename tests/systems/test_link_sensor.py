@@ -291,8 +291,19 @@ def test_the_sensor_refuses_an_imu_readout_it_cannot_use(ur5e, link):
         FlexibleLinkSensor(link, ur5e, flange_frame=flange, X_FC0=X_FC0, imu=readout,
                            config=EstimatorConfig(inertia="imu", selfweight="model", sample_period=0.001))  # fmt: skip
     imu = EstimatorConfig(inertia="imu", sample_period=0.002)
+    FlexibleLinkSensor(
+        link,
+        ur5e,
+        flange_frame=flange,
+        X_FC0=X_FC0,
+        config=imu,
+        imu=readout,
+        imu_from_kinematics=True,
+        imu_vdot_step=0.001,
+    )  # two plant steps per sample: taken
     for kwargs in (
-        dict(imu=readout, imu_from_kinematics=True, imu_vdot_step=0.001),  # not the sample period
+        dict(imu=readout, imu_from_kinematics=True, imu_vdot_step=0.0015),  # not a whole fraction of the period
+        dict(imu=readout, imu_from_kinematics=True, imu_vdot_step=0.003),  # longer than the period
         dict(imu=readout, imu_vdot_step=0.002),  # the IMU's readings given, not computed
         dict(imu=dc.replace(readout, aligned=True), imu_from_kinematics=True, imu_vdot_step=0.002),  # needs v̇ now
         dict(imu=readout, imu_from_kinematics=True, imu_vdot_step=math.nan),

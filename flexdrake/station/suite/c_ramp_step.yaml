@@ -23,4 +23,5 @@ scenario:
   name: c_ramp_step
   estimator: {order: second, selfweight: model, sample_period: 0.002, axial_force_prior: 5.0, strain_noise: 1.0e-6,
               inertia: imu, dynamics: modal}
+  imu: {accelerometer_sampling: instant}  # the modal observer's IMU chain: Drake's Accelerometer, at instants
   extra: {press_ramp: 0.1, step_force: 15.0, hold_time: 1.5}
