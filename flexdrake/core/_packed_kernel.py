@@ -458,15 +458,16 @@ def _clamp_frame(X_WF, X_FC0, gravity_W, R_WC0, gravity_C0) -> None:
 
 @numba.njit(cache=True)
 def _previous_sample_imu(
-    q, v, time, step, fixed, kinds, axes, position_index, velocity_index, X_FC0, gravity_W, imu_params, imu_knots,
+    q, v, time, period, fixed, kinds, axes, position_index, velocity_index, X_FC0, gravity_W, imu_params, imu_knots,
     imu_slopes, samples, imu_state, used,
 ) -> None:  # fmt: skip
     """used (9,) ← the clamp's motion of the previous sample from the ideal IMU's readings of that sample: its (q, v)
     from `samples` ([t, q, v] of the current sample, then of the previous one: `sensor_state_layout`'s
     `imu_arm_samples`; at a new instant the current record becomes the previous one, and the current one is
     (re)written at every call, so that a repeat at the same instant after the state changed, e.g. a user's state
-    set between `Simulator.Initialize` and `AdvanceTo`, sees the new one) and v̇ = (v − v_previous) / `step`.
-    Zeros, and no sample processed, when there is no previous sample one step before this one: at the first
+    set between `Simulator.Initialize` and `AdvanceTo`, sees the new one) and v̇ = (v − v_previous) / `period` (the
+    sample period T: the mean of the discrete plant's v̇ over its m steps, that step's v̇ at m = 1). Zeros, and no
+    sample processed, when there is no previous sample one period before this one: at the first
     sample, and at the first one on the grid after an initialisation off it (whose v the plant has not stepped
     from: the port's v̇ there is not known either)."""
     nq, nv = q.shape[0], v.shape[0]
@@ -480,7 +481,7 @@ def _previous_sample_imu(
     for k in range(nv):
         samples[1 + nq + k] = v[k]
     previous = samples[width:]
-    if not abs(time - previous[0] - step) <= 1e-6 * step:  # none, or not one step before (NaN compares False)
+    if not abs(time - previous[0] - period) <= 1e-6 * period:  # none, or not one period before (NaN: False)
         for k in range(9):
             used[k] = 0.0
         return
@@ -488,7 +489,7 @@ def _previous_sample_imu(
     v_p = previous[1 + nq : width]
     vdot = np.empty(nv)
     for k in range(nv):
-        vdot[k] = (v[k] - v_p[k]) / step
+        vdot[k] = (v[k] - v_p[k]) / period
     n_joints = kinds.shape[0]
     w = np.empty((n_joints, 3))
     o = np.empty((n_joints, 3))
@@ -526,7 +527,7 @@ SENSOR_SLOTS = (
     ("gauge_readings", None),  # 3 N_e with the gauges' bridges in the update, else 0
     ("gauge_strains_true", None),  # 3 N_e likewise
     ("gauge_frozen", None),  # 3 N_e likewise
-    ("imu_arm_samples", None),  # 2 (1 + n_q + n_v) with v̇ by difference (`imu_vdot_step`), else 0
+    ("imu_arm_samples", None),  # 2 (1 + n_q + n_v) with v̇ by difference (`imu_vdot_period`), else 0
 )
 """The fused sensor's state vector, in order (`sensor_state_layout`)."""
 
@@ -552,7 +553,7 @@ def sensor_state_layout(
     in the update) `gauge_readings` (3 N_e: the gauges' reading of the last sample, faults and NaN included) and
     `gauge_strains_true` (3 N_e: the noise-free strains of that sample) and `gauge_frozen` (3 N_e: the stuck
     channels' frozen readings, `gauge_bridges.bridge_reading`'s memory); with `imu_by_difference` (the IMU's v̇
-    by the difference of two samples' v, `sensor_step`'s `imu_vdot_step`) `imu_arm_samples` (2 (1 + n_q + n_v),
+    by the difference of two samples' v, `sensor_step`'s `imu_vdot_period`) `imu_arm_samples` (2 (1 + n_q + n_v),
     `num_positions` = n_q: [t, q, v] of the current sample, then of the previous one, t NaN before a sample). The
     held estimate is `X_C0Cn`'s start to `strains`' end."""
     if imu_by_difference and (not imu or num_positions is None):
@@ -584,7 +585,7 @@ def sensor_step(
     mode, saturation, fit_T, reconstruction, sizes, chi2_table, strain_noise, test_consistency, isolation_T,
     isolation_ok, theta_map, series_power, series_coef, series_limit, forms_W, forms_const, integ_W, integ_const,
     arm, mass_per_length, inv_ce, scale, axial_weight, length, reach, motion_W, motion_const, motion_weights,
-    motion_lagrange, imu_vdot_step,
+    motion_lagrange, imu_vdot_period,
     state,
 ):  # fmt: skip
     """The fused sensor's update on arrays, written into `state` (`sensor_state_layout`); returns (status, ratio).
@@ -599,7 +600,7 @@ def sensor_step(
        motion from the IMU's `imu_readings` [m; ω] (6,) (or, if `v` (n_v,) is not empty, the ideal readings at C0
        from (q, v, `vdot`) on the chain: `serial_chain.motion_from_frames`) at `time` (`imu_sample` with
        `imu_params`, `imu_knots`, `imu_slopes` and the state's `imu` slot) replaces `motion`; the motion used is
-       written into `clamp_motion`. With `imu_vdot_step` T > 0 (s: the sample period, a whole number m of the plant's
+       written into `clamp_motion`. With `imu_vdot_period` T > 0 (s: the sample period, a whole number m of the plant's
        discrete steps), `vdot` is not read: the ideal readings processed are the previous sample's, at (q, v) of
        that sample (the state's `imu_arm_samples`) and v̇ = (v − v_previous) / T, the mean of the discrete plant's
        v̇ over the m steps from that sample (at m = 1 its v̇ exactly; a mean accelerometer's at m > 1), and
@@ -665,9 +666,9 @@ def sensor_step(
     if imu_on:
         used = np.empty(9)
         readings = imu_readings
-        if imu_vdot_step > 0.0:  # the previous sample's readings, v̇ by the difference of v
+        if imu_vdot_period > 0.0:  # the previous sample's readings, v̇ by the difference of v
             _previous_sample_imu(
-                q, v, time, imu_vdot_step, fixed, kinds, axes, position_index, velocity_index, X_FC0, gravity_W,
+                q, v, time, imu_vdot_period, fixed, kinds, axes, position_index, velocity_index, X_FC0, gravity_W,
                 imu_params, imu_knots, imu_slopes, state[o_arm_samples:], state[o_imu:], used,
             )  # fmt: skip
         else:
@@ -791,7 +792,7 @@ SENSOR_CONSTANTS = (
     ("motion_const", "f1"),
     ("motion_weights", "f2"),
     ("motion_lagrange", "f2"),
-    ("imu_vdot_step", "f0"),
+    ("imu_vdot_period", "f0"),
 )
 """`sensor_step`'s arguments that a sensor keeps from call to call, in its order, with their kinds
 (`flat_arguments.pack`): what `sensor_step_flat` reads from the packed buffers."""

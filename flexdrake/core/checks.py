@@ -21,8 +21,10 @@ def is_finite_real(value: object) -> bool:
 
 
 def plant_steps_per_sample(sample_period: float, plant_step: float) -> int | None:
-    """m if `sample_period` (s) is m ≥ 1 whole steps of `plant_step` (s) (to 1e-9 of a step), else None."""
-    if not plant_step > 0:
+    """m if `sample_period` (s) is m ≥ 1 whole steps of `plant_step` (s), to 1e-6 of m (the tolerance of
+    `Scenario`'s rate check), else None (also for a period or step that is not a finite positive number)."""
+    if not (is_finite_real(sample_period) and is_finite_real(plant_step) and sample_period > 0 and plant_step > 0):
         return None
-    m = round(sample_period / plant_step)
-    return m if m >= 1 and abs(sample_period - m * plant_step) <= 1e-9 * plant_step else None
+    steps = sample_period / plant_step
+    m = round(steps)
+    return m if m >= 1 and abs(steps - m) <= 1e-6 * m else None

@@ -236,25 +236,33 @@ def imu_noise_problem(config: object, where: str = "ImuNoiseConfig") -> str | No
 
 
 def accelerometer_sampling_problem(
-    config: ImuNoiseConfig, *, sample_period: float, plant_step: float, fused: bool, where: str = "imu"
+    config: ImuNoiseConfig,
+    *,
+    sample_period: float,
+    plant_step: float,
+    fused: bool,
+    where: str = "imu",
+    keys: tuple[str, str, str] = ("sample_period", "time_step", "fused=True"),
 ) -> str | None:
     """Why `config.accelerometer_sampling` cannot be simulated at this sample period on a plant stepping every
     `plant_step` s, by the fused sensor (`fused`) or the separate C++ chain (Drake's `Accelerometer`: instants), as
-    one line, or None. "mean" needs whole plant steps per sample; at more than one the separate chain cannot
-    average (at one, the mean is the instant)."""
+    one line naming the caller's `keys` (the sample period's, the plant step's, what chooses the fused sensor), or
+    None. "mean" needs whole plant steps per sample; at more than one the separate chain cannot average (at one, the
+    mean is the instant)."""
     if config.accelerometer_sampling != "mean":
         return None
+    period_key, step_key, fused_key = keys
     m = plant_steps_per_sample(sample_period, plant_step)
     if m is None:
         return (
-            f"{where}.accelerometer_sampling='mean' at sample_period={sample_period!r} s; expected a whole number of "
-            f"the plant's time_step={plant_step!r} s (or accelerometer_sampling: instant)"
+            f"{where}.accelerometer_sampling='mean' at {period_key}={sample_period!r} s; expected a whole number of "
+            f"{step_key}={plant_step!r} s (or accelerometer_sampling: instant)"
         )
     if m > 1 and not fused:
         return (
-            f"{where}.accelerometer_sampling='mean' at sample_period={sample_period!r} s ({m} plant steps) with the "
-            "separate IMU chain (Drake's Accelerometer, e.g. estimator.dynamics: modal), which samples instants; "
-            "expected accelerometer_sampling: instant there, or the fused sensor (estimator.dynamics: static)"
+            f"{where}.accelerometer_sampling='mean' at {period_key}={sample_period!r} s ({m} steps of {step_key}="
+            f"{plant_step!r} s) with the separate IMU chain (Drake's Accelerometer), which samples instants; "
+            f"expected accelerometer_sampling: instant there, or the fused sensor ({fused_key})"
         )
     return None
 

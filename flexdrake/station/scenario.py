@@ -309,6 +309,7 @@ class Scenario:
             problem = accelerometer_sampling_problem(
                 self.imu, sample_period=self.estimator.sample_period, plant_step=self.plant_config.time_step,
                 fused=self.estimator.dynamics == "static", where="Scenario: imu",
+                keys=("estimator.sample_period", "plant_config.time_step", "estimator.dynamics: static"),
             )  # fmt: skip
             if problem is not None:
                 raise ValueError(problem)

@@ -249,7 +249,7 @@ def _add_flexdrake(
         # v̇ as the difference of two samples' v, no acceleration port to read: the plant's v̇ itself when sampled at
         # every plant step, the mean accelerometer's (`ImuNoiseConfig.accelerometer_sampling`) at any whole number.
         m = plant_steps_per_sample(estimator.sample_period, plant.time_step())
-        mean = imu is not None and imu.accelerometer_sampling == "mean"
+        mean = imu.accelerometer_sampling == "mean"
         by_difference = not readout.aligned and m is not None and (m == 1 or mean)
     else:
         motion = _add_clamp_motion(
@@ -341,12 +341,14 @@ def AddSimulatedFlexibleLinkSensing(
             cannot be simulated here (the message names which).
     """
     estimator = EstimatorConfig() if estimator is None else estimator
+    imu = ImuNoiseConfig() if imu is None else imu  # ideal, its accelerometer's sampling the default "mean"
     if not plant.is_finalized() or not control_plant.is_finalized():
         raise ValueError("AddSimulatedFlexibleLinkSensing: plant and control_plant must both be finalised")
-    if add_flexdrake and estimator.inertia == "imu" and imu is not None:
+    if add_flexdrake and estimator.inertia == "imu":
         problem = accelerometer_sampling_problem(
-            imu, sample_period=estimator.sample_period, plant_step=plant.time_step(), fused=fused
-        )
+            imu, sample_period=estimator.sample_period, plant_step=plant.time_step(), fused=fused,
+            keys=("estimator.sample_period", "plant.time_step()", "fused=True"),
+        )  # fmt: skip
         if problem is not None:
             raise ValueError(f"AddSimulatedFlexibleLinkSensing: {problem}")
     arm = flange_frame.model_instance()

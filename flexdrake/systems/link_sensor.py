@@ -305,10 +305,10 @@ class _SensorUpdate(LeafSystem):
         imu_args = (np.zeros(0), np.zeros(0), np.zeros(0)) if imu is None else (params, *lower_half_pwl())
         named.update(zip(("imu_params", "imu_knots", "imu_slopes"), imu_args, strict=True))
         # estimate_one's constants, in its order
-        tail = _STEP_PARAMETERS[_STEP_PARAMETERS.index("tare") : _STEP_PARAMETERS.index("imu_vdot_step")]
+        tail = _STEP_PARAMETERS[_STEP_PARAMETERS.index("tare") : _STEP_PARAMETERS.index("imu_vdot_period")]
         named.update(zip(tail, (tare, *constants, *quadrature), strict=True))
         # The kernel's v̇ = (v_k − v_(k−1)) / T over the sample period T (m whole plant steps: their mean v̇).
-        named["imu_vdot_step"] = 0.0 if vdot_step is None else float(config.sample_period)
+        named["imu_vdot_period"] = 0.0 if vdot_step is None else float(config.sample_period)
         self._constants = flat_arguments.pack(_packed_kernel.SENSOR_CONSTANTS, named).arguments()
 
     @property
@@ -524,9 +524,10 @@ class FlexibleLinkSensor(Diagram):
         imu_from_kinematics: with `imu`, in simulation: the IMU's ideal readings computed in the update from the
             arm's `arm_state` [q; v] (an input instead of `arm_position`) and `arm_acceleration` v̇ (e.g. the
             plant's arm state and generalized acceleration output ports), on the compiled chain
-            (`core.serial_chain.point_motion`): what Drake's
-            `Accelerometer` and `Gyroscope` at C0 on a body welded to the flange read, without their systems
-            (`imu_readings` is then absent). Needs the compiled kinematics (a serial chain, `jit_kinematics`).
+            (`core.serial_chain.point_motion`): what Drake's `Accelerometer` and `Gyroscope` at C0 on a body
+            welded to the flange read, without their systems (`imu_readings` is then absent); with `imu_vdot_step`
+            at more than one plant step per sample, the accelerometer's sample is the mean over the sample period
+            instead (below). Needs the compiled kinematics (a serial chain, `jit_kinematics`).
         joint_motion: with config.inertia "joints", the clamp's motion from the arm's joints in the same update:
             an `arm_state` input [q; v] instead of `arm_position` and `clamp_motion`, v̇ its filtered difference
             (`flexdrake.core.joint_motion`: `ClampMotionFromJoints`' equations). Needs the compiled kinematics.

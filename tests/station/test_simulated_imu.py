@@ -199,6 +199,20 @@ def test_the_mean_accelerometer_reads_the_mean_of_the_plant_steps_over_its_perio
     # v̇ to round-off (a difference of v over 2 ms: ~1e-15 / 2e-3 rad/s²).
     np.testing.assert_allclose(used[k], mean, rtol=0, atol=1e-9)
     assert np.abs(first_step - mean).max() > 1e-3  # the second step is in the sample: not the instant
+    # And the sample is the mean of the clamp's acceleration over the period to first order in T: against the mean
+    # of the two steps' own accelerations, each at its own (q, v) and expressed in its own {C0}, it differs by what
+    # the pose's and velocity's change within the period (one step h) do to J v̇ + J̇ v, the frame's turn above all:
+    # ~h |ω| |a| (measured: 0.023 m/s² of an 8.7 m/s² peak, against h |ω|max |a|max = 0.031 m/s² on this move; the
+    # run is deterministic: an ideal IMU, the gauges' noise seeded).
+    second_step = np.array([a_C0(x[2 * j - 1], (x[2 * j, 6:] - x[2 * j - 1, 6:]) / h) for j in k])
+    true_mean = 0.5 * (first_step + second_step)
+    w_max = 0.0
+    for state in x:
+        control_plant.SetPositions(context, state[:6])
+        control_plant.SetVelocities(context, state[6:])
+        w_max = max(w_max, np.linalg.norm(body.EvalSpatialVelocityInWorld(context).rotational()))
+    bound = h * w_max * np.linalg.norm(true_mean, axis=1).max()
+    assert np.linalg.norm(used[k] - true_mean, axis=1).max() <= bound
 
 
 @pytest.mark.parametrize(
@@ -306,7 +320,10 @@ def test_a_mean_accelerometer_is_refused_where_the_separate_chain_samples_instan
     instant = dc.replace(ImuNoiseConfig.mems(), accelerometer_sampling="instant")
     station_sensing(DiagramBuilder(), sample_period=0.002, inertia="imu", fused=False, imu=instant)
     modal = "estimator: {dynamics: modal, inertia: imu, sample_period: 0.002}\n"
-    with pytest.raises(ValueError, match=r"^Scenario: imu.accelerometer_sampling='mean' at sample_period=0.002 s \(2"):
+    with pytest.raises(
+        ValueError,
+        match=r"^Scenario: imu.accelerometer_sampling='mean' at estimator.sample_period=0.002 s \(2 steps of plant_",
+    ):
         load_scenario(data=modal)
     assert (
         load_scenario(data=modal + "imu: {accelerometer_sampling: instant}\n").imu.accelerometer_sampling == "instant"
