@@ -21,10 +21,12 @@ Cases, interleaved in one process (the machine is shared: ratios, not absolute t
   job, Python or not. `speed_vs_replay` is each case's speed against it.
 
 Each is timed over the same simulated span (`--duration`, from t = 0; default the whole schedule); the best of
-`--repeats` counts. Two clocks over the same runs: the simulating thread's CPU time (`time.thread_time`, `--clock
-cpu`, the default: the time the thread waits for a core another tenant of the shared machine holds is not counted;
-the simulation is single-threaded) and the wall time (`--clock wall`); the JSON keeps both. Target: the flexdrake
-run ≥ 30 % of the bare plant's speed (simulated s per s of the chosen clock).
+`--repeats` counts, the cases run in a new (seeded) order in each repeat: in a fixed order a case's speed depends on the
+one run before it (measured on the main job's run: docs/simulation.md section 6). Two clocks over the same runs: the
+simulating thread's CPU time (`time.thread_time`, `--clock cpu`, the default: the time the thread waits for a core
+another tenant of the shared machine holds is not counted; the simulation is single-threaded) and the wall time
+(`--clock wall`); the JSON keeps both. Target: the flexdrake run ≥ 30 % of the bare plant's speed (simulated s per s of
+the chosen clock).
 
     ./run python -m benchmarks.bench_loop [--repeats 3] [--duration S] [--clock cpu|wall]
 """
@@ -35,6 +37,7 @@ import argparse
 import dataclasses as dc
 import importlib.metadata
 import os
+import random
 import time
 
 import numpy as np
@@ -187,9 +190,12 @@ def main() -> None:
     }
     replay = next(k for k in cases if "replayed" in k)
     times: dict[str, dict[str, list[float]]] = {k: {"cpu": [], "wall": []} for k in cases}
+    order = random.Random(0)  # seeded: the same orders in every run of the benchmark
     for _ in range(args.repeats):
-        for label, make in cases.items():
-            for clock, seconds in timed(make, duration).items():
+        labels = list(cases)
+        order.shuffle(labels)  # a new order each repeat: no case always follows the same one
+        for label in labels:
+            for clock, seconds in timed(cases[label], duration).items():
                 times[label][clock].append(seconds)
     best = {clock: {k: min(v[clock]) for k, v in times.items()} for clock in ("cpu", "wall")}
     bare = {clock: b[next(iter(cases))] for clock, b in best.items()}
