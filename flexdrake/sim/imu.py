@@ -275,6 +275,9 @@ def is_noise_free(config: ImuNoiseConfig) -> bool:
 
 class ImuNoise(Diagram):
     """Adds an IMU's bias and white noise (`ImuNoiseConfig`) to ideal accelerometer and gyroscope readings, in C++.
+    It samples the readings it is given at its instants (Drake's `Accelerometer` gives instants): the config's
+    `accelerometer_sampling` is for whoever builds the chain to honour (`AddSimulatedFlexibleLinkSensing` refuses
+    "mean" over more than one plant step for this chain).
 
     .. pydrake_system::
 
