@@ -64,6 +64,8 @@ CASES = {  # key: (label, scenario name in sims/scenarios.yaml)
 }
 SOURCES = ("none", "joints", "imu", "imu_ideal", "imu_instant")
 IDEAL_IMU = ImuNoiseConfig()
+COMPENSATED = ("imu", "joints", "imu_instant")
+"""The cost's variants with a clamp motion, each against "none"."""
 INSTANT = "instant"  # the imu_instant source's `accelerometer_sampling` (Drake's Accelerometer at the instant)
 REST_RMS, REST_MAX = 0.145, 0.405  # N: "no worse than 0.14 / 0.40 N", the issue's numbers to their precision
 TARGETS = {"fast": 0.25, "swing_1s": 0.3, "swing_0p6s": 1.5}  # N RMS while moving
@@ -215,7 +217,7 @@ def cost_in_processes(processes: int, repeats: int, duration: float) -> dict:
             runs.append(pool.apply(cost, (repeats, duration)))
     out: dict = {k: float(np.median([r[k] for r in runs])) for k, v in runs[0].items() if not isinstance(v, bool)}
     for suffix in ("", "_wall"):
-        for k in ("imu", "joints", "imu_instant"):
+        for k in COMPENSATED:
             out[f"{k}_added_le_5pct{suffix}"] = bool(out[f"{k}_added_fraction_of_plant_step{suffix}"] <= COST_FRACTION)
     out["processes"] = runs
     return out
@@ -240,7 +242,7 @@ def cost(repeats: int, duration: float) -> dict:
     for clock, suffix in (("cpu", ""), ("wall", "_wall")):
         per_step = {k: float(v.sum()) / steps for k, v in best[clock].items()}
         out.update({f"{k}_us_per_step{suffix}": 1e6 * v for k, v in per_step.items()})
-        for k in ("imu", "joints", "imu_instant"):
+        for k in COMPENSATED:
             added = (per_step[k] - per_step["none"]) / per_step["plant"]
             out[f"{k}_added_fraction_of_plant_step{suffix}"] = added
             out[f"{k}_added_le_5pct{suffix}"] = bool(added <= COST_FRACTION)
@@ -311,8 +313,8 @@ def main() -> None:
                 "instant accelerometer, the plant's v̇ port: "
                 f"+{100 * c['imu_instant_added_fraction_of_plant_step' + suffix]:.1f} %)"
             )
-        for k in ("imu", "joints", "imu_instant"):
-            each = " / ".join(f"+{100 * r[f'{k}_added_fraction_of_plant_step']:.1f}" for r in c["processes"])
+        for k in COMPENSATED:
+            each = " / ".join(f"{100 * r[f'{k}_added_fraction_of_plant_step']:+.1f}" for r in c["processes"])
             print(f"{k}: {each} % in the {len(c['processes'])} processes (CPU time; the median counts)")
     name = "dynamic_wrench" if args.sample_period is None else f"dynamic_wrench_T{1e3 * args.sample_period:g}ms"
     write_json(name, result)

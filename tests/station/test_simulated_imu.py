@@ -202,7 +202,7 @@ def test_the_mean_accelerometer_reads_the_mean_of_the_plant_steps_over_its_perio
     # And the sample is the mean of the clamp's acceleration over the period to first order in T: against the mean
     # of the two steps' own accelerations, each at its own (q, v) and expressed in its own {C0}, it differs by what
     # the pose's and velocity's change within the period (one step h) do to J v̇ + J̇ v, the frame's turn above all:
-    # ~h |ω| |a| (measured: 0.023 m/s² of an 8.7 m/s² peak, against h |ω|max |a|max = 0.031 m/s² on this move; the
+    # ~h |ω| |a| (measured: |Δ| ≤ 0.029 m/s² of an 8.7 m/s² peak, against h |ω|max |a|max = 0.031 m/s² on this move; the
     # run is deterministic: an ideal IMU, the gauges' noise seeded).
     second_step = np.array([a_C0(x[2 * j - 1], (x[2 * j, 6:] - x[2 * j - 1, 6:]) / h) for j in k])
     true_mean = 0.5 * (first_step + second_step)
