@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import platform
 import time
@@ -21,6 +22,20 @@ def best_time(fn: Callable[[], object], *, repeat: int = 5, number: int = 1) -> 
             fn()
         best = min(best, (time.perf_counter() - start) / number)
     return best
+
+
+def slice_times(simulator, duration: float, slice_duration: float) -> dict[str, list[float]]:
+    """{"cpu": ..., "wall": ...}: this thread's CPU time (`time.thread_time`) and the wall time (s) of each slice of
+    `slice_duration` simulated seconds as `simulator` (initialised, at t = 0) advances to `duration`. The benchmarks
+    take each slice's best over interleaved repeats and sum them: the same part of the same motion in every case,
+    each slice from its least disturbed run (another tenant of the shared machine only ever adds time)."""
+    times: dict[str, list[float]] = {"cpu": [], "wall": []}
+    for k in range(1, math.ceil(duration / slice_duration - 1e-9) + 1):
+        start, start_cpu = time.perf_counter(), time.thread_time()
+        simulator.AdvanceTo(min(k * slice_duration, duration))
+        times["cpu"].append(time.thread_time() - start_cpu)
+        times["wall"].append(time.perf_counter() - start)
+    return times
 
 
 def print_table(title: str, header: list[str], rows: list[list[object]]) -> None:

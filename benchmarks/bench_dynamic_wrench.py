@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses as dc
-import math
 import multiprocessing
 import tempfile
 import time
@@ -44,7 +43,7 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from benchmarks._common import moving_ur5e_with_link, print_table, write_json
+from benchmarks._common import moving_ur5e_with_link, print_table, slice_times, write_json
 from flexdrake.core.estimator_config import EstimatorConfig
 from flexdrake.core.params import FlexibleLinkParams
 from flexdrake.sim.imu import ImuNoiseConfig
@@ -196,13 +195,8 @@ def _slices(built, duration: float) -> tuple[np.ndarray, np.ndarray]:
     diagram, context, _ = built
     simulator = Simulator(diagram, context.Clone())
     simulator.Initialize()
-    wall, cpu = [], []
-    for k in range(1, math.ceil(duration / SLICE - 1e-9) + 1):
-        start, start_cpu = time.perf_counter(), time.thread_time()
-        simulator.AdvanceTo(min(k * SLICE, duration))
-        wall.append(time.perf_counter() - start)
-        cpu.append(time.thread_time() - start_cpu)
-    return np.array(wall), np.array(cpu)
+    times = slice_times(simulator, duration, SLICE)
+    return np.array(times["wall"]), np.array(times["cpu"])
 
 
 def cost_in_processes(processes: int, repeats: int, duration: float) -> dict:

@@ -20,15 +20,19 @@ Cases, interleaved in one process (the machine is shared: ratios, not absolute t
   against the run's), so this is what the plant's own contact dynamics cost: the floor of any loop running the main
   job, Python or not. `speed_vs_replay` is each case's speed against it.
 
-Each is timed over the same simulated span (`--duration`, from t = 0; default the whole schedule); the best of
-`--repeats` counts, the cases run in a new (seeded) order in each repeat: in a fixed order a case's speed depends on the
-one run before it (measured on the main job's run: docs/simulation.md section 6). Two clocks over the same runs: the
-simulating thread's CPU time (`time.thread_time`, `--clock cpu`, the default: the time the thread waits for a core
-another tenant of the shared machine holds is not counted; the simulation is single-threaded) and the wall time
-(`--clock wall`); the JSON keeps both. Target: the flexdrake run ≥ 30 % of the bare plant's speed (simulated s per s of
-the chosen clock).
+Each is timed over the same simulated span (`--duration`, from t = 0; default the whole schedule) in slices of
+`--slice` simulated seconds; a case's time is the sum over slices of that slice's best over the `--repeats` (as
+`bench_sensing` and `bench_dynamic_wrench` time theirs): the same part of the same motion in every case, each slice
+from its least disturbed run, since another tenant of the shared machine only ever adds time. The best whole run, what
+this benchmark reported before, is printed beside it (on the busy machine its runs of the main job spread by ±15 %, one
+repeat to the next: docs/simulation.md section 6). The cases run in a new (seeded) order in each repeat: in a fixed
+order a case's speed depends on the one run before it (measured on the main job's run: docs/simulation.md section 6).
+Two clocks over the same runs: the simulating thread's CPU time (`time.thread_time`, `--clock cpu`, the default: the
+time the thread waits for a core another tenant of the shared machine holds is not counted; the simulation is
+single-threaded) and the wall time (`--clock wall`); the JSON keeps both. Target: the flexdrake run ≥ 30 % of the bare
+plant's speed (simulated s per s of the chosen clock).
 
-    ./run python -m benchmarks.bench_loop [--repeats 3] [--duration S] [--clock cpu|wall]
+    ./run python -m benchmarks.bench_loop [--repeats 3] [--duration S] [--clock cpu|wall] [--slice 0.5]
 """
 
 from __future__ import annotations
@@ -38,7 +42,6 @@ import dataclasses as dc
 import importlib.metadata
 import os
 import random
-import time
 
 import numpy as np
 from pydrake.math import RigidTransform
@@ -49,7 +52,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Adder, ConstantVectorSource, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from benchmarks._common import print_table, write_json
+from benchmarks._common import print_table, slice_times, write_json
 from flexdrake.sim.models import AddTable
 from flexdrake.sim.simulated_link import AddFlexibleLink
 from flexdrake.station import hybrid_force_run
@@ -57,6 +60,7 @@ from flexdrake.station.flexible_arm_station import _add_arm
 from flexdrake.station.scenario import load_scenario
 
 TARGET = 0.30
+SLICE = 0.5  # simulated s per timed slice
 BANDWIDTH = 12.0  # rad/s
 
 
@@ -148,14 +152,13 @@ def controlled(scenario, sensing: str, q_rest: np.ndarray):
     return simulator, control_plant  # the control plant kept alive with the simulator
 
 
-def timed(make, duration: float) -> dict[str, float]:
-    """{"cpu": the simulating thread's CPU time, "wall": the wall time} (s) of simulating `duration` from t = 0."""
+def timed(make, duration: float, slice_duration: float) -> dict[str, list[float]]:
+    """{"cpu": ..., "wall": ...}: the simulating thread's CPU time and the wall time (s) of each `slice_duration`
+    slice of simulating `duration` from t = 0 (`benchmarks._common.slice_times`)."""
     built = make()
     simulator = built[0] if isinstance(built, tuple) else built
     simulator.Initialize()
-    start, start_cpu = time.perf_counter(), time.thread_time()
-    simulator.AdvanceTo(duration)
-    return {"cpu": time.thread_time() - start_cpu, "wall": time.perf_counter() - start}
+    return slice_times(simulator, duration, slice_duration)
 
 
 def main() -> None:
@@ -165,6 +168,7 @@ def main() -> None:
     parser.add_argument(
         "--clock", choices=("cpu", "wall"), default="cpu", help="the simulating thread's CPU time or the wall time"
     )
+    parser.add_argument("--slice", type=float, default=SLICE, help="simulated seconds per timed slice")
     args = parser.parse_args()
     scenario = hybrid_force_run.with_contact_schedule(load_scenario(data=hybrid_force_run.DEFAULT_SCENARIO))
     duration = scenario.duration if args.duration is None else args.duration
@@ -189,35 +193,51 @@ def main() -> None:
         ),
     }
     replay = next(k for k in cases if "replayed" in k)
-    times: dict[str, dict[str, list[float]]] = {k: {"cpu": [], "wall": []} for k in cases}
+    times: dict[str, dict[str, list[list[float]]]] = {k: {"cpu": [], "wall": []} for k in cases}  # [repeat][slice]
     order = random.Random(0)  # seeded: the same orders in every run of the benchmark
     for _ in range(args.repeats):
         labels = list(cases)
         order.shuffle(labels)  # a new order each repeat: no case always follows the same one
         for label in labels:
-            for clock, seconds in timed(cases[label], duration).items():
+            for clock, seconds in timed(cases[label], duration, args.slice).items():
                 times[label][clock].append(seconds)
-    best = {clock: {k: min(v[clock]) for k, v in times.items()} for clock in ("cpu", "wall")}
+    # Each slice's best over the repeats, summed (the verdict's), and the best whole run (information).
+    best = {c: {k: float(np.min(v[c], axis=0).sum()) for k, v in times.items()} for c in ("cpu", "wall")}
+    whole = {c: {k: float(np.min(np.sum(v[c], axis=1))) for k, v in times.items()} for c in ("cpu", "wall")}
     bare = {clock: b[next(iter(cases))] for clock, b in best.items()}
+    bare_whole = whole[args.clock][next(iter(cases))]
     rows, out = [], []
     for label in cases:
         t = best[args.clock][label]
         ratio = bare[args.clock] / t
+        ratio_whole = bare_whole / whole[args.clock][label]
         target = TARGET if label == "flexdrake run (main job)" else None
         verdict = "" if target is None else ("pass" if ratio >= target else "FAIL")
-        rows.append([label, duration / t, f"{100 * ratio:.1f} %", f"{100 * bare['wall'] / best['wall'][label]:.1f} %",
-                     f"{100 * best[args.clock][replay] / t:.1f} %", "" if target is None else "≥ 30 %",
-                     verdict])  # fmt: skip
+        rows.append([label, duration / t, f"{100 * ratio:.1f} %", f"{100 * ratio_whole:.1f} %",
+                     f"{100 * bare['wall'] / best['wall'][label]:.1f} %", f"{100 * best[args.clock][replay] / t:.1f} %",
+                     "" if target is None else "≥ 30 %", verdict])  # fmt: skip
         out.append({"label": label, "real_time_factor": duration / t,
-                    "real_time_factor_wall": duration / best["wall"][label], "cpu_s": times[label]["cpu"],
-                    "wall_s": times[label]["wall"], "speed_vs_bare": ratio,
+                    "real_time_factor_wall": duration / best["wall"][label],
+                    "cpu_s": [float(np.sum(r)) for r in times[label]["cpu"]],
+                    "wall_s": [float(np.sum(r)) for r in times[label]["wall"]],
+                    "cpu_s_per_slice": times[label]["cpu"], "speed_vs_bare": ratio,
+                    "speed_vs_bare_best_whole_run": ratio_whole,
                     "speed_vs_bare_wall": bare["wall"] / best["wall"][label],
                     "speed_vs_replay": best[args.clock][replay] / t, "target": target,
                     "target_met": None if target is None else bool(ratio >= target)})  # fmt: skip
     print_table(
         f"Main job vs its bare plant ({scenario.link.joint_placement} N={scenario.link.num_segments}, {duration:g} s "
-        f"simulated, best of {args.repeats} interleaved, {args.clock} time)",
-        ["case", f"simulated s per {args.clock} s", "speed vs bare", "(wall time)", "vs C++ replay", "target", ""],
+        f"simulated, {args.repeats} interleaved repeats, best per {args.slice:g} s slice, {args.clock} time)",
+        [
+            "case",
+            f"simulated s per {args.clock} s",
+            "speed vs bare",
+            "(best whole run)",
+            "(wall time)",
+            "vs C++ replay",
+            "target",
+            "",
+        ],
         rows,
     )
     print(
@@ -235,6 +255,7 @@ def main() -> None:
             "duration": duration,
             "repeats": args.repeats,
             "clock": args.clock,
+            "slice": args.slice,
             "cases": out,
             "replay_contact": contact,
             "target_met": next(c["target_met"] for c in out if c["target"] is not None),

@@ -58,7 +58,6 @@ import os
 import subprocess
 import sys
 import tempfile
-import time
 
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
@@ -69,7 +68,7 @@ from pydrake.systems.framework import Context, Diagram, DiagramBuilder, PortData
 from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource, ZeroOrderHold
 from pydrake.trajectories import PiecewisePolynomial
 
-from benchmarks._common import print_table, write_json
+from benchmarks._common import print_table, slice_times, write_json
 from flexdrake.core.estimator_config import EstimatorConfig
 from flexdrake.core.params import FlexibleLinkParams
 from flexdrake.sim.imu import ImuNoiseConfig
@@ -241,13 +240,7 @@ def run(built: Built, duration: float, slice_duration: float) -> dict[str, list[
     `duration` (s)."""
     simulator = Simulator(built.diagram, built.context.Clone())
     simulator.Initialize()
-    times: dict[str, list[float]] = {"wall": [], "cpu": []}
-    for k in range(1, math.ceil(duration / slice_duration - 1e-9) + 1):
-        start, start_cpu = time.perf_counter(), time.thread_time()
-        simulator.AdvanceTo(min(k * slice_duration, duration))
-        times["cpu"].append(time.thread_time() - start_cpu)
-        times["wall"].append(time.perf_counter() - start)
-    return times
+    return slice_times(simulator, duration, slice_duration)
 
 
 _COMPILE_PROBE = """
