@@ -24,8 +24,8 @@ Each is timed over the same simulated span (`--duration`, from t = 0; default th
 `--slice` simulated seconds; a case's time is the sum over slices of that slice's best over the `--repeats` (as
 `bench_sensing` and `bench_dynamic_wrench` time theirs): the same part of the same motion in every case, each slice
 from its least disturbed run, since another tenant of the shared machine only ever adds time. The best whole run, what
-this benchmark reported before, is printed beside it (on the busy machine its runs of the main job spread by ±15 %, one
-repeat to the next: docs/simulation.md section 6). The cases run in a new (seeded) order in each repeat: in a fixed
+this benchmark reported before, is printed beside it (in a busy hour one run's five repeats of the main job took 1.72
+to 2.19 s of CPU time: docs/simulation.md section 3). The cases run in a new (seeded) order in each repeat: in a fixed
 order a case's speed depends on the one run before it (measured on the main job's run: docs/simulation.md section 6).
 Two clocks over the same runs: the simulating thread's CPU time (`time.thread_time`, `--clock cpu`, the default: the
 time the thread waits for a core another tenant of the shared machine holds is not counted; the simulation is
