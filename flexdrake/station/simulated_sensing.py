@@ -135,12 +135,12 @@ def _add_clamp_motion(
     estimator: EstimatorConfig,
     *,
     name: str,
-    imu: ImuNoiseConfig | None = None,
+    imu: ImuNoiseConfig,
 ) -> ClampMotionFromImu | ClampMotionFromJoints | None:
     """The source of the clamp's motion that `estimator.inertia` names (None for "none"), its inputs connected but
     the IMU's `gravity_C0`. The IMU: Drake's `Accelerometer` and `Gyroscope` on the link's base body, with the sensor
-    frame at {C0}, followed by `ImuNoise` (bias and white noise, sampled at the gauges' period) unless `imu` is None
-    or ideal, the gyro pre-filter and `ClampMotionFromImu`: all Drake C++ systems, no Python per sample. The joints'
+    frame at {C0}, followed by `ImuNoise` (bias and white noise, sampled at the gauges' period) unless `imu` is
+    ideal, the gyro pre-filter and `ClampMotionFromImu`: all Drake C++ systems, no Python per sample. The joints'
     source is a Python LeafSystem (one update per sample: it needs the control plant's kinematics)."""
     if estimator.inertia == "joints":
         source = builder.AddNamedSystem(
@@ -161,7 +161,7 @@ def _add_clamp_motion(
             f"{name}_clamp_motion",
             ClampMotionFromImu(sample_period=estimator.sample_period, filter_time_constant=ALPHA_FILTER_TIME_CONSTANT),
         )
-        if imu is not None and not is_noise_free(imu):  # an ideal IMU needs no noise system
+        if not is_noise_free(imu):  # an ideal IMU needs no noise system
             noise = builder.AddNamedSystem(f"{name}_imu_noise", ImuNoise(imu, sample_period=estimator.sample_period))
             builder.Connect(specific_force, noise.GetInputPort("specific_force_true"))
             builder.Connect(angular_velocity, noise.GetInputPort("angular_velocity_true"))
@@ -218,7 +218,7 @@ def _add_flexdrake(
     shape_arc_lengths: np.ndarray | None,
     fused: bool,
     prefix: str,
-    imu: ImuNoiseConfig | None = None,
+    imu: ImuNoiseConfig,
 ) -> tuple[StrainGaugeArray | None, FlexibleLinkSensing]:
     """The gauges, the clamp-motion source and flexdrake's sensing, wired (`AddSimulatedFlexibleLinkSensing`). The
     fused sensor reads the plant's state itself (strains, q and v out of it: `PlantStateReadout`) and applies the
