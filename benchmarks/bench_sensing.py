@@ -9,9 +9,10 @@ the endpoint's `X_WCn`, `F_Cno_W`, `J_WCn` and `valid`), so the readers add no P
 diagnostic row, "plumbing only", runs the full chain with the estimator's numerical core replaced by a constant
 estimate: what the three systems cost with no arithmetic at all (their Python callbacks, Drake's value copies and
 caches).
-Cases run interleaved, `--repeats` times each. Each run is timed in slices of `--slice` simulated seconds; a case's
-cost is the sum over slices of the best time of that slice over the repeats (the same part of the same motion in
-every case, each slice from its least disturbed run: robust to other load on a shared machine). The time is the
+Cases run interleaved, `--repeats` times each, in a new seeded order in each repeat. Each run is timed in slices of
+`--slice` simulated seconds; a case's cost is the sum over slices of the best time of that slice over the repeats
+(the same part of the same motion in every case, each slice from its least disturbed run: robust to other load on
+a shared machine). The time is the
 simulating thread's CPU time (`time.thread_time`, `--clock cpu`, the default: time the thread waits for a core taken
 by another tenant is not counted; the simulation is single-threaded) or the wall time (`--clock wall`); both are
 kept in the JSON (`us_per_step` and `us_per_step_runs`, each repeat's sum, by the chosen clock; `us_per_step_cpu`,
@@ -45,30 +46,46 @@ ideal with selfweight "model"), in % of the plant step beside issue 12's ≤ 5 %
 the default link); and the numba kernel's first-run
 compile time (a fresh process with an empty cache) and its load time from the cache (a fresh process).
 
+The design's floor, per target row and segment count: what that row cannot cost less than with one Python update
+per gauge sample (the design issue 11 asks for), from two twins of the row (the same diagram, the sensor built as
+the station builds it: its state, event, input and output ports, the Demultiplexer behind it, the readers) and
+the kernel alone. "floor (lean update)": the update reduced to what it cannot do without (read the plant's state,
+take its state's view and the time, make the one compiled call on the arguments of its first real call, held):
+above the target, no work on the update's Python can meet it with this kernel. "floor (update idle)": the update
+does nothing (net of the readers: what Drake's event, the state handed over and the outputs re-served cost before
+one line of it runs), plus the compiled call on one of the row's real samples repeated in a loop inside numba (warm
+caches, no Python, no dispatch), per plant step: above the target, not even a kernel that ran in the loop as fast
+as it does warm could meet it; only a faster kernel or a cheaper crossing than Drake's (JSON `floors`).
+
     ./run python -m benchmarks.bench_sensing [--repeats 5] [--duration 2.0] [--slice 0.1]
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses as dc
 import importlib.metadata
+import inspect
 import math
 import os
+import random
 import subprocess
 import sys
 import tempfile
 
+import numba
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.controllers import InverseDynamicsController
-from pydrake.systems.framework import Context, Diagram, DiagramBuilder, PortDataType
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder, PortDataType, State
 from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource, ZeroOrderHold
 from pydrake.trajectories import PiecewisePolynomial
 
-from benchmarks._common import print_table, slice_times, write_json
+from benchmarks._common import best_time, print_table, slice_times, write_json
+from flexdrake.core import _packed_kernel
 from flexdrake.core.estimator_config import EstimatorConfig
 from flexdrake.core.params import FlexibleLinkParams
 from flexdrake.sim.imu import ImuNoiseConfig
@@ -77,6 +94,7 @@ from flexdrake.sim.simulated_link import DEFAULT_NODE_JOINT, AddFlexibleLink
 from flexdrake.sim.strain_gauges import GaugeNoiseConfig, StrainGaugeArray
 from flexdrake.station.scenario import Scenario
 from flexdrake.station.simulated_sensing import AddSimulatedFlexibleLinkSensing
+from flexdrake.systems import link_sensor
 from flexdrake.systems.link_estimator import FlexibleLinkEstimator
 
 TIME_STEP = 1e-3  # s
@@ -109,6 +127,9 @@ class Case:
     prior: float | None = 5.0  # axial_force_prior (N), EstimatorConfig's default
     target: float | None = None  # the issue's target for this row (ratio), None if none
     inertia: str = "none"  # the body-force model's clamp motion ("imu": the station's MEMS IMU at the clamp)
+    # diagnostic, the design's floor: the fused sensor built alike, its update "idle" (nothing) or "lean" (one read,
+    # one compiled call: `_LeanSensorUpdate`)
+    floor: str | None = None
 
 
 CASES = (
@@ -126,8 +147,134 @@ CASES = (
     Case("fused, 1 kHz ideal, model, inertia 'imu'", 4, "model", inertia="imu"),
     Case("fused, main job's settings, inertia 'imu' (MEMS IMU)", 4, "model", 2e-3, noise=1e-6, inertia="imu",
          target=TARGET_INERTIA),
+    Case("floor (update idle): 1 kHz ideal", 4, floor="idle"),
+    Case("floor (lean update): 1 kHz ideal", 4, floor="lean"),
+    Case("floor (update idle): main job's settings", 4, "model", 2e-3, noise=1e-6, floor="idle"),
+    Case("floor (lean update): main job's settings", 4, "model", 2e-3, noise=1e-6, floor="lean"),
+    Case("floor (update idle): main job's, inertia 'imu'", 4, "model", 2e-3, noise=1e-6, inertia="imu",
+         floor="idle"),
+    Case("floor (lean update): main job's, inertia 'imu'", 4, "model", 2e-3, noise=1e-6, inertia="imu",
+         floor="lean"),
     Case("the 4 readers alone, on constant sources (subtracted: net of readers)", -1),
 )  # fmt: skip
+
+
+FLOOR_OF = {  # each target row: its twins (the same diagram, the sensor's update idle; the leanest update)
+    "fused, 1 kHz ideal gauges": ("floor (update idle): 1 kHz ideal", "floor (lean update): 1 kHz ideal"),
+    "fused, main job's settings (500 Hz, model, prior, 1 µε)": (
+        "floor (update idle): main job's settings",
+        "floor (lean update): main job's settings",
+    ),
+    "fused, main job's settings, inertia 'imu' (MEMS IMU)": (
+        "floor (update idle): main job's, inertia 'imu'",
+        "floor (lean update): main job's, inertia 'imu'",
+    ),
+}
+_BY_LABEL = {case.label: case for case in CASES}
+assert all(
+    dc.replace(_BY_LABEL[twin], label=target, floor=None, target=_BY_LABEL[target].target) == _BY_LABEL[target]
+    and _BY_LABEL[twin].floor == kind
+    for target, twins in FLOOR_OF.items()
+    for kind, twin in zip(("idle", "lean"), twins, strict=True)
+), "a floor row differs from its target row in more than the update"
+
+
+class _IdleSensorUpdate(link_sensor._SensorUpdate):
+    """The fused sensor's update leaf, built as the station builds it (its state, event, input and output ports, the
+    Demultiplexer behind it), whose periodic update does nothing: what the one Python crossing per gauge sample costs
+    in Drake (the event, the state handed over, the outputs invalidated and re-served to the readers) before a
+    single line of the update runs."""
+
+    def _update(self, context: Context, state: State) -> None:
+        pass
+
+
+_TIME_ARGUMENT = 12  # `sensor_step_from_plant_state`'s `time`
+assert (
+    tuple(inspect.signature(_packed_kernel.sensor_step_from_plant_state.py_func).parameters)[_TIME_ARGUMENT] == "time"
+)
+
+
+class _LeanSensorUpdate(link_sensor._SensorUpdate):
+    """The fused sensor's update leaf whose periodic update is the least the design can do per sample: read the
+    plant's state, take the state's view and the time, and make the one compiled call (`sensor_step_from_plant_state`),
+    its other arguments those of the real update's first call, held (the same arrays, flags and noise draws: the
+    same arithmetic per sample). What is left of the real update's Python (the optional inputs' selection, the noise's
+    lookup, the numpy path's test) is all it saves."""
+
+    _arguments: list | None = None
+
+    def _update(self, context: Context, state: State) -> None:
+        if self._arguments is None:  # the real update once, its call's arguments kept
+            real = _packed_kernel.sensor_step_from_plant_state
+            captured = []
+
+            def spy(*arguments):
+                captured.append(list(arguments))
+                return real(*arguments)
+
+            _packed_kernel.sensor_step_from_plant_state = spy
+            try:
+                super()._update(context, state)
+            finally:
+                _packed_kernel.sensor_step_from_plant_state = real
+            self._arguments = captured[-1]
+            return
+        arguments = self._arguments
+        arguments[0] = self._plant_state.Eval(context)
+        arguments[_TIME_ARGUMENT] = context.get_time()
+        arguments[-1] = state.get_mutable_discrete_state().get_mutable_value()
+        _packed_kernel.sensor_step_from_plant_state(*arguments)
+
+
+_FLOOR_UPDATES = {"idle": _IdleSensorUpdate, "lean": _LeanSensorUpdate}
+
+
+@contextlib.contextmanager
+def _sensor_updates(floor: str | None):
+    """`FlexibleLinkSensor`s built inside it get the update of `floor` (`Case.floor`: "idle", "lean"; None: the
+    real one)."""
+    real = link_sensor._SensorUpdate
+    link_sensor._SensorUpdate = real if floor is None else _FLOOR_UPDATES[floor]
+    try:
+        yield
+    finally:
+        link_sensor._SensorUpdate = real
+
+
+@numba.njit
+def _repeat_call(calls, arguments):
+    for _ in range(calls):
+        _packed_kernel.sensor_step_from_plant_state(*arguments)
+
+
+HOT_CALLS = 2000
+
+
+def kernel_hot_us(built: Built, sample_period: float) -> float:
+    """µs per call of the fused sensor's compiled call (`sensor_step_from_plant_state`) repeated `HOT_CALLS` times
+    in a loop inside numba, on the arguments of one of its updates in the running simulation (t = 0.5 s; copies:
+    the simulation's buffers are not touched), best of 7: the compiled work of one sample with warm caches and no
+    Python, no dispatch, no Drake around it (the same path as in the loop: the repeated instant keeps the IMU's
+    previous-sample record, so the mean accelerometer's whole sample is computed at every call)."""
+    simulator = Simulator(built.diagram, built.context.Clone())
+    simulator.Initialize()
+    simulator.AdvanceTo(0.5)
+    captured = []
+    real = _packed_kernel.sensor_step_from_plant_state
+
+    def spy(*arguments):
+        captured.append(arguments)
+        return real(*arguments)
+
+    _packed_kernel.sensor_step_from_plant_state = spy
+    try:
+        simulator.AdvanceTo(0.5 + sample_period)
+    finally:
+        _packed_kernel.sensor_step_from_plant_state = real
+    arguments = tuple(a.copy() if isinstance(a, np.ndarray) else a for a in captured[-1])
+    _repeat_call(1, arguments)  # compiles the loop (the kernel itself comes from the cache)
+    return best_time(lambda: _repeat_call(HOT_CALLS, arguments), repeat=7) / HOT_CALLS * 1e6
 
 
 def _replace_core_by_constant(estimator: FlexibleLinkEstimator, link: FlexibleLinkParams) -> None:
@@ -203,24 +350,25 @@ def build(case: Case, link: FlexibleLinkParams, duration: float, num_segments: i
         )
         ports = [(estimator, name) for name in ("X_C0Cn", "F_Cno_C0", "valid")]
     elif case.stage >= 3:
-        sensing = AddSimulatedFlexibleLinkSensing(
-            builder=builder,
-            plant=plant,
-            control_plant=control_plant,
-            link_model=model,
-            flange_frame=plant.GetFrameByName("flange", arm),
-            gauges=GaugeNoiseConfig(white_noise_stddev=case.noise),
-            estimator=EstimatorConfig(
-                selfweight=case.selfweight,
-                sample_period=case.sample_period,
-                axial_force_prior=case.prior,
-                strain_noise=case.noise or 1e-6,
-                inertia=case.inertia,
-            ),
-            add_baselines=False,
-            fused=case.stage == 4,
-            imu=ImuNoiseConfig.mems(seed=1) if case.noise else None,  # the main job's MEMS part; ideal otherwise
-        ).sensing
+        with _sensor_updates(case.floor):
+            sensing = AddSimulatedFlexibleLinkSensing(
+                builder=builder,
+                plant=plant,
+                control_plant=control_plant,
+                link_model=model,
+                flange_frame=plant.GetFrameByName("flange", arm),
+                gauges=GaugeNoiseConfig(white_noise_stddev=case.noise),
+                estimator=EstimatorConfig(
+                    selfweight=case.selfweight,
+                    sample_period=case.sample_period,
+                    axial_force_prior=case.prior,
+                    strain_noise=case.noise or 1e-6,
+                    inertia=case.inertia,
+                ),
+                add_baselines=False,
+                fused=case.stage == 4,
+                imu=ImuNoiseConfig.mems(seed=1) if case.noise else None,  # the main job's MEMS part; ideal otherwise
+            ).sensing
         if case.stage == 4:  # what the reference controller reads from the fused sensor: its vector ports
             ports = [(sensing.endpoint, name) for name in ("X_WCn_vector", "F_Cno_W_vector", "J_WCn_vector")]
         else:
@@ -245,6 +393,7 @@ def run(built: Built, duration: float, slice_duration: float) -> dict[str, list[
 
 _COMPILE_PROBE = """
 import time
+import numba
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import MultibodyPlant
@@ -300,9 +449,12 @@ def numba_first_call() -> dict:
 def measure(num_segments: int, link: FlexibleLinkParams, args: argparse.Namespace) -> list[dict]:
     built = [build(case, link, args.duration, num_segments) for case in CASES]
     timed: list[list[dict[str, list[float]]]] = [[] for _ in CASES]  # [case][repeat]{clock: [slice]}
+    order = list(range(len(CASES)))
+    shuffle = random.Random(num_segments).shuffle  # a new seeded order in each repeat: no case always follows another
     for _ in range(args.repeats):
-        for k, b in enumerate(built):
-            timed[k].append(run(b, args.duration, args.slice))
+        shuffle(order)
+        for k in order:
+            timed[k].append(run(built[k], args.duration, args.slice))
     steps = round(args.duration / TIME_STEP)
 
     def best_per_step(clock: str) -> list[float]:  # µs: per case, the sum over slices of each slice's best
@@ -356,7 +508,64 @@ def measure(num_segments: int, link: FlexibleLinkParams, args: argparse.Namespac
         ["case", "µs/step", "increment µs", "vs plant", "net of readers", "target", ""],
         rows,
     )
-    return cases
+    return cases, floors(built, per_step, plant_cost, readers_cost, num_segments)
+
+
+def floors(built: list[Built], per_step: list[float], plant: float, readers: float, num_segments: int) -> list[dict]:
+    """Per target row, what it cannot cost less than in the design of one Python update per sample (µs per plant
+    step, net of the readers, against the target; the row's measured cost beside them):
+    - `lean_update`: its lean twin (`Case.floor` "lean": one read, one compiled call, the same kernel): the least
+      any update around this kernel costs; above the target, no work on the update's Python can meet it;
+    - `bound`: its idle twin (`Case.floor` "idle": the update does nothing, Drake's work around it remains) plus
+      the compiled call's warm time (`kernel_hot_us`: the arithmetic with warm caches, no Python, no dispatch) per
+      plant step: the least with a kernel that ran in the loop as fast as it does warm; above the target, only a
+      faster kernel or a cheaper crossing than Drake's could meet it."""
+    index = {case.label: k for k, case in enumerate(CASES)}
+    out, rows = [], []
+
+    def cell(us: float) -> str:  # µs per plant step and its share of the plant step
+        return f"{us:.1f} ({100 * us / plant:.1f} %)"
+
+    for label, (idle, lean) in FLOOR_OF.items():
+        k = index[label]
+        case = CASES[k]
+        steps_per_sample = case.sample_period / TIME_STEP
+        hot = kernel_hot_us(built[k], case.sample_period)
+        target_us = case.target * plant
+        measured_us, idle_us, lean_us = (per_step[index[row]] - plant - readers for row in (label, idle, lean))
+        bound_us = idle_us + hot / steps_per_sample
+        out.append(
+            {
+                "label": label,
+                "num_segments": num_segments,
+                "sample_period": case.sample_period,
+                "measured_net_us_per_step": measured_us,
+                "idle_update_net_us_per_step": idle_us,
+                "lean_update_net_us_per_step": lean_us,
+                "kernel_warm_us_per_call": hot,
+                "bound_us_per_step": bound_us,
+                "target_us_per_step": target_us,
+                "measured_net_ratio": measured_us / plant,
+                "idle_update_net_ratio": idle_us / plant,
+                "lean_update_net_ratio": lean_us / plant,
+                "bound_ratio": bound_us / plant,
+                "target_ratio": case.target,
+                "lean_update_within_target": bool(lean_us <= target_us),
+                "bound_within_target": bool(bound_us <= target_us),
+            }
+        )
+        rows.append(
+            [label, cell(measured_us), cell(lean_us), cell(idle_us), f"{hot:.1f} / {steps_per_sample:.0f}",
+             cell(bound_us), cell(target_us), "yes" if lean_us <= target_us else "NO",
+             "yes" if bound_us <= target_us else "NO"]
+        )  # fmt: skip
+    print_table(
+        f"The design's floor at N={num_segments} (plant step {plant:.1f} µs; µs per plant step, net of the readers)",
+        ["target row", "measured", "lean update", "update idle", "kernel warm µs / steps", "idle + warm", "target",
+         "lean ≤ target", "idle + warm ≤ target"],
+        rows,
+    )  # fmt: skip
+    return out
 
 
 COMPENSATION_BUDGET = 0.05  # issue 12: what the compensation may add to the sensing chain, of the plant step
@@ -391,7 +600,9 @@ def main() -> None:
     args = parser.parse_args()
     link = FlexibleLinkParams.paper_link()
     numba_times = numba_first_call()
-    cases = [c for n in NUM_SEGMENTS for c in measure(n, link, args)]
+    measured = [measure(n, link, args) for n in NUM_SEGMENTS]
+    cases = [c for m in measured for c in m[0]]
+    floor_rows = [f for m in measured for f in m[1]]
     plant = {c["num_segments"]: c["us_per_step"] for c in cases if c["stage"] == 0}
     readers = {c["num_segments"]: c["us_per_step"] - plant[c["num_segments"]] for c in cases if c["stage"] == -1}
     print(
@@ -451,6 +662,7 @@ def main() -> None:
                 for c in targets
             ],
             "readers_us_per_step": {str(n): readers[n] for n in NUM_SEGMENTS},
+            "floors": floor_rows,
             "compensation_increments": increments,
             "all_targets_met": all(c["target_met"] for c in targets),
             "all_targets_met_with_readers": all(c["target_met_gross"] for c in targets),

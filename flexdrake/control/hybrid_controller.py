@@ -61,7 +61,7 @@ from pydrake.systems.framework import Context, DiscreteValues, LeafSystem, Value
 from flexdrake.control.task_schedule import TASK_VECTOR_LAYOUT, TASK_VECTOR_SIZE
 from flexdrake.core import flat_arguments
 from flexdrake.core._packed_kernel import _rotation_from_vector
-from flexdrake.core.flat_arguments import item, view1, view2, view3
+from flexdrake.core.flat_arguments import borrowed, item, view1, view2, view3
 from flexdrake.core.params import FlexibleLinkParams
 from flexdrake.core.serial_chain import (
     CHAIN_SLOTS,
@@ -417,7 +417,24 @@ def _control_step_flat(
     mass_diagonal, tau_out, memory, floats, ints, flags, spec,
 ):  # fmt: skip
     """`_control_step` with the arguments of `_CONTROL_CONSTANTS` read from `core.flat_arguments.pack`'s buffers
-    (a call unboxes 21 arguments instead of 38); the others as `_control_step` takes them, in its order."""
+    (a call unboxes 21 arguments instead of 38); the others as `_control_step` takes them, in its order. The arrays
+    are passed on without their owners (`core.flat_arguments.borrowed`: no reference counting on the way down)."""
+    q, v, X_WCn, F_W, J_in, X_WTd = (
+        borrowed(q),
+        borrowed(v),
+        borrowed(X_WCn),
+        borrowed(F_W),
+        borrowed(J_in),
+        borrowed(X_WTd),
+    )
+    V_des_W, F_des, S_in, X_WF_given = borrowed(V_des_W), borrowed(F_des), borrowed(S_in), borrowed(X_WF_given)
+    J_F_given, generalized_gravity, mass_diagonal = (
+        borrowed(J_F_given),
+        borrowed(generalized_gravity),
+        borrowed(mass_diagonal),
+    )
+    tau_out, memory = borrowed(tau_out), borrowed(memory)
+    floats, ints, flags, spec = borrowed(floats), borrowed(ints), borrowed(flags), borrowed(spec)
     _control_step(
         q, v, valid, X_WCn, F_W, J_in, has_J, X_WTd, V_des_W, F_des, S_in, item(flags, spec, 0), X_WF_given,
         J_F_given, view3(floats, spec, 1), view1(ints, spec, 2), view2(floats, spec, 3), view1(ints, spec, 4),

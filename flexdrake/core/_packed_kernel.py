@@ -28,7 +28,7 @@ import math
 import numba
 import numpy as np
 
-from flexdrake.core.flat_arguments import item, view1, view2, view3
+from flexdrake.core.flat_arguments import borrowed, item, view1, view2, view3
 from flexdrake.core.gauge_bridges import bridge_reading
 from flexdrake.core.imu_readout import IMU_STATE_SIZE, imu_sample
 from flexdrake.core.joint_motion import filtered_joint_acceleration, joint_state_size
@@ -806,7 +806,12 @@ def sensor_step_flat(
     """`sensor_step` with the arguments of `SENSOR_CONSTANTS` read from `flat_arguments.pack`'s buffers (a call
     unboxes 19 arguments instead of 61; an empty kernel of 61 arguments costs 3.6 µs a call against 1.0 µs for 14);
     the others as `sensor_step` takes them, in its order. The views are C-contiguous, as the arrays the sensor
-    used to pass: `sensor_step` computes the same numbers (tests/core/test_flat_arguments.py)."""
+    used to pass: `sensor_step` computes the same numbers (tests/core/test_flat_arguments.py). The arrays are passed on
+    without their owners (`flat_arguments.borrowed`: no reference counting on the way down)."""
+    q, strains_in, motion, X_WF_given = borrowed(q), borrowed(strains_in), borrowed(motion), borrowed(X_WF_given)
+    J_F_given, imu_readings, v, vdot = borrowed(J_F_given), borrowed(imu_readings), borrowed(v), borrowed(vdot)
+    bridge_noise, given_packed, state = borrowed(bridge_noise), borrowed(given_packed), borrowed(state)
+    floats, ints, flags, spec = borrowed(floats), borrowed(ints), borrowed(flags), borrowed(spec)
     return sensor_step(
         q, strains_in, motion, item(flags, spec, 0), X_WF_given, J_F_given, view3(floats, spec, 1),
         view1(ints, spec, 2), view2(floats, spec, 3), view1(ints, spec, 4), view1(ints, spec, 5),
@@ -850,6 +855,17 @@ def sensor_step_from_plant_state(
     (`read_plant_state`, into the caller's buffers `strains`, `q`, `v`, which then hold them for a numpy path):
     a simulated sensor that reads one input, the plant's state, instead of the gauges' read-out and the arm's
     state."""
+    # The arrays without their owners (`flat_arguments.borrowed`): passed on with no reference counting.
+    x, readout, q_index, v_index = borrowed(x), borrowed(readout), borrowed(q_index), borrowed(v_index)
+    strains, q, v, motion = borrowed(strains), borrowed(q), borrowed(v), borrowed(motion)
+    X_WF_given, J_F_given, imu_readings, vdot = (
+        borrowed(X_WF_given),
+        borrowed(J_F_given),
+        borrowed(imu_readings),
+        borrowed(vdot),
+    )
+    bridge_noise, given_packed, state = borrowed(bridge_noise), borrowed(given_packed), borrowed(state)
+    floats, ints, flags, spec = borrowed(floats), borrowed(ints), borrowed(flags), borrowed(spec)
     read_plant_state(x, readout, q_index, v_index, strains, q, v)
     return sensor_step_flat(
         q, strains, motion, X_WF_given, J_F_given, imu_readings, v, vdot, time, bridge_noise, estimate, given_packed,

@@ -19,8 +19,11 @@ import dataclasses as dc
 
 import numba
 import numpy as np
+from numba.core import types
+from numba.extending import intrinsic
+from numba.np.arrayobj import populate_array
 
-__all__ = ["KINDS", "FlatArguments", "empty", "item", "named", "pack", "unpack", "view1", "view2", "view3"]
+__all__ = ["KINDS", "FlatArguments", "borrowed", "empty", "item", "named", "pack", "unpack", "view1", "view2", "view3"]
 
 _DTYPES = {"f": np.float64, "i": np.int64, "b": np.bool_}
 
@@ -112,22 +115,59 @@ def item(buffer, spec, k):
     return buffer[spec[k, 0]]
 
 
+@intrinsic
+def _element_pointer(typingctx, array, index):
+    """A pointer to element `index` of the C-contiguous 1-D `array` (its data + index), holding no reference."""
+    if not (isinstance(array, types.Array) and array.ndim == 1 and array.layout == "C"):
+        return None
+    if not isinstance(index, types.Integer):
+        return None
+
+    def codegen(context, builder, signature, arguments):
+        data = context.make_array(signature.args[0])(context, builder, arguments[0]).data
+        return builder.gep(data, [arguments[1]])
+
+    return types.CPointer(array.dtype)(array, index), codegen
+
+
+@intrinsic
+def borrowed(typingctx, array):
+    """`array` without its owner: the same data, shape and strides, no meminfo, so that passing it on or viewing it
+    costs no reference counting (below). Valid while the caller's reference lives: for an argument of a kernel
+    called from Python, that call. Never return one or keep it beyond the call."""
+    if not isinstance(array, types.Array):
+        return None
+
+    def codegen(context, builder, signature, arguments):
+        source = context.make_array(signature.args[0])(context, builder, arguments[0])
+        out = context.make_array(signature.return_type)(context, builder)
+        populate_array(
+            out, data=source.data, shape=source.shape, strides=source.strides, itemsize=source.itemsize, meminfo=None
+        )
+        return out._getvalue()
+
+    return array(array), codegen
+
+
+# The views are `numba.carray`s on the buffer's memory: arrays with no owner (no meminfo), so that making one and
+# passing it on costs no reference counting. numba counts the references of every array that has an owner with
+# an atomic instruction each time a function receives it or a view of it is made: with slices of the buffers, these
+# were ~50 % of the fused sensor's compiled call (perf, warm, at N = 5: `NRT_incref` and `NRT_decref` 49 % of its
+# samples). A view is valid for as long as its buffer: the kernel call that received the buffer. A kernel must not
+# return one or keep it in anything that outlives the call.
 @numba.njit(cache=True, inline="always")
 def view1(buffer, spec, k):
-    """Slot k of a 1-D kind, as a view."""
-    start = spec[k, 0]
-    return buffer[start : start + spec[k, 1]]
+    """Slot k of a 1-D kind, as a view (no owner: valid during the call, see above)."""
+    return numba.carray(_element_pointer(buffer, spec[k, 0]), (spec[k, 1],))
 
 
 @numba.njit(cache=True, inline="always")
 def view2(buffer, spec, k):
-    """Slot k of a 2-D kind, as a C-contiguous view."""
-    start, n0, n1 = spec[k, 0], spec[k, 1], spec[k, 2]
-    return buffer[start : start + n0 * n1].reshape((n0, n1))
+    """Slot k of a 2-D kind, as a C-contiguous view (no owner: valid during the call, see above)."""
+    return numba.carray(_element_pointer(buffer, spec[k, 0]), (spec[k, 1], spec[k, 2]))
 
 
 @numba.njit(cache=True, inline="always")
 def view3(buffer, spec, k):
-    """Slot k of a 3-D kind, as a C-contiguous view."""
-    start, n0, n1, n2 = spec[k, 0], spec[k, 1], spec[k, 2], spec[k, 3]
-    return buffer[start : start + n0 * n1 * n2].reshape((n0, n1, n2))
+    """Slot k of a 3-D kind, as a C-contiguous view (no owner: valid during the call, see above)."""
+    return numba.carray(_element_pointer(buffer, spec[k, 0]), (spec[k, 1], spec[k, 2], spec[k, 3]))

@@ -7,9 +7,11 @@ import inspect
 import numba
 import numpy as np
 import pytest
+from numba.core import types
+from numba.extending import intrinsic
 
 from flexdrake.core import _packed_kernel
-from flexdrake.core.flat_arguments import empty, item, named, pack, unpack, view1, view2, view3
+from flexdrake.core.flat_arguments import borrowed, empty, item, named, pack, unpack, view1, view2, view3
 
 SLOTS = (("flag", "b0"), ("cube", "f3"), ("index", "i1"), ("matrix", "f2"), ("mask", "b1"), ("count", "i0"),
          ("empty", "f2"), ("scale", "f0"), ("vector", "f1"))  # fmt: skip
@@ -101,3 +103,70 @@ def test_named_and_empty_slots():
     assert all(back[name].size == 0 for name, _ in arrays)
     with pytest.raises(ValueError, match=r"slot flag has kind 'b0'; expected an array kind"):
         empty(SLOTS[:1])
+
+
+@intrinsic
+def _has_owner(typingctx, array):
+    """Whether a compiled array has an owner (a meminfo, whose reference count numba updates atomically)."""
+
+    def codegen(context, builder, signature, arguments):
+        meminfo = context.make_array(signature.args[0])(context, builder, arguments[0]).meminfo
+        return builder.icmp_unsigned("!=", meminfo, meminfo.type(None))
+
+    return types.boolean(array), codegen
+
+
+@numba.njit
+def _owners(floats, ints, flags, spec, argument):
+    """(owner of: a new array, an argument, a slice of it, each view kind, the argument borrowed, a slice of that)."""
+    borrowed_argument = borrowed(argument)
+    return (
+        _has_owner(np.empty(3)), _has_owner(argument), _has_owner(argument[1:]), _has_owner(view1(floats, spec, 8)),
+        _has_owner(view2(floats, spec, 3)), _has_owner(view3(floats, spec, 1)), _has_owner(view1(ints, spec, 2)),
+        _has_owner(view1(flags, spec, 4)), _has_owner(borrowed_argument), _has_owner(borrowed_argument[1:]),
+    )  # fmt: skip
+
+
+def test_views_and_borrowed_arrays_own_nothing():
+    """The views of the packed buffers and `borrowed` arrays have no owner (so passing them on costs no reference
+    counting), unlike new arrays, arguments and their slices."""
+    packed = pack(SLOTS, _values(np.random.default_rng(0)))
+    owners = _owners(*packed.arguments(), np.arange(4.0))
+    assert owners == (True, True, True, False, False, False, False, False, False, False)
+
+
+@numba.njit
+def _write_through(array, value):
+    view = borrowed(array)
+    total = 0.0
+    for index in np.ndindex(view.shape):
+        total += view[index]
+        view[index] = value
+    return total
+
+
+@pytest.mark.parametrize("layout", ["C", "F", "strided", "3-D"])
+def test_a_borrowed_array_is_the_same_memory(layout):
+    """A borrowed array reads and writes the caller's memory in its own shape, order and strides."""
+    base = np.random.default_rng(1).normal(size=(4, 6))
+    array = {"C": base, "F": np.asfortranarray(base), "strided": base[::2, 1::3], "3-D": base.reshape(2, 3, 4)}[layout]
+    expected = array.sum()
+    outside = base.copy()
+    if layout == "strided":  # the elements outside the slice stay
+        outside[::2, 1::3] = 7.0
+    assert _write_through(array, 7.0) == pytest.approx(expected, rel=1e-15, abs=1e-14)  # the same sum, in any order
+    np.testing.assert_array_equal(array, 7.0)
+    if layout == "strided":
+        np.testing.assert_array_equal(base, outside)
+
+
+def test_views_write_into_the_buffer():
+    """A compiled write through a view lands in its slot of the buffer (the views are the buffers' memory)."""
+    packed = pack(SLOTS, _values(np.random.default_rng(0)))
+
+    @numba.njit
+    def write(floats, spec):
+        view2(floats, spec, 3)[1, 2] = 42.0
+
+    write(packed.floats, packed.spec)
+    assert unpack(SLOTS, packed)["matrix"][1, 2] == 42.0
