@@ -419,20 +419,10 @@ def _control_step_flat(
     """`_control_step` with the arguments of `_CONTROL_CONSTANTS` read from `core.flat_arguments.pack`'s buffers
     (a call unboxes 21 arguments instead of 38); the others as `_control_step` takes them, in its order. The arrays
     are passed on without their owners (`core.flat_arguments.borrowed`: no reference counting on the way down)."""
-    q, v, X_WCn, F_W, J_in, X_WTd = (
-        borrowed(q),
-        borrowed(v),
-        borrowed(X_WCn),
-        borrowed(F_W),
-        borrowed(J_in),
-        borrowed(X_WTd),
-    )
-    V_des_W, F_des, S_in, X_WF_given = borrowed(V_des_W), borrowed(F_des), borrowed(S_in), borrowed(X_WF_given)
-    J_F_given, generalized_gravity, mass_diagonal = (
-        borrowed(J_F_given),
-        borrowed(generalized_gravity),
-        borrowed(mass_diagonal),
-    )
+    q, v, X_WCn, F_W, J_in = borrowed(q), borrowed(v), borrowed(X_WCn), borrowed(F_W), borrowed(J_in)
+    X_WTd, V_des_W, F_des, S_in = borrowed(X_WTd), borrowed(V_des_W), borrowed(F_des), borrowed(S_in)
+    X_WF_given, J_F_given = borrowed(X_WF_given), borrowed(J_F_given)
+    generalized_gravity, mass_diagonal = borrowed(generalized_gravity), borrowed(mass_diagonal)
     tau_out, memory = borrowed(tau_out), borrowed(memory)
     floats, ints, flags, spec = borrowed(floats), borrowed(ints), borrowed(flags), borrowed(spec)
     _control_step(

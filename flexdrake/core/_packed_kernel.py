@@ -858,12 +858,8 @@ def sensor_step_from_plant_state(
     # The arrays without their owners (`flat_arguments.borrowed`): passed on with no reference counting.
     x, readout, q_index, v_index = borrowed(x), borrowed(readout), borrowed(q_index), borrowed(v_index)
     strains, q, v, motion = borrowed(strains), borrowed(q), borrowed(v), borrowed(motion)
-    X_WF_given, J_F_given, imu_readings, vdot = (
-        borrowed(X_WF_given),
-        borrowed(J_F_given),
-        borrowed(imu_readings),
-        borrowed(vdot),
-    )
+    X_WF_given, J_F_given = borrowed(X_WF_given), borrowed(J_F_given)
+    imu_readings, vdot = borrowed(imu_readings), borrowed(vdot)
     bridge_noise, given_packed, state = borrowed(bridge_noise), borrowed(given_packed), borrowed(state)
     floats, ints, flags, spec = borrowed(floats), borrowed(ints), borrowed(flags), borrowed(spec)
     read_plant_state(x, readout, q_index, v_index, strains, q, v)

@@ -6,7 +6,9 @@ call per gauge sample. The arguments that stay the same from call to call (a sen
 parameters, flags) are therefore packed once, at construction, into one float64, one int64 and one bool buffer,
 with `spec`, an (n, 4) int64 table of each slot's [offset, d0, d1, d2] in its buffer; the kernel reads slot k
 back as a view (`view1`, `view2`, `view3`: C-contiguous, no copy) or a scalar (`item`), and passes those on to the
-kernel it wraps, which is compiled unchanged.
+kernel it wraps, which is compiled unchanged. The views own nothing, nor do the arrays a kernel takes `borrowed`:
+numba then counts no references for them (below), and they are valid only during the call that received the
+buffers.
 
 A slot's kind is its buffer and its number of dimensions: "f0"–"f3" (float64 scalar to 3-D), "i0", "i1" (int64),
 "b0", "b1" (bool). `pack` checks every value against its slot (one-line errors naming the slot); `unpack` reads
