@@ -189,10 +189,33 @@ class _IdleSensorUpdate(link_sensor._SensorUpdate):
         pass
 
 
-_TIME_ARGUMENT = 12  # `sensor_step_from_plant_state`'s `time`
-assert (
-    tuple(inspect.signature(_packed_kernel.sensor_step_from_plant_state.py_func).parameters)[_TIME_ARGUMENT] == "time"
-)
+_PARAMETERS = tuple(inspect.signature(_packed_kernel.sensor_step_from_plant_state.py_func).parameters)
+_TIME_ARGUMENT, _STEP_ARGUMENT = _PARAMETERS.index("time"), _PARAMETERS.index("estimate")
+
+
+@contextlib.contextmanager
+def _kernel_calls():
+    """Inside it, the arguments of each call of the fused sensor's compiled call (`sensor_step_from_plant_state`,
+    which runs as usual) are appended to the list it yields."""
+    real = _packed_kernel.sensor_step_from_plant_state
+    calls: list[list] = []
+
+    def spy(*arguments):
+        calls.append(list(arguments))
+        return real(*arguments)
+
+    _packed_kernel.sensor_step_from_plant_state = spy
+    try:
+        yield calls
+    finally:
+        _packed_kernel.sensor_step_from_plant_state = real
+
+
+def _estimating_call(calls: list[list]) -> list:
+    """The sample's first call, which estimates (a sample the kernel hands to the numpy path is called again with
+    the numpy path's estimate given: a cheaper call)."""
+    assert calls and calls[0][_STEP_ARGUMENT] == _packed_kernel.ESTIMATE, "the sample's call does not estimate"
+    return calls[0]
 
 
 class _LeanSensorUpdate(link_sensor._SensorUpdate):
@@ -206,19 +229,9 @@ class _LeanSensorUpdate(link_sensor._SensorUpdate):
 
     def _update(self, context: Context, state: State) -> None:
         if self._arguments is None:  # the real update once, its call's arguments kept
-            real = _packed_kernel.sensor_step_from_plant_state
-            captured = []
-
-            def spy(*arguments):
-                captured.append(list(arguments))
-                return real(*arguments)
-
-            _packed_kernel.sensor_step_from_plant_state = spy
-            try:
+            with _kernel_calls() as calls:
                 super()._update(context, state)
-            finally:
-                _packed_kernel.sensor_step_from_plant_state = real
-            self._arguments = captured[-1]
+            self._arguments = _estimating_call(calls)
             return
         arguments = self._arguments
         arguments[0] = self._plant_state.Eval(context)
@@ -260,19 +273,9 @@ def kernel_hot_us(built: Built, sample_period: float) -> float:
     simulator = Simulator(built.diagram, built.context.Clone())
     simulator.Initialize()
     simulator.AdvanceTo(0.5)
-    captured = []
-    real = _packed_kernel.sensor_step_from_plant_state
-
-    def spy(*arguments):
-        captured.append(arguments)
-        return real(*arguments)
-
-    _packed_kernel.sensor_step_from_plant_state = spy
-    try:
+    with _kernel_calls() as calls:
         simulator.AdvanceTo(0.5 + sample_period)
-    finally:
-        _packed_kernel.sensor_step_from_plant_state = real
-    arguments = tuple(a.copy() if isinstance(a, np.ndarray) else a for a in captured[-1])
+    arguments = tuple(a.copy() if isinstance(a, np.ndarray) else a for a in _estimating_call(calls))
     _repeat_call(1, arguments)  # compiles the loop (the kernel itself comes from the cache)
     return best_time(lambda: _repeat_call(HOT_CALLS, arguments), repeat=7) / HOT_CALLS * 1e6
 
