@@ -151,10 +151,12 @@ def test_a_borrowed_array_is_the_same_memory(layout):
     base = np.random.default_rng(1).normal(size=(4, 6))
     array = {"C": base, "F": np.asfortranarray(base), "strided": base[::2, 1::3], "3-D": base.reshape(2, 3, 4)}[layout]
     expected = array.sum()
+    # numpy's pairwise sum and the loop's running sum of the same n numbers: each within n·ε·Σ|x| of the exact sum
+    bound = 2 * array.size * np.finfo(float).eps * np.abs(array).sum()
     outside = base.copy()
     if layout == "strided":  # the elements outside the slice stay
         outside[::2, 1::3] = 7.0
-    assert _write_through(array, 7.0) == pytest.approx(expected, rel=1e-15, abs=1e-14)  # the same sum, in any order
+    assert abs(_write_through(array, 7.0) - expected) <= bound
     np.testing.assert_array_equal(array, 7.0)
     if layout == "strided":
         np.testing.assert_array_equal(base, outside)
